@@ -1,0 +1,46 @@
+"""Flags and helpers shared by several commands."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from ss_taichi.runtime import ARCHES
+
+__all__ = ["add_arch_flag", "start_runtime", "print_json", "parse_int_range"]
+
+
+def add_arch_flag(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--arch",
+        choices=ARCHES,
+        default="cpu",
+        help="Taichi backend: cpu (default) or gpu (CUDA, else Vulkan, else CPU with a warning)",
+    )
+    parser.add_argument("--threads", type=int, default=None, help="cap on CPU threads (default: all cores)")
+
+
+def start_runtime(args: argparse.Namespace):
+    from ss_taichi import runtime  # noqa: PLC0415
+
+    return runtime.init(args.arch, threads=getattr(args, "threads", None))
+
+
+def print_json(obj) -> None:
+    json.dump(obj, sys.stdout)
+    sys.stdout.write("\n")
+
+
+def parse_int_range(text: str) -> tuple[int, int]:
+    """Parse ``"A-B"`` or ``"A"`` into an inclusive ``(lo, hi)`` range for argparse."""
+    parts = text.split("-")
+    try:
+        values = [int(p) for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected N or A-B with integers, got {text!r}") from None
+    if len(values) == 1:
+        values = values * 2
+    if len(values) != 2 or values[0] > values[1] or values[0] < 0:
+        raise argparse.ArgumentTypeError(f"expected N or A-B with 0 <= A <= B, got {text!r}")
+    return values[0], values[1]

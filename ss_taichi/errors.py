@@ -1,0 +1,24 @@
+"""User-facing input errors: one clear line naming the file, the field or line, and what was expected."""
+
+from __future__ import annotations
+
+__all__ = ["InputError"]
+
+
+class InputError(ValueError):
+    """Bad user input (a file, a field, a command-line value).
+
+    The command line prints ``str(error)`` as a single line and exits with status 2.
+
+    Args:
+        source: the file (or ``"--flag"``) the bad value came from.
+        where: the line or field inside ``source`` (may be empty).
+        message: what was wrong and what was expected.
+    """
+
+    def __init__(self, source: object, where: str, message: str) -> None:
+        self.source = str(source)
+        self.where = where
+        self.message = message
+        location = f"{self.source}: {where}" if where else self.source
+        super().__init__(f"{location}: {message}")

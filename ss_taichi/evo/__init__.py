@@ -1,0 +1,1 @@
+"""NumPy-side evolution: genomes, scorers, selection. Imports and tests without Taichi."""

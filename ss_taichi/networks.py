@@ -1,0 +1,355 @@
+"""Neural networks as data: the ``ss_taichi.network/1`` exchange format and its padded-array packing.
+
+A :class:`Network` is the phenotype every controller is exchanged as: NEAT genomes compile to it,
+network files load into it, and :func:`pack_networks` turns a batch of them into the padded arrays
+that the maze kernel (``ss_taichi.physics.maze_raycaster``) consumes.
+
+File format (JSON)::
+
+    {"format": "ss_taichi.network/1",
+     "nodes": [{"id": 0, "kind": "bias"|"input"|"hidden"|"output", "activation": "sigmoid"}, ...],
+     "connections": [{"src": 0, "dst": 12, "weight": 0.5, "enabled": true}, ...]}
+
+* Node order is significant: it is the order in which a network pass visits nodes (the benchmark's
+  activity gating depends on it, see ``docs/maze.md``). Sensors (``bias``/``input``) are listed in
+  sensor-slot order, outputs in output order.
+* ``"sigmoid"`` is the benchmark's steepened sigmoid ``1 / (1 + exp(-4.924273 x))``; the other
+  activations are listed in :data:`ACTIVATIONS`. Sensors pass their value through (``identity``).
+* Recurrent connections (including self-loops) are allowed; disabled connections are kept in the
+  file but are not part of the phenotype.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ss_taichi.errors import InputError
+
+__all__ = [
+    "FORMAT",
+    "ACTIVATIONS",
+    "NODE_KINDS",
+    "SIGMOID_SLOPE",
+    "Node",
+    "Connection",
+    "Network",
+    "PackedNetworks",
+    "pack_networks",
+    "activate_numpy",
+    "round_weights_like_original",
+]
+
+FORMAT = "ss_taichi.network/1"
+NODE_KINDS = ("bias", "input", "hidden", "output")
+#: Steepness of the benchmark's sigmoid (rtNEAT ``fsigmoid(x, 4.924273, 2.4621365)``; the shift is unused).
+SIGMOID_SLOPE = 4.924273
+#: Activation name -> integer code used inside kernels. Codes are part of the kernel ABI: append only.
+ACTIVATIONS: dict[str, int] = {
+    "identity": 0,
+    "sigmoid": 1,
+    "tanh": 2,
+    "sine": 3,
+    "cosine": 4,
+    "gaussian": 5,
+    "relu": 6,
+    "abs": 7,
+    "square": 8,
+    "signed_sqrt": 9,
+    "plain_sigmoid": 10,
+    "signed_sigmoid": 11,
+}
+#: Kernel codes for node kinds.
+KIND_SENSOR, KIND_HIDDEN, KIND_OUTPUT = 0, 1, 2
+
+
+def activate_numpy(code: np.ndarray | int, x: np.ndarray) -> np.ndarray:
+    """Apply activation ``code`` (scalar or array broadcast against ``x``) elementwise, in float64.
+
+    This is the NumPy twin of the kernel's ``activate`` function; both must stay in step.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    code = np.broadcast_to(np.asarray(code), x.shape)
+    with np.errstate(over="ignore"):
+        out = np.select(
+            [code == 0, code == 1, code == 2, code == 3, code == 4, code == 5, code == 6, code == 7,
+             code == 8, code == 9, code == 10, code == 11],
+            [x,
+             1.0 / (1.0 + np.exp(-SIGMOID_SLOPE * x)),
+             np.tanh(x),
+             np.sin(x),
+             np.cos(x),
+             np.exp(-x * x),
+             np.maximum(x, 0.0),
+             np.abs(x),
+             x * x,
+             np.sign(x) * np.sqrt(np.abs(x)),
+             1.0 / (1.0 + np.exp(-x)),
+             2.0 / (1.0 + np.exp(-x)) - 1.0],
+            default=np.nan,
+        )
+    return out
+
+
+@dataclass(frozen=True)
+class Node:
+    """One node: ``id`` (any int, unique), ``kind`` in :data:`NODE_KINDS`, ``activation`` name."""
+
+    id: int
+    kind: str
+    activation: str = "sigmoid"
+
+    @property
+    def is_sensor(self) -> bool:
+        return self.kind in ("bias", "input")
+
+
+@dataclass(frozen=True)
+class Connection:
+    """A weighted link ``src -> dst`` (node ids); disabled links are not part of the phenotype."""
+
+    src: int
+    dst: int
+    weight: float
+    enabled: bool = True
+
+
+@dataclass(frozen=True)
+class Network:
+    """A network phenotype: nodes in pass order and connections in accumulation order."""
+
+    nodes: tuple[Node, ...]
+    connections: tuple[Connection, ...] = field(default_factory=tuple)
+
+    # ----------------------------------------------------------------- queries
+    @property
+    def sensors(self) -> list[Node]:
+        return [n for n in self.nodes if n.is_sensor]
+
+    @property
+    def outputs(self) -> list[Node]:
+        return [n for n in self.nodes if n.kind == "output"]
+
+    @property
+    def hidden(self) -> list[Node]:
+        return [n for n in self.nodes if n.kind == "hidden"]
+
+    @property
+    def enabled_connections(self) -> list[Connection]:
+        return [c for c in self.connections if c.enabled]
+
+    # ----------------------------------------------------------- (de)serialise
+    def to_dict(self) -> dict:
+        return {
+            "format": FORMAT,
+            "nodes": [{"id": n.id, "kind": n.kind, "activation": n.activation} for n in self.nodes],
+            "connections": [
+                {"src": c.src, "dst": c.dst, "weight": float(c.weight), "enabled": bool(c.enabled)}
+                for c in self.connections
+            ],
+        }
+
+    def save(self, path: str | Path) -> None:
+        Path(path).write_text(json.dumps(self.to_dict(), indent=1) + "\n")
+
+    @classmethod
+    def load(cls, path: str | Path) -> Network:
+        """Read a network file; raises :class:`InputError` naming the file and field on bad input."""
+        path = Path(path)
+        try:
+            data = json.loads(path.read_text())
+        except FileNotFoundError:
+            raise InputError(path, "", "no such file") from None
+        except (OSError, UnicodeDecodeError) as error:
+            raise InputError(path, "", f"cannot read file ({error})") from None
+        except json.JSONDecodeError as error:
+            raise InputError(path, f"line {error.lineno}", f"not valid JSON ({error.msg})") from None
+        return cls.from_dict(data, source=path)
+
+    @classmethod
+    def from_dict(cls, data: object, *, source: object = "<network>") -> Network:
+        """Validate and build a network from parsed JSON."""
+
+        def fail(where: str, message: str):
+            raise InputError(source, where, message)
+
+        if not isinstance(data, dict):
+            fail("", "expected a JSON object with 'format', 'nodes' and 'connections'")
+        if data.get("format") != FORMAT:
+            fail("field 'format'", f"expected {FORMAT!r}, got {data.get('format')!r}")
+        unknown = set(data) - {"format", "nodes", "connections"}
+        if unknown:
+            fail(f"field {sorted(unknown)[0]!r}", "unknown field (expected format, nodes, connections)")
+        raw_nodes = data.get("nodes")
+        if not isinstance(raw_nodes, list) or not raw_nodes:
+            fail("field 'nodes'", "expected a non-empty list of nodes")
+        nodes: list[Node] = []
+        seen: set[int] = set()
+        for i, raw in enumerate(raw_nodes):
+            where = f"nodes[{i}]"
+            if not isinstance(raw, dict):
+                fail(where, "expected an object with id, kind and activation")
+            node_id = raw.get("id")
+            if not isinstance(node_id, int) or isinstance(node_id, bool):
+                fail(f"{where}.id", f"expected an integer, got {node_id!r}")
+            if node_id in seen:
+                fail(f"{where}.id", f"duplicate node id {node_id}")
+            seen.add(node_id)
+            kind = raw.get("kind")
+            if kind not in NODE_KINDS:
+                fail(f"{where}.kind", f"expected one of {', '.join(NODE_KINDS)}, got {kind!r}")
+            default = "identity" if kind in ("bias", "input") else "sigmoid"
+            activation = raw.get("activation", default)
+            if activation not in ACTIVATIONS:
+                fail(f"{where}.activation", f"expected one of {', '.join(ACTIVATIONS)}, got {activation!r}")
+            if kind in ("bias", "input") and activation != "identity":
+                fail(f"{where}.activation", "sensor nodes (bias, input) pass their value through: use 'identity'")
+            nodes.append(Node(node_id, kind, activation))
+        raw_conns = data.get("connections", [])
+        if not isinstance(raw_conns, list):
+            fail("field 'connections'", "expected a list of connections")
+        kinds = {n.id: n.kind for n in nodes}
+        conns: list[Connection] = []
+        for i, raw in enumerate(raw_conns):
+            where = f"connections[{i}]"
+            if not isinstance(raw, dict):
+                fail(where, "expected an object with src, dst, weight and enabled")
+            src, dst, weight = raw.get("src"), raw.get("dst"), raw.get("weight")
+            for name, value in (("src", src), ("dst", dst)):
+                if not isinstance(value, int) or isinstance(value, bool) or value not in kinds:
+                    fail(f"{where}.{name}", f"expected the id of a listed node, got {value!r}")
+            if kinds[dst] in ("bias", "input"):
+                fail(f"{where}.dst", f"node {dst} is a sensor and cannot receive connections")
+            if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not math.isfinite(weight):
+                fail(f"{where}.weight", f"expected a finite number, got {weight!r}")
+            enabled = raw.get("enabled", True)
+            if not isinstance(enabled, bool):
+                fail(f"{where}.enabled", f"expected true or false, got {enabled!r}")
+            conns.append(Connection(src, dst, float(weight), enabled))
+        return cls(tuple(nodes), tuple(conns))
+
+    def check_interface(self, n_sensors: int, n_outputs: int, *, source: object = "<network>") -> None:
+        """Raise :class:`InputError` unless the network has the given sensor and output counts.
+
+        The first sensor must be the bias (sensor slot 0 is the constant 1.0).
+        """
+        sensors = self.sensors
+        if len(sensors) != n_sensors:
+            raise InputError(source, "field 'nodes'", f"expected {n_sensors} sensor nodes (1 bias + "
+                             f"{n_sensors - 1} inputs), found {len(sensors)}")
+        if sensors[0].kind != "bias" or any(n.kind == "bias" for n in sensors[1:]):
+            raise InputError(source, "field 'nodes'", "expected exactly one bias node, listed before the inputs")
+        if len(self.outputs) != n_outputs:
+            raise InputError(source, "field 'nodes'", f"expected {n_outputs} output nodes, found {len(self.outputs)}")
+
+
+def round_weights_like_original(weights: np.ndarray) -> np.ndarray:
+    """The original phenotype rounding: ``trunc(w * 1000 + 0.5) / 1000`` (C truncation toward zero)."""
+    return np.trunc(np.asarray(weights, dtype=np.float64) * 1000.0 + 0.5) / 1000.0
+
+
+@dataclass(frozen=True)
+class PackedNetworks:
+    """A batch of ``B`` networks as padded arrays (``N`` = max nodes, ``L`` = max enabled links).
+
+    Attributes:
+        n_nodes: ``(B,)`` int32 node count of each network.
+        node_kind: ``(B, N)`` int32, 0 sensor, 1 hidden, 2 output (padding: 0).
+        node_activation: ``(B, N)`` int32 activation code (:data:`ACTIVATIONS`).
+        sensor_slot: ``(B, N)`` int32 sensor slot of each sensor node (bias = 0), -1 otherwise.
+        in_start: ``(B, N)`` int32 offset of each node's first incoming link in ``link_src``.
+        in_count: ``(B, N)`` int32 number of incoming enabled links of each node.
+        link_src: ``(B, L)`` int32 node *index* (not id) of each link's source, grouped by destination
+            and in connection-list order within a destination.
+        link_weight: ``(B, L)`` float64 weights.
+        output_index: ``(B, n_outputs)`` int32 node index of each output, in output order.
+    """
+
+    n_nodes: np.ndarray
+    node_kind: np.ndarray
+    node_activation: np.ndarray
+    sensor_slot: np.ndarray
+    in_start: np.ndarray
+    in_count: np.ndarray
+    link_src: np.ndarray
+    link_weight: np.ndarray
+    output_index: np.ndarray
+
+    @property
+    def batch_size(self) -> int:
+        return int(self.n_nodes.shape[0])
+
+    @property
+    def max_nodes(self) -> int:
+        return int(self.node_kind.shape[1])
+
+
+def pack_networks(
+    networks: Sequence[Network],
+    *,
+    n_outputs: int = 2,
+    round_weights: bool = False,
+    min_nodes: int = 1,
+    min_links: int = 1,
+) -> PackedNetworks:
+    """Pack ``networks`` into :class:`PackedNetworks` (see its docstring for shapes).
+
+    Args:
+        networks: the batch; each must have exactly ``n_outputs`` output nodes.
+        round_weights: apply the original code's phenotype weight rounding
+            (:func:`round_weights_like_original`).
+        min_nodes, min_links: lower bounds on the padded widths (keeps kernel shapes stable).
+    """
+    batch = len(networks)
+    if batch == 0:
+        raise ValueError("pack_networks needs at least one network")
+    width_nodes = max(min_nodes, max(len(net.nodes) for net in networks))
+    width_links = max(min_links, max(len(net.enabled_connections) for net in networks))
+    n_nodes = np.zeros(batch, np.int32)
+    node_kind = np.zeros((batch, width_nodes), np.int32)
+    node_activation = np.zeros((batch, width_nodes), np.int32)
+    sensor_slot = np.full((batch, width_nodes), -1, np.int32)
+    in_start = np.zeros((batch, width_nodes), np.int32)
+    in_count = np.zeros((batch, width_nodes), np.int32)
+    link_src = np.zeros((batch, width_links), np.int32)
+    link_weight = np.zeros((batch, width_links), np.float64)
+    output_index = np.zeros((batch, n_outputs), np.int32)
+    kind_code = {"bias": KIND_SENSOR, "input": KIND_SENSOR, "hidden": KIND_HIDDEN, "output": KIND_OUTPUT}
+    for b, net in enumerate(networks):
+        index = {node.id: i for i, node in enumerate(net.nodes)}
+        n_nodes[b] = len(net.nodes)
+        slot = 0
+        out = 0
+        for i, node in enumerate(net.nodes):
+            node_kind[b, i] = kind_code[node.kind]
+            node_activation[b, i] = ACTIVATIONS[node.activation]
+            if node.is_sensor:
+                sensor_slot[b, i] = slot
+                slot += 1
+            elif node.kind == "output":
+                if out >= n_outputs:
+                    raise ValueError(f"network {b} has more than {n_outputs} outputs")
+                output_index[b, out] = i
+                out += 1
+        if out != n_outputs:
+            raise ValueError(f"network {b} has {out} outputs, expected {n_outputs}")
+        incoming: list[list[Connection]] = [[] for _ in net.nodes]
+        for conn in net.enabled_connections:
+            incoming[index[conn.dst]].append(conn)
+        cursor = 0
+        for i, links in enumerate(incoming):
+            in_start[b, i] = cursor
+            in_count[b, i] = len(links)
+            for conn in links:
+                link_src[b, cursor] = index[conn.src]
+                link_weight[b, cursor] = conn.weight
+                cursor += 1
+    if round_weights:
+        link_weight = round_weights_like_original(link_weight)
+    return PackedNetworks(n_nodes, node_kind, node_activation, sensor_slot, in_start, in_count,
+                          link_src, link_weight, output_index)
