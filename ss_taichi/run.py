@@ -20,6 +20,7 @@ __all__ = ["main", "COMMANDS"]
 COMMANDS: dict[str, str] = {
     "mazes": "ss_taichi.cli.mazes",
     "replay": "ss_taichi.cli.replay",
+    "simulate": "ss_taichi.cli.simulate",
 }
 
 

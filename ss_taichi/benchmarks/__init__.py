@@ -1,0 +1,1 @@
+"""Benchmark implementations for ``python -m ss_taichi.bench``."""
