@@ -13,6 +13,8 @@ Decisions (documented in docs/architecture.md):
 
 from __future__ import annotations
 
+import contextlib
+import io
 import sys
 from dataclasses import dataclass
 
@@ -88,6 +90,14 @@ def init(
         kwargs["device_memory_fraction"] = float(device_memory_fraction)
     if _current is not None:
         ti.reset()
+    # ti.init prints "[Taichi] Starting on arch=..." to stdout, which would corrupt --json output.
+    with contextlib.redirect_stdout(io.StringIO()):
+        _start(ti, arch, kwargs)
+    _current = RuntimeInfo(requested=arch, arch=_arch_name(ti), threads=threads, seed=int(seed), debug=bool(debug))
+    return _current
+
+
+def _start(ti, arch: str, kwargs: dict) -> None:
     if arch == "cpu":
         ti.init(arch=ti.cpu, **kwargs)
     else:
@@ -105,8 +115,6 @@ def init(
         if not started:
             print(f"warning: --arch {arch}: no CUDA or Vulkan device found, running on the CPU", file=sys.stderr)
             ti.init(arch=ti.cpu, **kwargs)
-    _current = RuntimeInfo(requested=arch, arch=_arch_name(ti), threads=threads, seed=int(seed), debug=bool(debug))
-    return _current
 
 
 def _arch_name(ti) -> str:

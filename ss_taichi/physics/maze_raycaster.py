@@ -1,0 +1,493 @@
+"""Batched maze-navigation simulator: the Lehman & Stanley robot, one kernel launch per batch.
+
+One launch simulates ``B`` robots -- each with its own network and its own maze -- for whole
+episodes. The outermost (parallel) loop runs over robots; each thread plays one robot's episode
+step by step, exactly in the order of the original benchmark (``shared/reference/maze-domain.md``):
+
+    flush; one zero-velocity environment update (refreshes the sensors); 10 warm-up activation
+    calls; then per step: load sensors -> one activation call -> ``w, v += o - 0.5`` clamped to
+    +-3 -> displacement from the old heading -> heading += w, wrapped once -> move unless a wall is
+    closer than the radius (strict) to the new point -> refresh sensors -> goal flag when the
+    distance to the goal is < 5 (the robot is frozen from the next update on).
+
+Numerics follow the original: robot state and geometry in float32 (trigonometry evaluated in
+float64 and stored as float32, pi = 3.1415926), network values in float64. Float literals in
+float64 expressions are written ``ti.f64(...)``: a bare literal is a float32 constant in Taichi. Wall tests use exact
+sign/magnitude pre-filters before dividing, which skip work without changing any result.
+
+This module owns no evolution logic; it takes packed networks (``ss_taichi.networks``) and packed
+mazes (:class:`PackedMazes`) as NumPy arrays and returns NumPy arrays.
+"""
+
+# No "from __future__ import annotations": Taichi reads kernel annotations as objects.
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import taichi as ti
+
+from ss_taichi import runtime
+from ss_taichi.networks import PackedNetworks
+
+__all__ = [
+    "SENSOR_LAYOUTS",
+    "RobotConstants",
+    "PackedMazes",
+    "pack_mazes",
+    "Rollout",
+    "simulate",
+]
+
+#: Sensor layouts: ``lehman2011`` reproduces the original slot quirk (radar written one slot early,
+#: back rangefinder never seen, slot 11 constant 0); ``fixed`` is bias, 6 rangefinders, 4 radars.
+SENSOR_LAYOUTS = {"lehman2011": 0, "fixed": 1}
+N_SENSOR_SLOTS = 11
+N_OUTPUTS = 2
+PI = 3.1415926  # the original's pi, used everywhere (maze-domain.md §2.1)
+
+
+@dataclass(frozen=True)
+class RobotConstants:
+    """Robot model constants (maze-domain.md §2.1). Defaults are the original benchmark's."""
+
+    radius: float = 8.0
+    range: float = 100.0
+    max_speed: float = 3.0
+    max_angular_velocity: float = 3.0
+    goal_radius: float = 5.0
+    warmup_calls: int = 10
+    max_passes: int = 19
+    rangefinder_angles: tuple[float, ...] = (-90.0, -45.0, 0.0, 45.0, 90.0, -180.0)
+    radar_slices: tuple[tuple[float, float], ...] = ((315.0, 405.0), (45.0, 135.0), (135.0, 225.0), (225.0, 315.0))
+
+
+@dataclass(frozen=True)
+class PackedMazes:
+    """``M`` mazes as padded arrays.
+
+    Attributes:
+        walls: ``(M, W, 4)`` float32 segments (padding rows are ignored via ``n_walls``).
+        n_walls: ``(M,)`` int32.
+        start: ``(M, 3)`` float32 ``(x, y, heading_degrees)``.
+        goal: ``(M, 2)`` float32.
+        steps: ``(M,)`` int32 episode length per maze.
+    """
+
+    walls: np.ndarray
+    n_walls: np.ndarray
+    start: np.ndarray
+    goal: np.ndarray
+    steps: np.ndarray
+
+    @property
+    def n_mazes(self) -> int:
+        return int(self.n_walls.shape[0])
+
+
+def pack_mazes(mazes: Sequence, steps: Sequence[int]) -> PackedMazes:
+    """Pack ``ss_taichi.maze.Maze`` objects (anything with ``walls``, ``start``, ``heading``, ``goal``)."""
+    if len(mazes) == 0 or len(mazes) != len(steps):
+        raise ValueError("pack_mazes needs one episode length per maze and at least one maze")
+    width = max(m.walls.shape[0] for m in mazes)
+    walls = np.zeros((len(mazes), width, 4), np.float32)
+    n_walls = np.zeros(len(mazes), np.int32)
+    start = np.zeros((len(mazes), 3), np.float32)
+    goal = np.zeros((len(mazes), 2), np.float32)
+    for i, maze in enumerate(mazes):
+        walls[i, : maze.walls.shape[0]] = maze.walls
+        n_walls[i] = maze.walls.shape[0]
+        start[i] = (maze.start[0], maze.start[1], maze.heading)
+        goal[i] = maze.goal
+    steps_arr = np.asarray(steps, np.int32)
+    if (steps_arr < 0).any():
+        raise ValueError("episode lengths must be >= 0")
+    return PackedMazes(walls, n_walls, start, goal, steps_arr)
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """Result of :func:`simulate` for ``B`` robots.
+
+    Attributes:
+        position: ``(B, 2)`` float32 final positions (the behaviour characterisation).
+        heading: ``(B,)`` float32 final headings in degrees.
+        reached_goal: ``(B,)`` bool, whether the goal flag was set during the episode.
+        reached_step: ``(B,)`` int32, the step (1-based) at which it was set, or -1.
+        distance_to_goal: ``(B,)`` float32 final distance to the goal.
+        trajectory: ``(B, T + 1, 2)`` float32 positions after the zero-velocity update and after each
+            step (rows past a robot's own episode length repeat its final position), or ``None``.
+        steps: ``(B,)`` int32 episode length each robot ran.
+        wall_time: seconds spent in the kernel (including transfers).
+    """
+
+    position: np.ndarray
+    heading: np.ndarray
+    reached_goal: np.ndarray
+    reached_step: np.ndarray
+    distance_to_goal: np.ndarray
+    trajectory: np.ndarray | None
+    steps: np.ndarray
+    wall_time: float
+
+
+# --------------------------------------------------------------------------- kernel helpers
+@ti.func
+def _activate(code: ti.i32, x: ti.f64) -> ti.f64:
+    """Twin of ``ss_taichi.networks.activate_numpy`` (codes in ``ACTIVATIONS``)."""
+    y = x
+    if code == 1:
+        y = 1.0 / (1.0 + ti.exp(-ti.f64(4.924273) * x))
+    elif code == 2:
+        y = ti.tanh(x)
+    elif code == 3:
+        y = ti.sin(x)
+    elif code == 4:
+        y = ti.cos(x)
+    elif code == 5:
+        y = ti.exp(-x * x)
+    elif code == 6:
+        y = ti.max(x, 0.0)
+    elif code == 7:
+        y = ti.abs(x)
+    elif code == 8:
+        y = x * x
+    elif code == 9:
+        s = 0.0
+        if x > 0.0:
+            s = 1.0
+        elif x < 0.0:
+            s = -1.0
+        y = s * ti.sqrt(ti.abs(x))
+    elif code == 10:
+        y = 1.0 / (1.0 + ti.exp(-x))
+    elif code == 11:
+        y = 2.0 / (1.0 + ti.exp(-x)) - 1.0
+    return y
+
+
+@ti.func
+def _f32trig(deg: ti.f32):
+    """cos and sin of an angle in degrees, evaluated in float64 and stored as float32."""
+    rad = ti.cast(deg, ti.f64) / ti.f64(180.0) * ti.f64(PI)
+    return ti.cast(ti.cos(rad), ti.f32), ti.cast(ti.sin(rad), ti.f32)
+
+
+@ti.func
+def _collides(walls: ti.template(), m: ti.i32, n_walls: ti.i32, px: ti.f32, py: ti.f32, radius: ti.f32) -> ti.i32:
+    """1 if any wall of maze ``m`` is at distance < radius from (px, py) (maze-domain.md §2.5)."""
+    hit = 0
+    margin = radius + 1.0
+    for w in range(n_walls):
+        if hit == 0:
+            ax, ay, bx, by = walls[m, w, 0], walls[m, w, 1], walls[m, w, 2], walls[m, w, 3]
+            # Exact pre-filter: a point this far outside the wall's box is farther than the radius.
+            if (px > ti.min(ax, bx) - margin and px < ti.max(ax, bx) + margin
+                    and py > ti.min(ay, by) - margin and py < ti.max(ay, by) + margin):
+                ex, ey = bx - ax, by - ay
+                utop = (px - ax) * ex + (py - ay) * ey
+                ubot = ex * ex + ey * ey
+                d = ti.cast(0.0, ti.f32)
+                if ubot != 0.0:
+                    u = utop / ubot
+                    if u < 0.0 or u > 1.0:
+                        dax, day = ax - px, ay - py
+                        dbx, dby = bx - px, by - py
+                        d1 = ti.sqrt(dax * dax + day * day)
+                        d2 = ti.sqrt(dbx * dbx + dby * dby)
+                        d = ti.min(d1, d2)
+                    else:
+                        qx = ax + u * ex
+                        qy = ay + u * ey
+                        dx, dy = qx - px, qy - py
+                        d = ti.sqrt(dx * dx + dy * dy)
+                if d < radius:
+                    hit = 1
+    return hit
+
+
+@ti.func
+def _cast_ray(walls: ti.template(), m: ti.i32, n_walls: ti.i32, cx: ti.f32, cy: ti.f32, dx: ti.f32, dy: ti.f32,
+              max_range: ti.f32) -> ti.f32:
+    """Distance from C=(cx, cy) to the nearest strict crossing of ray C->D with a wall, else range."""
+    dist = max_range
+    rdx, rdy = dx - cx, dy - cy
+    for w in range(n_walls):
+        ax, ay, bx, by = walls[m, w, 0], walls[m, w, 1], walls[m, w, 2], walls[m, w, 3]
+        ex, ey = bx - ax, by - ay
+        acy, acx = ay - cy, ax - cx
+        r_top = acy * rdx - acx * rdy
+        s_top = acy * ex - acx * ey
+        bot = ex * rdy - ey * rdx
+        # Exact pre-filter of 0 < r < 1 and 0 < s < 1: same signs and |top| < |bot|.
+        if bot != 0.0 and ti.abs(r_top) < ti.abs(bot) and ti.abs(s_top) < ti.abs(bot):
+            if (r_top > 0.0) == (bot > 0.0) and r_top != 0.0 and (s_top > 0.0) == (bot > 0.0) and s_top != 0.0:
+                r = r_top / bot
+                s = s_top / bot
+                if r > 0.0 and r < 1.0 and s > 0.0 and s < 1.0:
+                    ix = ax + r * ex
+                    iy = ay + r * ey
+                    ddx, ddy = ix - cx, iy - cy
+                    d = ti.sqrt(ddx * ddx + ddy * ddy)
+                    if d < dist:
+                        dist = d
+    return dist
+
+
+@ti.kernel
+def _simulate_kernel(
+    walls: ti.types.ndarray(dtype=ti.f32, ndim=3),
+    maze_n_walls: ti.types.ndarray(dtype=ti.i32, ndim=1),
+    maze_start: ti.types.ndarray(dtype=ti.f32, ndim=2),
+    maze_goal: ti.types.ndarray(dtype=ti.f32, ndim=2),
+    maze_steps: ti.types.ndarray(dtype=ti.i32, ndim=1),
+    robot_maze: ti.types.ndarray(dtype=ti.i32, ndim=1),
+    n_nodes: ti.types.ndarray(dtype=ti.i32, ndim=1),
+    node_kind: ti.types.ndarray(dtype=ti.i32, ndim=2),
+    node_activation: ti.types.ndarray(dtype=ti.i32, ndim=2),
+    sensor_slot: ti.types.ndarray(dtype=ti.i32, ndim=2),
+    in_start: ti.types.ndarray(dtype=ti.i32, ndim=2),
+    in_count: ti.types.ndarray(dtype=ti.i32, ndim=2),
+    link_src: ti.types.ndarray(dtype=ti.i32, ndim=2),
+    link_weight: ti.types.ndarray(dtype=ti.f64, ndim=2),
+    output_index: ti.types.ndarray(dtype=ti.i32, ndim=2),
+    act: ti.types.ndarray(dtype=ti.f64, ndim=2),
+    act_sum: ti.types.ndarray(dtype=ti.f64, ndim=2),
+    act_flag: ti.types.ndarray(dtype=ti.i32, ndim=2),
+    act_count: ti.types.ndarray(dtype=ti.i32, ndim=2),
+    sensors: ti.types.ndarray(dtype=ti.f64, ndim=2),
+    rf_cos: ti.types.ndarray(dtype=ti.f32, ndim=1),
+    rf_sin: ti.types.ndarray(dtype=ti.f32, ndim=1),
+    radar_bounds: ti.types.ndarray(dtype=ti.f32, ndim=2),
+    out_state: ti.types.ndarray(dtype=ti.f32, ndim=2),
+    out_reached: ti.types.ndarray(dtype=ti.i32, ndim=2),
+    trajectory: ti.types.ndarray(dtype=ti.f32, ndim=3),
+    record: ti.i32,
+    layout: ti.i32,
+    radius: ti.f32,
+    max_range: ti.f32,
+    max_speed: ti.f32,
+    max_ang: ti.f32,
+    goal_radius: ti.f32,
+    warmup_calls: ti.i32,
+    max_passes: ti.i32,
+):
+    for b in range(robot_maze.shape[0]):
+        m = robot_maze[b]
+        nw = maze_n_walls[m]
+        gx, gy = maze_goal[m, 0], maze_goal[m, 1]
+        x, y, h = maze_start[m, 0], maze_start[m, 1], maze_start[m, 2]
+        speed = ti.cast(0.0, ti.f32)
+        ang_vel = ti.cast(0.0, ti.f32)
+        reached = 0
+        reached_step = -1
+        nn = n_nodes[b]
+        n_rf = 6
+        if layout == 0:
+            n_rf = 5  # lehman2011: the back rangefinder's slot is overwritten, so skip computing it
+        # Flush (all activations, flags and counts to 0).
+        for i in range(nn):
+            act[b, i] = 0.0
+            act_sum[b, i] = 0.0
+            act_flag[b, i] = 0
+            act_count[b, i] = 0
+        t_total = maze_steps[m]
+        # step == -1 is the zero-velocity update that only refreshes the sensors.
+        for step in range(-1, t_total):
+            if step >= 0:
+                # ---- load sensors, one activation call (warm-up calls before the first step)
+                calls = 1
+                if step == 0:
+                    calls = warmup_calls + 1
+                for call in range(calls):
+                    if call == 0 or call == warmup_calls:
+                        for i in range(nn):
+                            if node_kind[b, i] == 0:
+                                act[b, i] = sensors[b, sensor_slot[b, i]]
+                                act_count[b, i] += 1
+                    passes = 0
+                    while True:
+                        for i in range(nn):
+                            if node_kind[b, i] != 0:
+                                total = ti.cast(0.0, ti.f64)
+                                act_flag[b, i] = 0
+                                s0 = in_start[b, i]
+                                for k in range(s0, s0 + in_count[b, i]):
+                                    j = link_src[b, k]
+                                    out_j = ti.cast(0.0, ti.f64)
+                                    if act_count[b, j] > 0:
+                                        out_j = act[b, j]
+                                    if act_flag[b, j] != 0 or node_kind[b, j] == 0:
+                                        act_flag[b, i] = 1
+                                    total += link_weight[b, k] * out_j
+                                act_sum[b, i] = total
+                        for i in range(nn):
+                            if node_kind[b, i] != 0 and act_flag[b, i] != 0:
+                                act[b, i] = _activate(node_activation[b, i], act_sum[b, i])
+                                act_count[b, i] += 1
+                        passes += 1
+                        outputs_off = 0
+                        for o in ti.static(range(N_OUTPUTS)):
+                            if act_count[b, output_index[b, o]] == 0:
+                                outputs_off = 1
+                        if outputs_off == 0 or passes >= max_passes:
+                            break
+                # ---- apply outputs as accelerations (maze-domain.md §2.4)
+                o1 = act[b, output_index[b, 0]]
+                o2 = act[b, output_index[b, 1]]
+                ang_vel = ti.cast(ti.cast(ang_vel, ti.f64) + (o1 - 0.5), ti.f32)
+                speed = ti.cast(ti.cast(speed, ti.f64) + (o2 - 0.5), ti.f32)
+                speed = ti.min(ti.max(speed, -max_speed), max_speed)
+                ang_vel = ti.min(ti.max(ang_vel, -max_ang), max_ang)
+            # ---- environment update (maze-domain.md §2.5)
+            if reached == 0:
+                rad = ti.cast(h, ti.f64) / ti.f64(180.0) * ti.f64(PI)
+                vx = ti.cast(ti.cos(rad) * ti.cast(speed, ti.f64), ti.f32)
+                vy = ti.cast(ti.sin(rad) * ti.cast(speed, ti.f64), ti.f32)
+                h = h + ang_vel
+                if h > 360.0:
+                    h = h - 360.0
+                if h < 0.0:
+                    h = h + 360.0
+                nx = vx + x
+                ny = vy + y
+                if _collides(walls, m, nw, nx, ny, radius) == 0:
+                    x, y = nx, ny
+                # rangefinders: unrotated far point, then rotated about the robot by the heading
+                ch, sh = _f32trig(h)
+                for r in range(n_rf):
+                    fx = x + rf_cos[r] * max_range
+                    fy = y + rf_sin[r] * max_range
+                    ox, oy = fx - x, fy - y
+                    dx = (ch * ox - sh * oy) + x
+                    dy = (sh * ox + ch * oy) + y
+                    reading = _cast_ray(walls, m, nw, x, y, dx, dy, max_range)
+                    sensors[b, 1 + r] = ti.cast(reading / max_range, ti.f64)
+                # radar: goal rotated about the robot by -heading, angle in (-90, 270]
+                ox, oy = gx - x, gy - y
+                tx = (ch * ox + sh * oy) + x
+                ty = (-sh * ox + ch * oy) + y
+                rx, ry = tx - x, ty - y
+                angle = ti.cast(0.0, ti.f32)
+                if rx == 0.0:
+                    angle = 270.0
+                    if ry > 0.0:
+                        angle = 90.0
+                else:
+                    angle = ti.cast(ti.atan2(ti.cast(ry / rx, ti.f64), ti.f64(1.0)) / ti.f64(PI) * ti.f64(180.0), ti.f32)
+                    if rx < 0.0:
+                        angle = angle + 180.0
+                first_radar = 7
+                if layout == 0:
+                    first_radar = 6
+                for s in range(4):
+                    lo, hi = radar_bounds[s, 0], radar_bounds[s, 1]
+                    fire = 0.0
+                    if (angle >= lo and angle < hi) or (angle + 360.0 >= lo and angle + 360.0 < hi):
+                        fire = 1.0
+                    sensors[b, first_radar + s] = fire
+                sensors[b, 0] = 1.0
+                if layout == 0:
+                    sensors[b, 10] = 0.0
+            if step >= 0:
+                ddx, ddy = x - gx, y - gy
+                if reached == 0 and ti.sqrt(ddx * ddx + ddy * ddy) < goal_radius:
+                    reached = 1
+                    reached_step = step + 1
+            if record != 0:
+                trajectory[b, step + 1, 0] = x
+                trajectory[b, step + 1, 1] = y
+        if record != 0:
+            for t in range(t_total + 1, trajectory.shape[1]):
+                trajectory[b, t, 0] = x
+                trajectory[b, t, 1] = y
+        ddx, ddy = x - gx, y - gy
+        out_state[b, 0] = x
+        out_state[b, 1] = y
+        out_state[b, 2] = h
+        out_state[b, 3] = ti.sqrt(ddx * ddx + ddy * ddy)
+        out_reached[b, 0] = reached
+        out_reached[b, 1] = reached_step
+
+
+def _sensor_constants(constants: RobotConstants) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    # math.cos/sin (the C library, like the compiled kernel) rather than NumPy's own SIMD versions.
+    rad = [float(np.float32(a)) / 180.0 * PI for a in constants.rangefinder_angles]
+    rf_cos = np.array([math.cos(r) for r in rad], np.float32)
+    rf_sin = np.array([math.sin(r) for r in rad], np.float32)
+    radar = np.asarray(constants.radar_slices, np.float32)
+    return rf_cos, rf_sin, radar
+
+
+def simulate(
+    networks: PackedNetworks,
+    mazes: PackedMazes,
+    robot_maze: np.ndarray | None = None,
+    *,
+    sensor_layout: str = "lehman2011",
+    record_trajectory: bool = False,
+    constants: RobotConstants = RobotConstants(),
+) -> Rollout:
+    """Simulate ``B`` robots for whole episodes in one kernel launch.
+
+    Args:
+        networks: ``B`` packed controllers (11 sensor slots, 2 outputs: angular, speed).
+        mazes: ``M`` packed mazes with their episode lengths.
+        robot_maze: ``(B,)`` int index of each robot's maze (default: all in maze 0).
+        sensor_layout: ``"lehman2011"`` (default, the original slot quirk) or ``"fixed"``.
+        record_trajectory: also return every robot's ``(T + 1, 2)`` positions.
+        constants: robot model constants.
+
+    Returns:
+        A :class:`Rollout`.
+    """
+    if sensor_layout not in SENSOR_LAYOUTS:
+        raise ValueError(f"sensor_layout must be one of {', '.join(SENSOR_LAYOUTS)}, got {sensor_layout!r}")
+    if len(constants.rangefinder_angles) != 6 or len(constants.radar_slices) != 4:
+        raise ValueError("the robot has 6 rangefinders and 4 radar slices")
+    runtime.ensure_initialized()
+    batch = networks.batch_size
+    if robot_maze is None:
+        robot_maze = np.zeros(batch, np.int32)
+    robot_maze = np.ascontiguousarray(robot_maze, dtype=np.int32)
+    if robot_maze.shape != (batch,):
+        raise ValueError(f"robot_maze must have shape ({batch},), got {robot_maze.shape}")
+    if batch and (robot_maze.min() < 0 or robot_maze.max() >= mazes.n_mazes):
+        raise ValueError("robot_maze indexes a maze that was not packed")
+    width = networks.max_nodes
+    act = np.zeros((batch, width), np.float64)
+    act_sum = np.zeros((batch, width), np.float64)
+    act_flag = np.zeros((batch, width), np.int32)
+    act_count = np.zeros((batch, width), np.int32)
+    sensors = np.zeros((batch, N_SENSOR_SLOTS), np.float64)
+    out_state = np.zeros((batch, 4), np.float32)
+    out_reached = np.zeros((batch, 2), np.int32)
+    max_steps = int(mazes.steps[robot_maze].max()) if batch else 0
+    trajectory = np.zeros((batch, max_steps + 1, 2) if record_trajectory else (1, 1, 2), np.float32)
+    rf_cos, rf_sin, radar = _sensor_constants(constants)
+    began = time.perf_counter()
+    if batch:
+        _simulate_kernel(
+            mazes.walls, mazes.n_walls, mazes.start, mazes.goal, mazes.steps, robot_maze,
+            networks.n_nodes, networks.node_kind, networks.node_activation, networks.sensor_slot,
+            networks.in_start, networks.in_count, networks.link_src, networks.link_weight, networks.output_index,
+            act, act_sum, act_flag, act_count, sensors, rf_cos, rf_sin, radar,
+            out_state, out_reached, trajectory,
+            int(record_trajectory), SENSOR_LAYOUTS[sensor_layout],
+            constants.radius, constants.range, constants.max_speed, constants.max_angular_velocity,
+            constants.goal_radius, constants.warmup_calls, constants.max_passes,
+        )
+        ti.sync()
+    wall = time.perf_counter() - began
+    return Rollout(
+        position=out_state[:, :2].copy(),
+        heading=out_state[:, 2].copy(),
+        reached_goal=out_reached[:, 0].astype(bool),
+        reached_step=out_reached[:, 1].copy(),
+        distance_to_goal=out_state[:, 3].copy(),
+        trajectory=trajectory if record_trajectory else None,
+        steps=mazes.steps[robot_maze].astype(np.int32),
+        wall_time=wall,
+    )
