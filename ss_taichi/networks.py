@@ -268,6 +268,11 @@ class PackedNetworks:
             and in connection-list order within a destination.
         link_weight: ``(B, L)`` float64 weights.
         output_index: ``(B, n_outputs)`` int32 node index of each output, in output order.
+        compute_order: ``(B, N)`` int32 indices of the non-sensor nodes in node-list order
+            (the first ``n_compute[b]`` entries are valid).
+        n_compute: ``(B,)`` int32 number of non-sensor nodes.
+        sensor_index: ``(B, S)`` int32 node index of the sensor in each slot (S = max sensors).
+        n_sensors: ``(B,)`` int32 number of sensor nodes.
     """
 
     n_nodes: np.ndarray
@@ -279,6 +284,10 @@ class PackedNetworks:
     link_src: np.ndarray
     link_weight: np.ndarray
     output_index: np.ndarray
+    compute_order: np.ndarray
+    n_compute: np.ndarray
+    sensor_index: np.ndarray
+    n_sensors: np.ndarray
 
     @property
     def batch_size(self) -> int:
@@ -319,6 +328,11 @@ def pack_networks(
     link_src = np.zeros((batch, width_links), np.int32)
     link_weight = np.zeros((batch, width_links), np.float64)
     output_index = np.zeros((batch, n_outputs), np.int32)
+    compute_order = np.zeros((batch, width_nodes), np.int32)
+    n_compute = np.zeros(batch, np.int32)
+    width_sensors = max(1, max(len(net.sensors) for net in networks))
+    sensor_index = np.zeros((batch, width_sensors), np.int32)
+    n_sensors = np.zeros(batch, np.int32)
     kind_code = {"bias": KIND_SENSOR, "input": KIND_SENSOR, "hidden": KIND_HIDDEN, "output": KIND_OUTPUT}
     for b, net in enumerate(networks):
         index = {node.id: i for i, node in enumerate(net.nodes)}
@@ -330,14 +344,19 @@ def pack_networks(
             node_activation[b, i] = ACTIVATIONS[node.activation]
             if node.is_sensor:
                 sensor_slot[b, i] = slot
+                sensor_index[b, slot] = i
                 slot += 1
-            elif node.kind == "output":
+                continue
+            compute_order[b, n_compute[b]] = i
+            n_compute[b] += 1
+            if node.kind == "output":
                 if out >= n_outputs:
                     raise ValueError(f"network {b} has more than {n_outputs} outputs")
                 output_index[b, out] = i
                 out += 1
         if out != n_outputs:
             raise ValueError(f"network {b} has {out} outputs, expected {n_outputs}")
+        n_sensors[b] = slot
         incoming: list[list[Connection]] = [[] for _ in net.nodes]
         for conn in net.enabled_connections:
             incoming[index[conn.dst]].append(conn)
@@ -352,4 +371,4 @@ def pack_networks(
     if round_weights:
         link_weight = round_weights_like_original(link_weight)
     return PackedNetworks(n_nodes, node_kind, node_activation, sensor_slot, in_start, in_count,
-                          link_src, link_weight, output_index)
+                          link_src, link_weight, output_index, compute_order, n_compute, sensor_index, n_sensors)

@@ -176,6 +176,42 @@ def _f32trig(deg: ti.f32):
 
 
 @ti.func
+def _radar_slice(rx: ti.f32, ry: ti.f32, radar_bounds: ti.template()) -> ti.i32:
+    """Index of the radar slice that holds the goal direction (rx, ry) in the robot frame.
+
+    The original computes theta = atan(ry / rx) in degrees (+180 when rx < 0; 90 or 270 when
+    rx == 0) and tests each slice [lo, hi) with theta and theta + 360. Away from the slice borders
+    (|ry / rx| = 1) the slice follows from the ratio alone; near them the angle is computed exactly
+    as the original does, so the result is identical either way.
+    """
+    angle = ti.cast(0.0, ti.f32)
+    if rx == 0.0:
+        angle = 270.0
+        if ry > 0.0:
+            angle = 90.0
+    else:
+        v = ry / rx
+        if ti.abs(v) < 0.99 or ti.abs(v) > 1.01:
+            # representative angles strictly inside the slice the exact angle falls in
+            if ti.abs(v) < 1.0:
+                angle = 0.0
+            elif v > 0.0:
+                angle = 60.0
+            else:
+                angle = -60.0
+        else:
+            angle = ti.cast(ti.atan2(ti.cast(v, ti.f64), ti.f64(1.0)) / ti.f64(PI) * ti.f64(180.0), ti.f32)
+        if rx < 0.0:
+            angle = angle + 180.0
+    found = 0
+    for q in ti.static(range(4)):
+        lo, hi = radar_bounds[q, 0], radar_bounds[q, 1]
+        if (angle >= lo and angle < hi) or (angle + 360.0 >= lo and angle + 360.0 < hi):
+            found = q
+    return found
+
+
+@ti.func
 def _collides(walls: ti.template(), m: ti.i32, n_walls: ti.i32, px: ti.f32, py: ti.f32, radius: ti.f32) -> ti.i32:
     """1 if any wall of maze ``m`` is at distance < radius from (px, py) (maze-domain.md §2.5)."""
     hit = 0
@@ -209,31 +245,78 @@ def _collides(walls: ti.template(), m: ti.i32, n_walls: ti.i32, px: ti.f32, py: 
 
 
 @ti.func
-def _cast_ray(walls: ti.template(), m: ti.i32, n_walls: ti.i32, cx: ti.f32, cy: ti.f32, dx: ti.f32, dy: ti.f32,
-              max_range: ti.f32) -> ti.f32:
-    """Distance from C=(cx, cy) to the nearest strict crossing of ray C->D with a wall, else range."""
-    dist = max_range
-    rdx, rdy = dx - cx, dy - cy
+def _cast_rays(walls: ti.template(), m: ti.i32, n_walls: ti.i32, cx: ti.f32, cy: ti.f32,
+               rdx: ti.template(), rdy: ti.template(), max_range: ti.f32):
+    """Rangefinder distances from C = (cx, cy) along the 6 ray vectors ``(rdx[r], rdy[r])``.
+
+    Per wall A->B and ray C->D the original tests ``0 < r < 1`` and ``0 < s < 1`` with
+    ``r = rTop / bot`` (along the wall) and ``s = sTop / bot`` (along the ray), and measures the
+    distance from C to the hit point A + r (B - A). The loop runs over walls outside and rays inside
+    so that each wall is loaded, and its ray-independent terms computed, once per step.
+    """
+    dist = ti.Vector([max_range] * 6, dt=ti.f32)
     for w in range(n_walls):
         ax, ay, bx, by = walls[m, w, 0], walls[m, w, 1], walls[m, w, 2], walls[m, w, 3]
         ex, ey = bx - ax, by - ay
         acy, acx = ay - cy, ax - cx
-        r_top = acy * rdx - acx * rdy
         s_top = acy * ex - acx * ey
-        bot = ex * rdy - ey * rdx
-        # Exact pre-filter of 0 < r < 1 and 0 < s < 1: same signs and |top| < |bot|.
-        if bot != 0.0 and ti.abs(r_top) < ti.abs(bot) and ti.abs(s_top) < ti.abs(bot):
-            if (r_top > 0.0) == (bot > 0.0) and r_top != 0.0 and (s_top > 0.0) == (bot > 0.0) and s_top != 0.0:
-                r = r_top / bot
-                s = s_top / bot
-                if r > 0.0 and r < 1.0 and s > 0.0 and s < 1.0:
-                    ix = ax + r * ex
-                    iy = ay + r * ey
-                    ddx, ddy = ix - cx, iy - cy
-                    d = ti.sqrt(ddx * ddx + ddy * ddy)
-                    if d < dist:
-                        dist = d
+        for r in ti.static(range(6)):
+            r_top = acy * rdx[r] - acx * rdy[r]
+            bot = ex * rdy[r] - ey * rdx[r]
+            # Exact pre-filter of 0 < r < 1 and 0 < s < 1: non-zero, same signs, |top| < |bot|.
+            if ti.abs(r_top) < ti.abs(bot) and ti.abs(s_top) < ti.abs(bot):
+                if r_top != 0.0 and s_top != 0.0 and (r_top > 0.0) == (bot > 0.0) and (s_top > 0.0) == (bot > 0.0):
+                    rr = r_top / bot
+                    ss = s_top / bot
+                    if rr > 0.0 and rr < 1.0 and ss > 0.0 and ss < 1.0:
+                        ix = ax + rr * ex
+                        iy = ay + rr * ey
+                        ddx, ddy = ix - cx, iy - cy
+                        d = ti.sqrt(ddx * ddx + ddy * ddy)
+                        if d < dist[r]:
+                            dist[r] = d
     return dist
+
+
+@ti.func
+def _network_pass(b: ti.i32, n_compute: ti.i32, compute_order: ti.template(), in_start: ti.template(),
+                  in_count: ti.template(), link_src: ti.template(), link_weight: ti.template(),
+                  node_activation: ti.template(), act: ti.template(), act_sum: ti.template(),
+                  act_flag: ti.template(), act_count: ti.template(), flags_stable: ti.i32) -> ti.i32:
+    """One synchronous pass (rtNEAT ``Network::activate`` loop body); returns 1 if flags changed.
+
+    Sums read the previous pass's outputs (``act`` doubles as ``get_active_out()``: a node that was
+    never activated holds 0). Activity flags are recomputed in node-list order: earlier nodes
+    already carry this pass's flag, later ones the previous pass's; a node's own flag is reset
+    before its links are read, so a self-link can never set it. Flags depend only on flags, so once
+    a pass leaves them unchanged (``flags_stable``) they are skipped.
+    """
+    changed = 0
+    for c in range(n_compute):
+        i = compute_order[b, c]
+        total = ti.cast(0.0, ti.f64)
+        s0 = in_start[b, i]
+        if flags_stable == 0:
+            old = act_flag[b, i]
+            act_flag[b, i] = 0
+            flag = 0
+            for k in range(s0, s0 + in_count[b, i]):
+                j = link_src[b, k]
+                flag = flag | act_flag[b, j]
+                total += link_weight[b, k] * act[b, j]
+            act_flag[b, i] = flag
+            if flag != old:
+                changed = 1
+        else:
+            for k in range(s0, s0 + in_count[b, i]):
+                total += link_weight[b, k] * act[b, link_src[b, k]]
+        act_sum[b, i] = total
+    for c in range(n_compute):
+        i = compute_order[b, c]
+        if act_flag[b, i] != 0:
+            act[b, i] = _activate(node_activation[b, i], act_sum[b, i])
+            act_count[b, i] += 1
+    return changed
 
 
 @ti.kernel
@@ -247,7 +330,9 @@ def _simulate_kernel(
     n_nodes: ti.types.ndarray(dtype=ti.i32, ndim=1),
     node_kind: ti.types.ndarray(dtype=ti.i32, ndim=2),
     node_activation: ti.types.ndarray(dtype=ti.i32, ndim=2),
-    sensor_slot: ti.types.ndarray(dtype=ti.i32, ndim=2),
+    sensor_index: ti.types.ndarray(dtype=ti.i32, ndim=2),
+    compute_order: ti.types.ndarray(dtype=ti.i32, ndim=2),
+    n_compute: ti.types.ndarray(dtype=ti.i32, ndim=1),
     in_start: ti.types.ndarray(dtype=ti.i32, ndim=2),
     in_count: ti.types.ndarray(dtype=ti.i32, ndim=2),
     link_src: ti.types.ndarray(dtype=ti.i32, ndim=2),
@@ -284,68 +369,55 @@ def _simulate_kernel(
         reached = 0
         reached_step = -1
         nn = n_nodes[b]
-        n_rf = 6
-        if layout == 0:
-            n_rf = 5  # lehman2011: the back rangefinder's slot is overwritten, so skip computing it
-        # Flush (all activations, flags and counts to 0).
+        nc = n_compute[b]
+        out0 = output_index[b, 0]
+        out1 = output_index[b, 1]
+        # Flush: activations and counts to 0. Sensors count as active sources for the gating
+        # ("in_node->type == SENSOR"), so their flag is set once here.
+        flags_stable = 0
         for i in range(nn):
             act[b, i] = 0.0
             act_sum[b, i] = 0.0
             act_flag[b, i] = 0
+            if node_kind[b, i] == 0:
+                act_flag[b, i] = 1
             act_count[b, i] = 0
+        # cos/sin of the current heading in float64; reused by the next displacement.
+        rad0 = ti.cast(h, ti.f64) / ti.f64(180.0) * ti.f64(PI)
+        cos_h = ti.cos(rad0)
+        sin_h = ti.sin(rad0)
         t_total = maze_steps[m]
         # step == -1 is the zero-velocity update that only refreshes the sensors.
         for step in range(-1, t_total):
             if step >= 0:
-                # ---- load sensors, one activation call (warm-up calls before the first step)
+                # ---- load sensors, one activation call (10 warm-up calls before the first step)
                 calls = 1
                 if step == 0:
                     calls = warmup_calls + 1
                 for call in range(calls):
                     if call == 0 or call == warmup_calls:
-                        for i in range(nn):
-                            if node_kind[b, i] == 0:
-                                act[b, i] = sensors[b, sensor_slot[b, i]]
-                                act_count[b, i] += 1
+                        # (sensor activation counts are never read: sensors gate as active by kind,
+                        # and act holds 0 before the first load, as get_active_out() would return)
+                        for slot in range(N_SENSOR_SLOTS):
+                            act[b, sensor_index[b, slot]] = sensors[b, slot]
                     passes = 0
                     while True:
-                        for i in range(nn):
-                            if node_kind[b, i] != 0:
-                                total = ti.cast(0.0, ti.f64)
-                                act_flag[b, i] = 0
-                                s0 = in_start[b, i]
-                                for k in range(s0, s0 + in_count[b, i]):
-                                    j = link_src[b, k]
-                                    out_j = ti.cast(0.0, ti.f64)
-                                    if act_count[b, j] > 0:
-                                        out_j = act[b, j]
-                                    if act_flag[b, j] != 0 or node_kind[b, j] == 0:
-                                        act_flag[b, i] = 1
-                                    total += link_weight[b, k] * out_j
-                                act_sum[b, i] = total
-                        for i in range(nn):
-                            if node_kind[b, i] != 0 and act_flag[b, i] != 0:
-                                act[b, i] = _activate(node_activation[b, i], act_sum[b, i])
-                                act_count[b, i] += 1
+                        changed = _network_pass(b, nc, compute_order, in_start, in_count, link_src, link_weight,
+                                                node_activation, act, act_sum, act_flag, act_count, flags_stable)
+                        if changed == 0:
+                            flags_stable = 1
                         passes += 1
-                        outputs_off = 0
-                        for o in ti.static(range(N_OUTPUTS)):
-                            if act_count[b, output_index[b, o]] == 0:
-                                outputs_off = 1
-                        if outputs_off == 0 or passes >= max_passes:
+                        if (act_count[b, out0] > 0 and act_count[b, out1] > 0) or passes >= max_passes:
                             break
                 # ---- apply outputs as accelerations (maze-domain.md §2.4)
-                o1 = act[b, output_index[b, 0]]
-                o2 = act[b, output_index[b, 1]]
-                ang_vel = ti.cast(ti.cast(ang_vel, ti.f64) + (o1 - 0.5), ti.f32)
-                speed = ti.cast(ti.cast(speed, ti.f64) + (o2 - 0.5), ti.f32)
+                ang_vel = ti.cast(ti.cast(ang_vel, ti.f64) + (act[b, out0] - ti.f64(0.5)), ti.f32)
+                speed = ti.cast(ti.cast(speed, ti.f64) + (act[b, out1] - ti.f64(0.5)), ti.f32)
                 speed = ti.min(ti.max(speed, -max_speed), max_speed)
                 ang_vel = ti.min(ti.max(ang_vel, -max_ang), max_ang)
-            # ---- environment update (maze-domain.md §2.5)
+            # ---- environment update (maze-domain.md §2.5); a robot at the goal is frozen
             if reached == 0:
-                rad = ti.cast(h, ti.f64) / ti.f64(180.0) * ti.f64(PI)
-                vx = ti.cast(ti.cos(rad) * ti.cast(speed, ti.f64), ti.f32)
-                vy = ti.cast(ti.sin(rad) * ti.cast(speed, ti.f64), ti.f32)
+                vx = ti.cast(cos_h * ti.cast(speed, ti.f64), ti.f32)
+                vy = ti.cast(sin_h * ti.cast(speed, ti.f64), ti.f32)
                 h = h + ang_vel
                 if h > 360.0:
                     h = h - 360.0
@@ -355,39 +427,38 @@ def _simulate_kernel(
                 ny = vy + y
                 if _collides(walls, m, nw, nx, ny, radius) == 0:
                     x, y = nx, ny
+                rad = ti.cast(h, ti.f64) / ti.f64(180.0) * ti.f64(PI)
+                cos_h = ti.cos(rad)
+                sin_h = ti.sin(rad)
+                ch = ti.cast(cos_h, ti.f32)
+                sh = ti.cast(sin_h, ti.f32)
                 # rangefinders: unrotated far point, then rotated about the robot by the heading
-                ch, sh = _f32trig(h)
-                for r in range(n_rf):
+                rdx = ti.Vector([0.0] * 6, dt=ti.f32)
+                rdy = ti.Vector([0.0] * 6, dt=ti.f32)
+                for r in ti.static(range(6)):
                     fx = x + rf_cos[r] * max_range
                     fy = y + rf_sin[r] * max_range
                     ox, oy = fx - x, fy - y
                     dx = (ch * ox - sh * oy) + x
                     dy = (sh * ox + ch * oy) + y
-                    reading = _cast_ray(walls, m, nw, x, y, dx, dy, max_range)
-                    sensors[b, 1 + r] = ti.cast(reading / max_range, ti.f64)
+                    rdx[r] = dx - x
+                    rdy[r] = dy - y
+                readings = _cast_rays(walls, m, nw, x, y, rdx, rdy, max_range)
+                for r in ti.static(range(6)):
+                    if r < 5 or layout == 1:  # lehman2011: the back rangefinder's slot is overwritten
+                        sensors[b, 1 + r] = ti.cast(readings[r] / max_range, ti.f64)
                 # radar: goal rotated about the robot by -heading, angle in (-90, 270]
                 ox, oy = gx - x, gy - y
                 tx = (ch * ox + sh * oy) + x
                 ty = (-sh * ox + ch * oy) + y
                 rx, ry = tx - x, ty - y
-                angle = ti.cast(0.0, ti.f32)
-                if rx == 0.0:
-                    angle = 270.0
-                    if ry > 0.0:
-                        angle = 90.0
-                else:
-                    angle = ti.cast(ti.atan2(ti.cast(ry / rx, ti.f64), ti.f64(1.0)) / ti.f64(PI) * ti.f64(180.0), ti.f32)
-                    if rx < 0.0:
-                        angle = angle + 180.0
                 first_radar = 7
                 if layout == 0:
                     first_radar = 6
-                for s in range(4):
-                    lo, hi = radar_bounds[s, 0], radar_bounds[s, 1]
-                    fire = 0.0
-                    if (angle >= lo and angle < hi) or (angle + 360.0 >= lo and angle + 360.0 < hi):
-                        fire = 1.0
-                    sensors[b, first_radar + s] = fire
+                slice_ = _radar_slice(rx, ry, radar_bounds)
+                for q in ti.static(range(4)):
+                    sensors[b, first_radar + q] = 0.0
+                sensors[b, first_radar + slice_] = 1.0
                 sensors[b, 0] = 1.0
                 if layout == 0:
                     sensors[b, 10] = 0.0
@@ -456,6 +527,8 @@ def simulate(
         raise ValueError(f"robot_maze must have shape ({batch},), got {robot_maze.shape}")
     if batch and (robot_maze.min() < 0 or robot_maze.max() >= mazes.n_mazes):
         raise ValueError("robot_maze indexes a maze that was not packed")
+    if batch and (networks.n_sensors != N_SENSOR_SLOTS).any():
+        raise ValueError(f"every maze controller needs {N_SENSOR_SLOTS} sensor nodes (bias + 10 inputs)")
     width = networks.max_nodes
     act = np.zeros((batch, width), np.float64)
     act_sum = np.zeros((batch, width), np.float64)
@@ -471,8 +544,8 @@ def simulate(
     if batch:
         _simulate_kernel(
             mazes.walls, mazes.n_walls, mazes.start, mazes.goal, mazes.steps, robot_maze,
-            networks.n_nodes, networks.node_kind, networks.node_activation, networks.sensor_slot,
-            networks.in_start, networks.in_count, networks.link_src, networks.link_weight, networks.output_index,
+            networks.n_nodes, networks.node_kind, networks.node_activation, networks.sensor_index,
+            networks.compute_order, networks.n_compute, networks.in_start, networks.in_count, networks.link_src, networks.link_weight, networks.output_index,
             act, act_sum, act_flag, act_count, sensors, rf_cos, rf_sin, radar,
             out_state, out_reached, trajectory,
             int(record_trajectory), SENSOR_LAYOUTS[sensor_layout],
