@@ -20,7 +20,6 @@ __all__ = ["main", "COMMANDS"]
 COMMANDS: dict[str, str] = {
     "mazes": "ss_taichi.cli.mazes",
     "replay": "ss_taichi.cli.replay",
-    "simulate": "ss_taichi.cli.simulate",
 }
 
 

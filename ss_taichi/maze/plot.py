@@ -1,0 +1,55 @@
+"""Maze drawings with matplotlib (Agg backend: works without a display)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ss_taichi.maze.mazes import ROBOT_RADIUS, Maze
+
+__all__ = ["draw_maze", "save_maze_png"]
+
+
+def draw_maze(ax, maze: Maze, *, path: np.ndarray | None = None, trajectories: Sequence[np.ndarray] = (),
+              title: str | None = None) -> None:
+    """Draw walls, start (filled circle), goal (empty circle) and optional path/trajectories on ``ax``.
+
+    Screen convention as in the thesis' figures: y grows downward.
+    """
+    from matplotlib.patches import Circle  # noqa: PLC0415
+
+    for ax_, ay, bx, by in maze.walls.tolist():
+        ax.plot([ax_, bx], [ay, by], color="black", lw=2, solid_capstyle="round")
+    for traj in trajectories:
+        ax.plot(traj[:, 0], traj[:, 1], lw=0.8, alpha=0.7)
+    if path is not None and len(path):
+        ax.plot(path[:, 0], path[:, 1], color="tab:red", lw=1.2, ls="--", label="A* path")
+    ax.add_patch(Circle(maze.start, ROBOT_RADIUS, color="tab:blue", zorder=3))
+    ax.add_patch(Circle(maze.goal, 5.0, fill=False, color="black", lw=1.5, zorder=3))
+    xmin, ymin, xmax, ymax = maze.bounds()
+    ax.set_xlim(xmin - 5, xmax + 5)
+    ax.set_ylim(ymax + 5, ymin - 5)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (maze units)")
+    ax.set_ylabel("y (maze units)")
+    if title:
+        ax.set_title(title)
+
+
+def save_maze_png(maze: Maze, out: str | Path, *, path: np.ndarray | None = None,
+                  trajectories: Sequence[np.ndarray] = (), title: str | None = None, dpi: int = 110) -> None:
+    """Write a PNG of ``maze`` to ``out``."""
+    import matplotlib  # noqa: PLC0415
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    xmin, ymin, xmax, ymax = maze.bounds()
+    aspect = (ymax - ymin + 10) / (xmax - xmin + 10)
+    fig, ax = plt.subplots(figsize=(5.0, max(2.5, 5.0 * aspect)))
+    draw_maze(ax, maze, path=path, trajectories=trajectories, title=title)
+    fig.tight_layout()
+    fig.savefig(out, dpi=dpi)
+    plt.close(fig)
