@@ -18,7 +18,6 @@ __all__ = ["main", "BENCHMARKS"]
 
 BENCHMARKS: dict[str, str] = {
     "maze": "ss_taichi.benchmarks.maze",
-    "physics": "ss_taichi.benchmarks.physics",
 }
 
 

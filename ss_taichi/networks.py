@@ -43,6 +43,7 @@ __all__ = [
     "pack_networks",
     "activate_numpy",
     "round_weights_like_original",
+    "random_network",
 ]
 
 FORMAT = "ss_taichi.network/1"
@@ -372,3 +373,38 @@ def pack_networks(
         link_weight = round_weights_like_original(link_weight)
     return PackedNetworks(n_nodes, node_kind, node_activation, sensor_slot, in_start, in_count,
                           link_src, link_weight, output_index, compute_order, n_compute, sensor_index, n_sensors)
+
+
+#: Hidden activations :func:`random_network` draws from (all bounded, so recurrent nets stay finite).
+RANDOM_HIDDEN_ACTIVATIONS = ("sigmoid", "sigmoid", "sigmoid", "tanh", "gaussian", "sine")
+
+
+def random_network(rng: np.random.Generator, *, n_inputs: int = 10, n_outputs: int = 2, max_hidden: int = 6,
+                   max_links: int = 40, unreachable_output: bool = False) -> Network:
+    """A random controller for tests and benchmarks: bias + ``n_inputs`` sensors, ``n_outputs`` outputs.
+
+    Up to ``max_hidden`` hidden nodes in random positions of the node list (so the pass order is
+    not topological), 5..``max_links`` random links (recurrent ones and self-loops included; about
+    10 % disabled), weights uniform in [-3, 3]. With ``unreachable_output`` the last output gets no
+    incoming link, which makes every activation call run the maximum number of passes.
+    """
+    n_hidden = int(rng.integers(0, max_hidden + 1))
+    sensors = [Node(0, "bias", "identity")] + [Node(i, "input", "identity") for i in range(1, n_inputs + 1)]
+    others = [Node(100 + i, "hidden", str(rng.choice(RANDOM_HIDDEN_ACTIVATIONS))) for i in range(n_hidden)]
+    outputs = [Node(1000 + o, "output", "sigmoid") for o in range(n_outputs)]
+    shuffled = others + outputs
+    order = rng.permutation(len(shuffled))
+    nodes = sensors + [shuffled[i] for i in order]
+    ids = [n.id for n in nodes]
+    dead = outputs[-1].id if unreachable_output else None
+    targets = [n.id for n in shuffled if n.id != dead]
+    conns = []
+    for _ in range(int(rng.integers(5, max_links + 1))):
+        src = int(rng.choice(ids))
+        if src == dead:
+            continue
+        conns.append(Connection(src, int(rng.choice(targets)), float(rng.uniform(-3, 3)), bool(rng.random() > 0.1)))
+    if rng.random() < 0.3:
+        node = int(rng.choice(targets))
+        conns.append(Connection(node, node, float(rng.uniform(-2, 2))))
+    return Network(tuple(nodes), tuple(conns))

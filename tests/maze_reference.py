@@ -154,8 +154,9 @@ def _ray(walls, cx, cy, dx, dy, max_range=F32(100.0)):
         r = r_top / bot
         s = s_top / bot
     hit = (bot != 0) & (r > 0) & (r < 1) & (s > 0) & (s < 1)
-    ix, iy = ax + r * ex, ay + r * ey
-    d = np.sqrt((ix - cx_) * (ix - cx_) + (iy - cy_) * (iy - cy_))
+    with np.errstate(invalid="ignore"):
+        ix, iy = ax + r * ex, ay + r * ey
+        d = np.sqrt((ix - cx_) * (ix - cx_) + (iy - cy_) * (iy - cy_))
     d = np.where(hit, d, max_range)
     return np.minimum(d.min(axis=1), max_range)
 

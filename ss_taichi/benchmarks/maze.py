@@ -1,0 +1,81 @@
+"""``python -m ss_taichi.bench maze``: raycaster throughput in whole-episode evaluations per second."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+
+import numpy as np
+
+from ss_taichi.cli.common import add_arch_flag, print_json, start_runtime
+from ss_taichi.errors import InputError
+
+__all__ = ["add_parser", "neat_sized_networks"]
+
+
+def add_parser(subparsers) -> None:
+    parser = subparsers.add_parser("maze", help="maze raycaster: evaluations (whole episodes) per second")
+    parser.add_argument("--maze", default="medium", help="maze name or file (default medium)")
+    parser.add_argument("--batch", type=int, default=4000, help="robots per kernel launch (default 4000)")
+    parser.add_argument("--steps", type=int, default=None, help="episode length (default: the maze's, 400 for medium)")
+    parser.add_argument("--repeats", type=int, default=5, help="timed launches after one warm-up (default 5)")
+    parser.add_argument("--sensor-layout", choices=("lehman2011", "fixed"), default="lehman2011")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the random networks")
+    parser.add_argument("--json", action="store_true", help="print the result as JSON")
+    add_arch_flag(parser)
+    parser.set_defaults(func=_run)
+
+
+def neat_sized_networks(count: int, rng: np.random.Generator):
+    """Random controllers of the size NEAT evolves on the maze: 0-4 hidden nodes, 5-30 links."""
+    from ss_taichi.networks import random_network  # noqa: PLC0415
+
+    return [random_network(rng, max_hidden=4, max_links=30) for _ in range(count)]
+
+
+def _run(args: argparse.Namespace) -> int:
+    from ss_taichi.maze.evaluate import MazeEvaluator  # noqa: PLC0415
+    from ss_taichi.maze.mazes import episode_steps_for, resolve_maze  # noqa: PLC0415
+
+    if args.batch < 1:
+        raise InputError("--batch", "", f"expected a positive integer, got {args.batch}")
+    if args.repeats < 1:
+        raise InputError("--repeats", "", f"expected a positive integer, got {args.repeats}")
+    maze = resolve_maze(args.maze)
+    steps = episode_steps_for(maze) if args.steps is None else args.steps
+    info = start_runtime(args)
+    networks = neat_sized_networks(args.batch, np.random.default_rng(args.seed))
+    evaluator = MazeEvaluator([maze], [steps], sensor_layout=args.sensor_layout)
+    evaluator.evaluate(networks)  # compile and warm up; not timed
+    times = []
+    for _ in range(args.repeats):
+        began = time.perf_counter()
+        evaluator.evaluate(networks)  # packing + kernel + transfers, as a search loop pays them
+        times.append(time.perf_counter() - began)
+    best, median = min(times), float(np.median(times))
+    result = {
+        "benchmark": "maze",
+        "maze": maze.name,
+        "arch": info.arch,
+        "requested_arch": info.requested,
+        "batch": args.batch,
+        "steps": steps,
+        "sensor_layout": args.sensor_layout,
+        "repeats": args.repeats,
+        "evaluations_per_second": args.batch / median,
+        "best_evaluations_per_second": args.batch / best,
+        "robot_steps_per_second": args.batch * steps / median,
+        "median_seconds_per_launch": median,
+        "cpu_count": os.cpu_count(),
+        "machine": platform.processor() or platform.machine(),
+    }
+    if args.json:
+        print_json(result)
+    else:
+        print(f"maze={maze.name} arch={info.arch} batch={args.batch} steps={steps}: "
+              f"{result['evaluations_per_second']:,.0f} evaluations/s (median of {args.repeats}; "
+              f"best {result['best_evaluations_per_second']:,.0f}/s), "
+              f"{result['robot_steps_per_second'] / 1e6:.2f} M robot-steps/s")
+    return 0

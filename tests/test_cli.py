@@ -1,0 +1,65 @@
+"""Command-line smoke tests: replay, mazes path, the maze benchmark, and the GPU fallback."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+from conftest import REPO
+from ss_taichi.networks import random_network
+
+
+def run(*args, check=True):
+    proc = subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True, cwd=REPO)
+    if check:
+        assert proc.returncode == 0, proc.stderr
+    return proc
+
+
+def test_replay_json_prints_the_documented_keys(tmp_path):
+    net = tmp_path / "net.json"
+    random_network(np.random.default_rng(3)).save(net)
+    proc = run("ss_taichi.run", "replay", "--maze", "hard", "--network", str(net), "--steps", "50", "--json")
+    result = json.loads(proc.stdout)
+    assert {"x", "y", "heading", "reached_goal", "steps", "trajectory"} <= set(result)
+    assert result["steps"] == 50 and len(result["trajectory"]) == 51
+    assert result["trajectory"][0] == [36.0, 184.0]
+    assert [result["x"], result["y"]] == result["trajectory"][-1]
+
+
+def test_replay_rejects_a_bad_network_in_one_line(tmp_path):
+    net = tmp_path / "net.json"
+    data = random_network(np.random.default_rng(3)).to_dict()
+    data["nodes"] = data["nodes"][1:]  # drop the bias
+    net.write_text(json.dumps(data))
+    proc = run("ss_taichi.run", "replay", "--maze", "medium", "--network", str(net), check=False)
+    assert proc.returncode == 2
+    assert len(proc.stderr.strip().splitlines()) == 1 and str(net) in proc.stderr
+
+
+def test_mazes_path_json():
+    proc = run("ss_taichi.run", "mazes", "path", "medium", "--json")
+    result = json.loads(proc.stdout)
+    assert result["length"] == 240 and len(result["path"]) == 241
+    assert run("ss_taichi.run", "mazes", "path", "hard").stdout.strip() == "360"
+
+
+def test_bench_maze_json():
+    proc = run("ss_taichi.bench", "maze", "--batch", "64", "--repeats", "1", "--json")
+    result = json.loads(proc.stdout)
+    assert result["batch"] == 64 and result["maze"] == "medium" and result["steps"] == 400
+    assert result["evaluations_per_second"] > 0 and result["arch"] in ("x64", "arm64")
+
+
+def test_gpu_request_falls_back_to_cpu_with_one_warning(tmp_path):
+    net = tmp_path / "net.json"
+    random_network(np.random.default_rng(4)).save(net)
+    proc = run("ss_taichi.run", "replay", "--maze", "medium", "--network", str(net), "--steps", "5", "--json",
+               "--arch", "gpu")
+    json.loads(proc.stdout)  # stdout stays clean JSON
+    if "no CUDA or Vulkan device" in proc.stderr:  # a CPU-only machine: exactly one line, nothing else
+        assert proc.stderr.strip().splitlines() == [
+            "warning: --arch gpu: no CUDA or Vulkan device found, running on the CPU"]

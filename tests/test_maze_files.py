@@ -1,0 +1,98 @@
+"""Maze files: the originals, the designed mazes, and one-line errors for malformed input."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import REPO, SHARED
+from ss_taichi.errors import InputError
+from ss_taichi.maze.mazes import AUTHORED_MAZES, EPISODE_STEPS, episode_steps_for, load_maze, parse_maze, resolve_maze
+
+GOOD = """2
+10 10
+0
+40 10
+0 0 50 0
+0 20 50 20
+"""
+
+
+@pytest.mark.parametrize("name", ["medium", "hard"])
+def test_originals_are_byte_identical_to_the_shared_data(name):
+    original = SHARED / "data" / "mazes" / f"{name}.txt"
+    if not original.exists():
+        pytest.skip("shared/ data not present beside the checkout")
+    assert (REPO / "mazes" / f"{name}.txt").read_bytes() == original.read_bytes()
+
+
+def test_original_mazes_parse_with_the_documented_geometry():
+    medium, hard = resolve_maze("medium"), resolve_maze("hard")
+    assert medium.n_walls == 11 and hard.n_walls == 13
+    assert medium.start == (30.0, 22.0) and medium.goal == (270.0, 100.0)
+    assert hard.start == (36.0, 184.0) and hard.goal == (31.0, 20.0)
+    assert hard.walls[2].tolist() == [4.0, 49.0, 57.0, 53.0]  # starts on the left boundary vertex
+
+
+def test_every_authored_maze_loads_and_has_its_episode_length():
+    for name in AUTHORED_MAZES:
+        maze = resolve_maze(name)
+        assert maze.name == name
+        assert episode_steps_for(maze) == EPISODE_STEPS[name]
+    assert resolve_maze("very-hard").name == "very_hard"
+    assert [EPISODE_STEPS[n] for n in AUTHORED_MAZES] == [400, 400, 500, 1000]
+
+
+def test_designed_mazes_are_200_by_200():
+    for name in ("very_hard", "extremely_hard"):
+        xmin, ymin, xmax, ymax = resolve_maze(name).bounds()
+        assert xmax - xmin == pytest.approx(190, abs=10) and ymax - ymin == pytest.approx(190, abs=10)
+
+
+def test_comments_and_round_trip():
+    maze = parse_maze("# a comment\n" + GOOD.replace("40 10", "40 10  # goal"), source="x.txt")
+    assert maze.n_walls == 2 and maze.goal == (40.0, 10.0)
+    again = parse_maze(maze.to_text(comment="hello"), source="y.txt")
+    np.testing.assert_array_equal(again.walls, maze.walls)
+    assert (again.start, again.heading, again.goal) == (maze.start, maze.heading, maze.goal)
+
+
+@pytest.mark.parametrize(
+    "text, line, fragment",
+    [
+        (GOOD.replace("2\n", "3\n", 1), 6, "file ends early"),
+        (GOOD.replace("2\n", "1\n", 1), 6, "wall count says 1 walls but 4 more"),
+        (GOOD.replace("2\n", "two\n", 1), 1, "wall count"),
+        (GOOD.replace("0 20 50 20", "0 20 fifty 20"), 6, "expected a number"),
+        (GOOD.replace("40 10\n", "80 10\n"), 4, "outside the maze boundary"),
+        (GOOD.replace("10 10\n", "10 14\n"), 2, "from a wall"),
+        ("", 1, "empty maze file"),
+    ],
+)
+def test_malformed_files_name_the_file_and_line(text, line, fragment):
+    with pytest.raises(InputError) as info:
+        parse_maze(text, source="bad.txt")
+    message = str(info.value)
+    assert message.startswith(f"bad.txt: line {line}: "), message
+    assert fragment in message
+
+
+def test_missing_file_and_unknown_name():
+    with pytest.raises(InputError, match="no such maze file"):
+        load_maze("/nonexistent/maze.txt")
+    with pytest.raises(InputError, match="unknown maze"):
+        resolve_maze("labyrinth")
+
+
+def test_cli_reports_a_bad_maze_file_in_one_line_with_exit_code_2(tmp_path):
+    bad = tmp_path / "bad.txt"
+    bad.write_text(GOOD.replace("0 20 50 20", "0 20 x 20"))
+    proc = subprocess.run([sys.executable, "-m", "ss_taichi.run", "mazes", "path", str(bad)],
+                          capture_output=True, text=True, cwd=REPO)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(bad) in lines[0] and "line 6" in lines[0], proc.stderr
+    assert "Traceback" not in proc.stderr
