@@ -318,61 +318,70 @@ def pack_networks(
     batch = len(networks)
     if batch == 0:
         raise ValueError("pack_networks needs at least one network")
-    width_nodes = max(min_nodes, max(len(net.nodes) for net in networks))
-    width_links = max(min_links, max(len(net.enabled_connections) for net in networks))
-    n_nodes = np.zeros(batch, np.int32)
-    node_kind = np.zeros((batch, width_nodes), np.int32)
-    node_activation = np.zeros((batch, width_nodes), np.int32)
-    sensor_slot = np.full((batch, width_nodes), -1, np.int32)
-    in_start = np.zeros((batch, width_nodes), np.int32)
-    in_count = np.zeros((batch, width_nodes), np.int32)
-    link_src = np.zeros((batch, width_links), np.int32)
-    link_weight = np.zeros((batch, width_links), np.float64)
-    output_index = np.zeros((batch, n_outputs), np.int32)
-    compute_order = np.zeros((batch, width_nodes), np.int32)
-    n_compute = np.zeros(batch, np.int32)
-    width_sensors = max(1, max(len(net.sensors) for net in networks))
-    sensor_index = np.zeros((batch, width_sensors), np.int32)
-    n_sensors = np.zeros(batch, np.int32)
+    # Built as flat Python lists and converted once: per-element NumPy writes would dominate.
+    kinds, codes, slots, starts, counts, srcs, weights, outs, orders, sensor_idx = ([] for _ in range(10))
+    n_nodes, n_links, n_compute, n_sensors = [], [], [], []
     kind_code = {"bias": KIND_SENSOR, "input": KIND_SENSOR, "hidden": KIND_HIDDEN, "output": KIND_OUTPUT}
     for b, net in enumerate(networks):
-        index = {node.id: i for i, node in enumerate(net.nodes)}
-        n_nodes[b] = len(net.nodes)
-        slot = 0
-        out = 0
-        for i, node in enumerate(net.nodes):
-            node_kind[b, i] = kind_code[node.kind]
-            node_activation[b, i] = ACTIVATIONS[node.activation]
-            if node.is_sensor:
-                sensor_slot[b, i] = slot
-                sensor_index[b, slot] = i
-                slot += 1
-                continue
-            compute_order[b, n_compute[b]] = i
-            n_compute[b] += 1
-            if node.kind == "output":
-                if out >= n_outputs:
-                    raise ValueError(f"network {b} has more than {n_outputs} outputs")
-                output_index[b, out] = i
-                out += 1
-        if out != n_outputs:
-            raise ValueError(f"network {b} has {out} outputs, expected {n_outputs}")
-        n_sensors[b] = slot
-        incoming: list[list[Connection]] = [[] for _ in net.nodes]
-        for conn in net.enabled_connections:
-            incoming[index[conn.dst]].append(conn)
-        cursor = 0
-        for i, links in enumerate(incoming):
-            in_start[b, i] = cursor
-            in_count[b, i] = len(links)
-            for conn in links:
-                link_src[b, cursor] = index[conn.src]
-                link_weight[b, cursor] = conn.weight
-                cursor += 1
+        nodes = net.nodes
+        index = {node.id: i for i, node in enumerate(nodes)}
+        incoming: list[list[Connection]] = [[] for _ in nodes]
+        for conn in net.connections:
+            if conn.enabled:
+                incoming[index[conn.dst]].append(conn)
+        k, c, sl, order, sens, out = [], [], [], [], [], []
+        for i, node in enumerate(nodes):
+            k.append(kind_code[node.kind])
+            c.append(ACTIVATIONS[node.activation])
+            if node.kind in ("bias", "input"):
+                sl.append(len(sens))
+                sens.append(i)
+            else:
+                sl.append(-1)
+                order.append(i)
+                if node.kind == "output":
+                    out.append(i)
+        if len(out) != n_outputs:
+            raise ValueError(f"network {b} has {len(out)} outputs, expected {n_outputs}")
+        st, ct, sr, wt = [], [], [], []
+        for links in incoming:
+            st.append(len(sr))
+            ct.append(len(links))
+            sr.extend(index[conn.src] for conn in links)
+            wt.extend(conn.weight for conn in links)
+        kinds.append(k), codes.append(c), slots.append(sl), starts.append(st), counts.append(ct)
+        srcs.append(sr), weights.append(wt), outs.append(out), orders.append(order), sensor_idx.append(sens)
+        n_nodes.append(len(nodes)), n_links.append(len(sr)), n_compute.append(len(order)), n_sensors.append(len(sens))
+    width_nodes = max(min_nodes, max(n_nodes))
+    width_links = max(min_links, max(n_links))
+    width_sensors = max(1, max(n_sensors))
+
+    def padded(rows, width, dtype, fill=0):
+        out = np.full((batch, width), fill, dtype)
+        lengths = np.fromiter((len(r) for r in rows), np.int64, batch)
+        mask = np.arange(width)[None, :] < lengths[:, None]
+        out[mask] = np.fromiter((v for r in rows for v in r), dtype, int(lengths.sum()))
+        return out
+
+    link_weight = padded(weights, width_links, np.float64)
     if round_weights:
         link_weight = round_weights_like_original(link_weight)
-    return PackedNetworks(n_nodes, node_kind, node_activation, sensor_slot, in_start, in_count,
-                          link_src, link_weight, output_index, compute_order, n_compute, sensor_index, n_sensors)
+    return PackedNetworks(
+        n_nodes=np.asarray(n_nodes, np.int32),
+        node_kind=padded(kinds, width_nodes, np.int32),
+        node_activation=padded(codes, width_nodes, np.int32),
+        sensor_slot=padded(slots, width_nodes, np.int32, -1),
+        in_start=padded(starts, width_nodes, np.int32),
+        in_count=padded(counts, width_nodes, np.int32),
+        link_src=padded(srcs, width_links, np.int32),
+        link_weight=link_weight,
+        output_index=np.asarray(outs, np.int32).reshape(batch, n_outputs),
+        compute_order=padded(orders, width_nodes, np.int32),
+        n_compute=np.asarray(n_compute, np.int32),
+        sensor_index=padded(sensor_idx, width_sensors, np.int32),
+        n_sensors=np.asarray(n_sensors, np.int32),
+    )
+
 
 
 #: Hidden activations :func:`random_network` draws from (all bounded, so recurrent nets stay finite).

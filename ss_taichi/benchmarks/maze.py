@@ -1,4 +1,8 @@
-"""``python -m ss_taichi.bench maze``: raycaster throughput in whole-episode evaluations per second."""
+"""``python -m ss_taichi.bench maze``: raycaster throughput in whole-episode evaluations per second.
+
+The headline figure times the kernel launch (``Rollout.wall_time``: launch, episode, transfers);
+the end-to-end figure adds packing the ``Network`` objects into arrays on the host.
+"""
 
 from __future__ import annotations
 
@@ -49,12 +53,14 @@ def _run(args: argparse.Namespace) -> int:
     networks = neat_sized_networks(args.batch, np.random.default_rng(args.seed))
     evaluator = MazeEvaluator([maze], [steps], sensor_layout=args.sensor_layout)
     evaluator.evaluate(networks)  # compile and warm up; not timed
-    times = []
+    kernel_times, total_times = [], []
     for _ in range(args.repeats):
         began = time.perf_counter()
-        evaluator.evaluate(networks)  # packing + kernel + transfers, as a search loop pays them
-        times.append(time.perf_counter() - began)
-    best, median = min(times), float(np.median(times))
+        rollout = evaluator.evaluate(networks)
+        total_times.append(time.perf_counter() - began)  # network packing + kernel + transfers
+        kernel_times.append(rollout.wall_time)  # the launch alone (inputs already packed)
+    best, median = min(kernel_times), float(np.median(kernel_times))
+    total = float(np.median(total_times))
     result = {
         "benchmark": "maze",
         "maze": maze.name,
@@ -68,6 +74,7 @@ def _run(args: argparse.Namespace) -> int:
         "best_evaluations_per_second": args.batch / best,
         "robot_steps_per_second": args.batch * steps / median,
         "median_seconds_per_launch": median,
+        "end_to_end_evaluations_per_second": args.batch / total,
         "cpu_count": os.cpu_count(),
         "machine": platform.processor() or platform.machine(),
     }
@@ -77,5 +84,6 @@ def _run(args: argparse.Namespace) -> int:
         print(f"maze={maze.name} arch={info.arch} batch={args.batch} steps={steps}: "
               f"{result['evaluations_per_second']:,.0f} evaluations/s (median of {args.repeats}; "
               f"best {result['best_evaluations_per_second']:,.0f}/s), "
-              f"{result['robot_steps_per_second'] / 1e6:.2f} M robot-steps/s")
+              f"{result['robot_steps_per_second'] / 1e6:.2f} M robot-steps/s; "
+              f"{result['end_to_end_evaluations_per_second']:,.0f}/s including network packing")
     return 0

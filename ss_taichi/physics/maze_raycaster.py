@@ -74,6 +74,13 @@ class PackedMazes:
         start: ``(M, 3)`` float32 ``(x, y, heading_degrees)``.
         goal: ``(M, 2)`` float32.
         steps: ``(M,)`` int32 episode length per maze.
+        grid: ``(M, 5)`` float32 culling grid per maze: origin x, origin y, cell size, cells in x,
+            cells in y.
+        ray_start, ray_count: ``(M, G + 1)`` int32 slice of ``ray_walls`` holding the walls a
+            rangefinder cast from inside each cell can reach; cell ``G`` (= ``nx * ny``) lists all walls
+            and serves positions outside the grid.
+        ray_walls: ``(M, K)`` int32 wall indices (ascending within a cell).
+        hit_start, hit_count, hit_walls: the same for walls a robot body in the cell can touch.
     """
 
     walls: np.ndarray
@@ -81,14 +88,69 @@ class PackedMazes:
     start: np.ndarray
     goal: np.ndarray
     steps: np.ndarray
+    grid: np.ndarray
+    ray_start: np.ndarray
+    ray_count: np.ndarray
+    ray_walls: np.ndarray
+    hit_start: np.ndarray
+    hit_count: np.ndarray
+    hit_walls: np.ndarray
 
     @property
     def n_mazes(self) -> int:
         return int(self.n_walls.shape[0])
 
 
-def pack_mazes(mazes: Sequence, steps: Sequence[int]) -> PackedMazes:
-    """Pack ``ss_taichi.maze.Maze`` objects (anything with ``walls``, ``start``, ``heading``, ``goal``)."""
+def _segment_distances(points: np.ndarray, walls: np.ndarray) -> np.ndarray:
+    """float64 distances ``(n_points, n_walls)`` from points to segments (zero-length: to the point)."""
+    p = points[:, None, :]
+    a, b = walls[None, :, 0:2].astype(np.float64), walls[None, :, 2:4].astype(np.float64)
+    ab = b - a
+    denom = (ab * ab).sum(-1)
+    t = np.clip(((p - a) * ab).sum(-1) / np.where(denom > 0, denom, 1.0), 0.0, 1.0)
+    return np.sqrt(((p - (a + t[..., None] * ab)) ** 2).sum(-1))
+
+
+def _culling_lists(walls: np.ndarray, cell: float, constants: RobotConstants):
+    """Per-cell candidate walls for rays and for body contact (exact: conservative distance bounds)."""
+    xy = np.concatenate([walls[:, 0:2], walls[:, 2:4]])
+    lo = xy.min(axis=0) - cell
+    dims = np.maximum(1, np.ceil((xy.max(axis=0) + cell - lo) / cell)).astype(int)
+    ix, iy = np.meshgrid(np.arange(dims[0]), np.arange(dims[1]), indexing="xy")
+    centres = np.stack([lo[0] + (ix.ravel() + 0.5) * cell, lo[1] + (iy.ravel() + 0.5) * cell], axis=1)
+    dist = _segment_distances(centres, walls)  # (G, W)
+    reach = cell * np.sqrt(0.5) + 1.0  # half the cell diagonal plus a unit of slack for float32 rounding
+    zero_length = (walls[:, 0] == walls[:, 2]) & (walls[:, 1] == walls[:, 3])
+    ray_ok = (dist <= constants.range + reach) & ~zero_length[None, :]  # a zero-length wall is never hit
+    hit_ok = (dist < constants.radius + reach) | zero_length[None, :]  # ... but always collides
+    everything = np.ones((1, walls.shape[0]), bool)
+    return lo, dims, np.vstack([ray_ok, everything]), np.vstack([hit_ok, everything])
+
+
+def _flatten(masks: list[np.ndarray]):
+    n_cells = max(m.shape[0] for m in masks)
+    width = max(1, max(int(m.sum()) for m in masks))
+    start = np.zeros((len(masks), n_cells), np.int32)
+    count = np.zeros((len(masks), n_cells), np.int32)
+    flat = np.zeros((len(masks), width), np.int32)
+    for i, mask in enumerate(masks):
+        counts = mask.sum(axis=1)
+        count[i, : len(counts)] = counts
+        start[i, : len(counts)] = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        cells, wall_index = np.nonzero(mask)  # row-major: ascending wall index within each cell
+        flat[i, : len(wall_index)] = wall_index
+    return start, count, flat
+
+
+def pack_mazes(mazes: Sequence, steps: Sequence[int], *, cell: float = 20.0,
+               constants: RobotConstants = RobotConstants()) -> PackedMazes:
+    """Pack ``ss_taichi.maze.Maze`` objects (anything with ``walls``, ``start``, ``heading``, ``goal``).
+
+    Besides the padded walls, each maze gets a uniform culling grid of ``cell``-unit cells listing,
+    per cell, the walls a rangefinder (within range + half a cell diagonal) or the robot's body
+    (within radius + half a diagonal) could reach from inside the cell. The kernel tests only those,
+    in the original order; walls left out provably cannot be hit, so results are unchanged.
+    """
     if len(mazes) == 0 or len(mazes) != len(steps):
         raise ValueError("pack_mazes needs one episode length per maze and at least one maze")
     width = max(m.walls.shape[0] for m in mazes)
@@ -96,15 +158,28 @@ def pack_mazes(mazes: Sequence, steps: Sequence[int]) -> PackedMazes:
     n_walls = np.zeros(len(mazes), np.int32)
     start = np.zeros((len(mazes), 3), np.float32)
     goal = np.zeros((len(mazes), 2), np.float32)
+    grid = np.zeros((len(mazes), 5), np.float32)
+    ray_masks, hit_masks = [], []
     for i, maze in enumerate(mazes):
         walls[i, : maze.walls.shape[0]] = maze.walls
         n_walls[i] = maze.walls.shape[0]
         start[i] = (maze.start[0], maze.start[1], maze.heading)
         goal[i] = maze.goal
+        lo, dims, ray_ok, hit_ok = _culling_lists(np.asarray(maze.walls, np.float32), cell, constants)
+        grid[i] = (lo[0], lo[1], cell, dims[0], dims[1])
+        ray_masks.append(ray_ok)
+        hit_masks.append(hit_ok)
     steps_arr = np.asarray(steps, np.int32)
     if (steps_arr < 0).any():
         raise ValueError("episode lengths must be >= 0")
-    return PackedMazes(walls, n_walls, start, goal, steps_arr)
+    # The "everything" row of each maze sits at index nx * ny of that maze; pad shorter mazes' tables.
+    n_cells = max(m.shape[0] for m in ray_masks)
+    ray_masks = [np.vstack([m[:-1], np.zeros((n_cells - m.shape[0], m.shape[1]), bool), m[-1:]]) for m in ray_masks]
+    hit_masks = [np.vstack([m[:-1], np.zeros((n_cells - m.shape[0], m.shape[1]), bool), m[-1:]]) for m in hit_masks]
+    ray_start, ray_count, ray_walls = _flatten(ray_masks)
+    hit_start, hit_count, hit_walls = _flatten(hit_masks)
+    return PackedMazes(walls, n_walls, start, goal, steps_arr, grid, ray_start, ray_count, ray_walls,
+                       hit_start, hit_count, hit_walls)
 
 
 @dataclass(frozen=True)
@@ -212,12 +287,25 @@ def _radar_slice(rx: ti.f32, ry: ti.f32, radar_bounds: ti.template()) -> ti.i32:
 
 
 @ti.func
-def _collides(walls: ti.template(), m: ti.i32, n_walls: ti.i32, px: ti.f32, py: ti.f32, radius: ti.f32) -> ti.i32:
-    """1 if any wall of maze ``m`` is at distance < radius from (px, py) (maze-domain.md §2.5)."""
+def _cell_of(grid: ti.template(), m: ti.i32, x: ti.f32, y: ti.f32, fallback: ti.i32) -> ti.i32:
+    """Culling-grid cell holding (x, y), or ``fallback`` (the all-walls list) outside the grid."""
+    fx = (x - grid[m, 0]) / grid[m, 2]
+    fy = (y - grid[m, 1]) / grid[m, 2]
+    cell = fallback
+    if fx >= 0.0 and fy >= 0.0 and fx < grid[m, 3] and fy < grid[m, 4]:  # also false for NaN
+        cell = ti.cast(fy, ti.i32) * ti.cast(grid[m, 3], ti.i32) + ti.cast(fx, ti.i32)
+    return cell
+
+
+@ti.func
+def _collides(walls: ti.template(), m: ti.i32, candidates: ti.template(), first: ti.i32, count: ti.i32,
+              px: ti.f32, py: ti.f32, radius: ti.f32) -> ti.i32:
+    """1 if any candidate wall of maze ``m`` is at distance < radius from (px, py) (maze-domain.md §2.5)."""
     hit = 0
     margin = radius + 1.0
-    for w in range(n_walls):
+    for q in range(first, first + count):
         if hit == 0:
+            w = candidates[m, q]
             ax, ay, bx, by = walls[m, w, 0], walls[m, w, 1], walls[m, w, 2], walls[m, w, 3]
             # Exact pre-filter: a point this far outside the wall's box is farther than the radius.
             if (px > ti.min(ax, bx) - margin and px < ti.max(ax, bx) + margin
@@ -245,8 +333,8 @@ def _collides(walls: ti.template(), m: ti.i32, n_walls: ti.i32, px: ti.f32, py: 
 
 
 @ti.func
-def _cast_rays(walls: ti.template(), m: ti.i32, n_walls: ti.i32, cx: ti.f32, cy: ti.f32,
-               rdx: ti.template(), rdy: ti.template(), max_range: ti.f32):
+def _cast_rays(walls: ti.template(), m: ti.i32, candidates: ti.template(), first: ti.i32, count: ti.i32,
+               cx: ti.f32, cy: ti.f32, rdx: ti.template(), rdy: ti.template(), max_range: ti.f32, n_rays: ti.i32):
     """Rangefinder distances from C = (cx, cy) along the 6 ray vectors ``(rdx[r], rdy[r])``.
 
     Per wall A->B and ray C->D the original tests ``0 < r < 1`` and ``0 < s < 1`` with
@@ -255,26 +343,28 @@ def _cast_rays(walls: ti.template(), m: ti.i32, n_walls: ti.i32, cx: ti.f32, cy:
     so that each wall is loaded, and its ray-independent terms computed, once per step.
     """
     dist = ti.Vector([max_range] * 6, dt=ti.f32)
-    for w in range(n_walls):
+    for q in range(first, first + count):
+        w = candidates[m, q]
         ax, ay, bx, by = walls[m, w, 0], walls[m, w, 1], walls[m, w, 2], walls[m, w, 3]
         ex, ey = bx - ax, by - ay
         acy, acx = ay - cy, ax - cx
         s_top = acy * ex - acx * ey
         for r in ti.static(range(6)):
-            r_top = acy * rdx[r] - acx * rdy[r]
-            bot = ex * rdy[r] - ey * rdx[r]
-            # Exact pre-filter of 0 < r < 1 and 0 < s < 1: non-zero, same signs, |top| < |bot|.
-            if ti.abs(r_top) < ti.abs(bot) and ti.abs(s_top) < ti.abs(bot):
-                if r_top != 0.0 and s_top != 0.0 and (r_top > 0.0) == (bot > 0.0) and (s_top > 0.0) == (bot > 0.0):
-                    rr = r_top / bot
-                    ss = s_top / bot
-                    if rr > 0.0 and rr < 1.0 and ss > 0.0 and ss < 1.0:
-                        ix = ax + rr * ex
-                        iy = ay + rr * ey
-                        ddx, ddy = ix - cx, iy - cy
-                        d = ti.sqrt(ddx * ddx + ddy * ddy)
-                        if d < dist[r]:
-                            dist[r] = d
+            if r < n_rays:  # lehman2011 never reads the back rangefinder
+                r_top = acy * rdx[r] - acx * rdy[r]
+                bot = ex * rdy[r] - ey * rdx[r]
+                # Exact pre-filter of 0 < r < 1 and 0 < s < 1: non-zero, same signs, |top| < |bot|.
+                if ti.abs(r_top) < ti.abs(bot) and ti.abs(s_top) < ti.abs(bot):
+                    if r_top != 0.0 and s_top != 0.0 and (r_top > 0.0) == (bot > 0.0) and (s_top > 0.0) == (bot > 0.0):
+                        rr = r_top / bot
+                        ss = s_top / bot
+                        if rr > 0.0 and rr < 1.0 and ss > 0.0 and ss < 1.0:
+                            ix = ax + rr * ex
+                            iy = ay + rr * ey
+                            ddx, ddy = ix - cx, iy - cy
+                            d = ti.sqrt(ddx * ddx + ddy * ddy)
+                            if d < dist[r]:
+                                dist[r] = d
     return dist
 
 
@@ -282,7 +372,7 @@ def _cast_rays(walls: ti.template(), m: ti.i32, n_walls: ti.i32, cx: ti.f32, cy:
 def _network_pass(b: ti.i32, n_compute: ti.i32, compute_order: ti.template(), in_start: ti.template(),
                   in_count: ti.template(), link_src: ti.template(), link_weight: ti.template(),
                   node_activation: ti.template(), act: ti.template(), act_sum: ti.template(),
-                  act_flag: ti.template(), act_count: ti.template(), flags_stable: ti.i32) -> ti.i32:
+                  act_flag: ti.template(), flags_stable: ti.i32) -> ti.i32:
     """One synchronous pass (rtNEAT ``Network::activate`` loop body); returns 1 if flags changed.
 
     Sums read the previous pass's outputs (``act`` doubles as ``get_active_out()``: a node that was
@@ -315,7 +405,6 @@ def _network_pass(b: ti.i32, n_compute: ti.i32, compute_order: ti.template(), in
         i = compute_order[b, c]
         if act_flag[b, i] != 0:
             act[b, i] = _activate(node_activation[b, i], act_sum[b, i])
-            act_count[b, i] += 1
     return changed
 
 
@@ -326,6 +415,13 @@ def _simulate_kernel(
     maze_start: ti.types.ndarray(dtype=ti.f32, ndim=2),
     maze_goal: ti.types.ndarray(dtype=ti.f32, ndim=2),
     maze_steps: ti.types.ndarray(dtype=ti.i32, ndim=1),
+    grid: ti.types.ndarray(dtype=ti.f32, ndim=2),
+    ray_start: ti.types.ndarray(dtype=ti.i32, ndim=2),
+    ray_count: ti.types.ndarray(dtype=ti.i32, ndim=2),
+    ray_walls: ti.types.ndarray(dtype=ti.i32, ndim=2),
+    hit_start: ti.types.ndarray(dtype=ti.i32, ndim=2),
+    hit_count: ti.types.ndarray(dtype=ti.i32, ndim=2),
+    hit_walls: ti.types.ndarray(dtype=ti.i32, ndim=2),
     robot_maze: ti.types.ndarray(dtype=ti.i32, ndim=1),
     n_nodes: ti.types.ndarray(dtype=ti.i32, ndim=1),
     node_kind: ti.types.ndarray(dtype=ti.i32, ndim=2),
@@ -341,7 +437,6 @@ def _simulate_kernel(
     act: ti.types.ndarray(dtype=ti.f64, ndim=2),
     act_sum: ti.types.ndarray(dtype=ti.f64, ndim=2),
     act_flag: ti.types.ndarray(dtype=ti.i32, ndim=2),
-    act_count: ti.types.ndarray(dtype=ti.i32, ndim=2),
     sensors: ti.types.ndarray(dtype=ti.f64, ndim=2),
     rf_cos: ti.types.ndarray(dtype=ti.f32, ndim=1),
     rf_sin: ti.types.ndarray(dtype=ti.f32, ndim=1),
@@ -361,7 +456,10 @@ def _simulate_kernel(
 ):
     for b in range(robot_maze.shape[0]):
         m = robot_maze[b]
-        nw = maze_n_walls[m]
+        fallback = ray_start.shape[1] - 1  # the all-walls row
+        n_rays = 6
+        if layout == 0:
+            n_rays = 5  # lehman2011 overwrites the back rangefinder's slot: no need to cast it
         gx, gy = maze_goal[m, 0], maze_goal[m, 1]
         x, y, h = maze_start[m, 0], maze_start[m, 1], maze_start[m, 2]
         speed = ti.cast(0.0, ti.f32)
@@ -381,7 +479,6 @@ def _simulate_kernel(
             act_flag[b, i] = 0
             if node_kind[b, i] == 0:
                 act_flag[b, i] = 1
-            act_count[b, i] = 0
         # cos/sin of the current heading in float64; reused by the next displacement.
         rad0 = ti.cast(h, ti.f64) / ti.f64(180.0) * ti.f64(PI)
         cos_h = ti.cos(rad0)
@@ -403,11 +500,13 @@ def _simulate_kernel(
                     passes = 0
                     while True:
                         changed = _network_pass(b, nc, compute_order, in_start, in_count, link_src, link_weight,
-                                                node_activation, act, act_sum, act_flag, act_count, flags_stable)
+                                                node_activation, act, act_sum, act_flag, flags_stable)
                         if changed == 0:
                             flags_stable = 1
                         passes += 1
-                        if (act_count[b, out0] > 0 and act_count[b, out1] > 0) or passes >= max_passes:
+                        # "every output has been active once": flags never turn off again within an
+                        # evaluation (they are monotone over passes), so the current flag says it.
+                        if (act_flag[b, out0] != 0 and act_flag[b, out1] != 0) or passes >= max_passes:
                             break
                 # ---- apply outputs as accelerations (maze-domain.md §2.4)
                 ang_vel = ti.cast(ti.cast(ang_vel, ti.f64) + (act[b, out0] - ti.f64(0.5)), ti.f32)
@@ -425,7 +524,8 @@ def _simulate_kernel(
                     h = h + 360.0
                 nx = vx + x
                 ny = vy + y
-                if _collides(walls, m, nw, nx, ny, radius) == 0:
+                c = _cell_of(grid, m, nx, ny, fallback)
+                if _collides(walls, m, hit_walls, hit_start[m, c], hit_count[m, c], nx, ny, radius) == 0:
                     x, y = nx, ny
                 rad = ti.cast(h, ti.f64) / ti.f64(180.0) * ti.f64(PI)
                 cos_h = ti.cos(rad)
@@ -443,7 +543,9 @@ def _simulate_kernel(
                     dy = (sh * ox + ch * oy) + y
                     rdx[r] = dx - x
                     rdy[r] = dy - y
-                readings = _cast_rays(walls, m, nw, x, y, rdx, rdy, max_range)
+                c = _cell_of(grid, m, x, y, fallback)
+                readings = _cast_rays(walls, m, ray_walls, ray_start[m, c], ray_count[m, c], x, y, rdx, rdy,
+                                      max_range, n_rays)
                 for r in ti.static(range(6)):
                     if r < 5 or layout == 1:  # lehman2011: the back rangefinder's slot is overwritten
                         sensors[b, 1 + r] = ti.cast(readings[r] / max_range, ti.f64)
@@ -533,7 +635,6 @@ def simulate(
     act = np.zeros((batch, width), np.float64)
     act_sum = np.zeros((batch, width), np.float64)
     act_flag = np.zeros((batch, width), np.int32)
-    act_count = np.zeros((batch, width), np.int32)
     sensors = np.zeros((batch, N_SENSOR_SLOTS), np.float64)
     out_state = np.zeros((batch, 4), np.float32)
     out_reached = np.zeros((batch, 2), np.int32)
@@ -543,10 +644,12 @@ def simulate(
     began = time.perf_counter()
     if batch:
         _simulate_kernel(
-            mazes.walls, mazes.n_walls, mazes.start, mazes.goal, mazes.steps, robot_maze,
+            mazes.walls, mazes.n_walls, mazes.start, mazes.goal, mazes.steps, mazes.grid,
+            mazes.ray_start, mazes.ray_count, mazes.ray_walls, mazes.hit_start, mazes.hit_count, mazes.hit_walls,
+            robot_maze,
             networks.n_nodes, networks.node_kind, networks.node_activation, networks.sensor_index,
             networks.compute_order, networks.n_compute, networks.in_start, networks.in_count, networks.link_src, networks.link_weight, networks.output_index,
-            act, act_sum, act_flag, act_count, sensors, rf_cos, rf_sin, radar,
+            act, act_sum, act_flag, sensors, rf_cos, rf_sin, radar,
             out_state, out_reached, trajectory,
             int(record_trajectory), SENSOR_LAYOUTS[sensor_layout],
             constants.radius, constants.range, constants.max_speed, constants.max_angular_velocity,
