@@ -389,17 +389,19 @@ RANDOM_HIDDEN_ACTIVATIONS = ("sigmoid", "sigmoid", "sigmoid", "tanh", "gaussian"
 
 
 def random_network(rng: np.random.Generator, *, n_inputs: int = 10, n_outputs: int = 2, max_hidden: int = 6,
-                   max_links: int = 40, unreachable_output: bool = False) -> Network:
+                   max_links: int = 40, unreachable_output: bool = False,
+                   hidden_activations: Sequence[str] = RANDOM_HIDDEN_ACTIVATIONS) -> Network:
     """A random controller for tests and benchmarks: bias + ``n_inputs`` sensors, ``n_outputs`` outputs.
 
     Up to ``max_hidden`` hidden nodes in random positions of the node list (so the pass order is
     not topological), 5..``max_links`` random links (recurrent ones and self-loops included; about
-    10 % disabled), weights uniform in [-3, 3]. With ``unreachable_output`` the last output gets no
-    incoming link, which makes every activation call run the maximum number of passes.
+    10 % disabled), weights uniform in [-3, 3], hidden activations drawn from ``hidden_activations``.
+    With ``unreachable_output`` the last output gets no incoming link, which makes every activation
+    call run the maximum number of passes.
     """
     n_hidden = int(rng.integers(0, max_hidden + 1))
     sensors = [Node(0, "bias", "identity")] + [Node(i, "input", "identity") for i in range(1, n_inputs + 1)]
-    others = [Node(100 + i, "hidden", str(rng.choice(RANDOM_HIDDEN_ACTIVATIONS))) for i in range(n_hidden)]
+    others = [Node(100 + i, "hidden", str(rng.choice(hidden_activations))) for i in range(n_hidden)]
     outputs = [Node(1000 + o, "output", "sigmoid") for o in range(n_outputs)]
     shuffled = others + outputs
     order = rng.permutation(len(shuffled))

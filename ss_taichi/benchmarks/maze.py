@@ -33,10 +33,11 @@ def add_parser(subparsers) -> None:
 
 
 def neat_sized_networks(count: int, rng: np.random.Generator):
-    """Random controllers of the size NEAT evolves on the maze: 0-4 hidden nodes, 5-30 links."""
+    """Random controllers of the size NEAT evolves on the maze: 0-4 hidden nodes, 5-30 links, recurrent
+    links allowed, steepened-sigmoid nodes only (as NEAT's maze networks)."""
     from ss_taichi.networks import random_network  # noqa: PLC0415
 
-    return [random_network(rng, max_hidden=4, max_links=30) for _ in range(count)]
+    return [random_network(rng, max_hidden=4, max_links=30, hidden_activations=("sigmoid",)) for _ in range(count)]
 
 
 def _run(args: argparse.Namespace) -> int:
