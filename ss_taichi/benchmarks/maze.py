@@ -32,12 +32,37 @@ def add_parser(subparsers) -> None:
     parser.set_defaults(func=_run)
 
 
-def neat_sized_networks(count: int, rng: np.random.Generator):
-    """Random controllers of the size NEAT evolves on the maze: 0-4 hidden nodes, 5-30 links, recurrent
-    links allowed, steepened-sigmoid nodes only (as NEAT's maze networks)."""
-    from ss_taichi.networks import random_network  # noqa: PLC0415
+def neat_sized_networks(count: int, rng: np.random.Generator, max_mutations: int = 12):
+    """Random controllers shaped like the networks NEAT evolves on the maze.
 
-    return [random_network(rng, max_hidden=4, max_links=30, hidden_activations=("sigmoid",)) for _ in range(count)]
+    Each starts from the seed topology (bias + 10 inputs -> 1 hidden -> 2 outputs, 13 links, weights
+    U[-1, 1]; maze-domain.md §8) and receives 0..``max_mutations`` structural mutations: a link split
+    by a new hidden node (in weight 1, out weight the old one) or a new link between random nodes
+    (recurrent and self-loops included, weight U[-1, 1]). All nodes use the steepened sigmoid.
+    """
+    from ss_taichi.networks import Connection, Network, Node  # noqa: PLC0415
+
+    networks = []
+    for _ in range(count):
+        nodes = [Node(1, "bias", "identity")] + [Node(i, "input", "identity") for i in range(2, 12)]
+        nodes += [Node(12, "hidden"), Node(13, "output"), Node(14, "output")]
+        links = [[i, 12, float(rng.uniform(-1, 1))] for i in range(1, 12)]
+        links += [[12, 13, float(rng.uniform(-1, 1))], [12, 14, float(rng.uniform(-1, 1))]]
+        next_id = 15
+        for _ in range(int(rng.integers(0, max_mutations + 1))):
+            if rng.random() < 0.3:
+                link = links[int(rng.integers(len(links)))]
+                src, dst, weight = link
+                links.remove(link)
+                nodes.append(Node(next_id, "hidden"))
+                links += [[src, next_id, 1.0], [next_id, dst, weight]]
+                next_id += 1
+            else:
+                src = int(rng.choice([n.id for n in nodes]))
+                dst = int(rng.choice([n.id for n in nodes if not n.is_sensor]))
+                links.append([src, dst, float(rng.uniform(-1, 1))])
+        networks.append(Network(tuple(nodes), tuple(Connection(a, b, w) for a, b, w in links)))
+    return networks
 
 
 def _run(args: argparse.Namespace) -> int:

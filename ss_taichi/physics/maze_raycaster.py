@@ -12,8 +12,14 @@ step by step, exactly in the order of the original benchmark (``shared/reference
 
 Numerics follow the original: robot state and geometry in float32 (trigonometry evaluated in
 float64 and stored as float32, pi = 3.1415926), network values in float64. Float literals in
-float64 expressions are written ``ti.f64(...)``: a bare literal is a float32 constant in Taichi. Wall tests use exact
-sign/magnitude pre-filters before dividing, which skip work without changing any result.
+float64 expressions are written ``ti.f64(...)``: a bare literal is a float32 constant in Taichi.
+
+Shortcuts that skip work without changing any result (the NumPy reference in ``tests/`` takes none
+of them and the two agree bit for bit): a per-maze culling grid lists, per cell, only the walls a
+rangefinder or the body can reach from inside it; wall tests use exact sign/magnitude pre-filters
+before dividing; the radar computes its angle only near slice borders; activity flags are no
+longer recomputed once a pass leaves them unchanged (they depend only on themselves); sensor
+readings are written straight into the sensor nodes' activations.
 
 This module owns no evolution logic; it takes packed networks (``ss_taichi.networks``) and packed
 mazes (:class:`PackedMazes`) as NumPy arrays and returns NumPy arrays.
@@ -437,7 +443,6 @@ def _simulate_kernel(
     act: ti.types.ndarray(dtype=ti.f64, ndim=2),
     act_sum: ti.types.ndarray(dtype=ti.f64, ndim=2),
     act_flag: ti.types.ndarray(dtype=ti.i32, ndim=2),
-    sensors: ti.types.ndarray(dtype=ti.f64, ndim=2),
     rf_cos: ti.types.ndarray(dtype=ti.f32, ndim=1),
     rf_sin: ti.types.ndarray(dtype=ti.f32, ndim=1),
     radar_bounds: ti.types.ndarray(dtype=ti.f32, ndim=2),
@@ -492,11 +497,8 @@ def _simulate_kernel(
                 if step == 0:
                     calls = warmup_calls + 1
                 for call in range(calls):
-                    if call == 0 or call == warmup_calls:
-                        # (sensor activation counts are never read: sensors gate as active by kind,
-                        # and act holds 0 before the first load, as get_active_out() would return)
-                        for slot in range(N_SENSOR_SLOTS):
-                            act[b, sensor_index[b, slot]] = sensors[b, slot]
+                    # Sensor nodes already hold the readings: the environment update writes them
+                    # straight into act, which nothing reads between that update and this call.
                     passes = 0
                     while True:
                         changed = _network_pass(b, nc, compute_order, in_start, in_count, link_src, link_weight,
@@ -548,7 +550,7 @@ def _simulate_kernel(
                                       max_range, n_rays)
                 for r in ti.static(range(6)):
                     if r < 5 or layout == 1:  # lehman2011: the back rangefinder's slot is overwritten
-                        sensors[b, 1 + r] = ti.cast(readings[r] / max_range, ti.f64)
+                        act[b, sensor_index[b, 1 + r]] = ti.cast(readings[r] / max_range, ti.f64)
                 # radar: goal rotated about the robot by -heading, angle in (-90, 270]
                 ox, oy = gx - x, gy - y
                 tx = (ch * ox + sh * oy) + x
@@ -559,11 +561,11 @@ def _simulate_kernel(
                     first_radar = 6
                 slice_ = _radar_slice(rx, ry, radar_bounds)
                 for q in ti.static(range(4)):
-                    sensors[b, first_radar + q] = 0.0
-                sensors[b, first_radar + slice_] = 1.0
-                sensors[b, 0] = 1.0
+                    act[b, sensor_index[b, first_radar + q]] = 0.0
+                act[b, sensor_index[b, first_radar + slice_]] = 1.0
+                act[b, sensor_index[b, 0]] = 1.0
                 if layout == 0:
-                    sensors[b, 10] = 0.0
+                    act[b, sensor_index[b, 10]] = 0.0
             if step >= 0:
                 ddx, ddy = x - gx, y - gy
                 if reached == 0 and ti.sqrt(ddx * ddx + ddy * ddy) < goal_radius:
@@ -635,7 +637,6 @@ def simulate(
     act = np.zeros((batch, width), np.float64)
     act_sum = np.zeros((batch, width), np.float64)
     act_flag = np.zeros((batch, width), np.int32)
-    sensors = np.zeros((batch, N_SENSOR_SLOTS), np.float64)
     out_state = np.zeros((batch, 4), np.float32)
     out_reached = np.zeros((batch, 2), np.int32)
     max_steps = int(mazes.steps[robot_maze].max()) if batch else 0
@@ -649,7 +650,7 @@ def simulate(
             robot_maze,
             networks.n_nodes, networks.node_kind, networks.node_activation, networks.sensor_index,
             networks.compute_order, networks.n_compute, networks.in_start, networks.in_count, networks.link_src, networks.link_weight, networks.output_index,
-            act, act_sum, act_flag, sensors, rf_cos, rf_sin, radar,
+            act, act_sum, act_flag, rf_cos, rf_sin, radar,
             out_state, out_reached, trajectory,
             int(record_trajectory), SENSOR_LAYOUTS[sensor_layout],
             constants.radius, constants.range, constants.max_speed, constants.max_angular_velocity,
