@@ -7,11 +7,11 @@ BENCHMARKS.md together with the command that produced them.
 
 from __future__ import annotations
 
-import argparse
 import importlib
 import sys
 from collections.abc import Sequence
 
+from ss_taichi.cli.common import OneLineErrorParser
 from ss_taichi.errors import InputError
 
 __all__ = ["main", "BENCHMARKS"]
@@ -22,7 +22,7 @@ BENCHMARKS: dict[str, str] = {
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m ss_taichi.bench", description=__doc__.splitlines()[0])
+    parser = OneLineErrorParser(prog="python -m ss_taichi.bench", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="benchmark", metavar="BENCHMARK", required=True)
     for module_name in BENCHMARKS.values():
         importlib.import_module(module_name).add_parser(sub)

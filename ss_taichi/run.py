@@ -12,6 +12,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
+from ss_taichi.cli.common import OneLineErrorParser
 from ss_taichi.errors import InputError
 
 __all__ = ["main", "COMMANDS"]
@@ -24,7 +25,7 @@ COMMANDS: dict[str, str] = {
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineErrorParser(
         prog="python -m ss_taichi.run",
         description="Surprise search, novelty search and quality diversity on Taichi simulators.",
     )

@@ -63,3 +63,12 @@ def test_gpu_request_falls_back_to_cpu_with_one_warning(tmp_path):
     if "no CUDA or Vulkan device" in proc.stderr:  # a CPU-only machine: exactly one line, nothing else
         assert proc.stderr.strip().splitlines() == [
             "warning: --arch gpu: no CUDA or Vulkan device found, running on the CPU"]
+
+
+def test_usage_errors_are_one_line_with_exit_code_2():
+    proc = run("ss_taichi.run", "mazes", "generate", "--subdivisions", "6-2", "--seed", "1", "--out", "x",
+               check=False)
+    assert proc.returncode == 2
+    assert len(proc.stderr.strip().splitlines()) == 1 and "--subdivisions" in proc.stderr
+    proc = run("ss_taichi.bench", "maze", "--batch", "0", check=False)
+    assert proc.returncode == 2 and proc.stderr.strip() == "error: --batch: expected a positive integer, got 0"

@@ -8,7 +8,15 @@ import sys
 
 from ss_taichi.runtime import ARCHES
 
-__all__ = ["add_arch_flag", "start_runtime", "print_json", "parse_int_range"]
+__all__ = ["OneLineErrorParser", "add_arch_flag", "start_runtime", "print_json", "parse_int_range"]
+
+
+class OneLineErrorParser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line on stderr and exit status 2."""
+
+    def error(self, message: str):  # noqa: D102
+        sys.stderr.write(f"error: {self.prog}: {message} (see --help)\n")
+        sys.exit(2)
 
 
 def add_arch_flag(parser: argparse.ArgumentParser) -> None:
