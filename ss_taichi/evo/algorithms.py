@@ -1,0 +1,283 @@
+"""Search algorithms by name, their parameters, per-maze defaults and command-line overrides.
+
+Each algorithm is a composition of scorers (:mod:`ss_taichi.evo.scorers`) run by the same steady-state NEAT loop
+(:mod:`ss_taichi.evo.rtneat`):
+
+=========  ========================================================  =====================
+name       scorer                                                    thesis
+=========  ========================================================  =====================
+``os``     objective ``max(300 - d, 0.1)``                           §4.1.2, maze-domain §4
+``rs``     random U[0, 1) per individual                             §4.1.2
+``ns``     novelty (archive ∪ population, n_NS nearest)              Eq. 2.3, §4.1.2
+``ss``     surprise, linear prediction from h generations            Alg. 2, Eqs. 3.1–3.2
+``ss-r``   surprise with uniform random prediction points            §4.1.2 (SS_r)
+``ss-np``  surprise against the latest generation's centroids       §4.1.2 (SS_np)
+``nss``    λ·novelty + (1 − λ)·surprise                              Eq. 3.3, §5.1.1
+=========  ========================================================  =====================
+
+Per-maze defaults come from thesis Tables A.2 (chapter 4) and A.3 (chapter 5); see ``docs/algorithms.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from ss_taichi.errors import InputError
+from ss_taichi.evo.neat import NeatParams
+from ss_taichi.evo.novelty import METRICS, ArchiveParams
+from ss_taichi.evo.scorers import (
+    NoveltyScorer,
+    NoveltySurpriseScorer,
+    ObjectiveScorer,
+    RandomScorer,
+    Scorer,
+    SurpriseScorer,
+)
+
+__all__ = [
+    "ALGORITHMS",
+    "MAZES",
+    "SearchParams",
+    "defaults_for",
+    "apply_overrides",
+    "build_scorer",
+    "validate",
+]
+
+ALGORITHMS = ("os", "rs", "ns", "ss", "ss-r", "ss-np", "nss")
+MAZES = ("medium", "hard", "very_hard", "extremely_hard", "generated")
+NORMALISATIONS = ("none", "running_max")
+
+
+@dataclass(frozen=True)
+class SearchParams:
+    """All parameters of one experiment (frozen; build with :func:`defaults_for`, change with
+    :func:`apply_overrides`). Field comments give the thesis source.
+
+    Budget: ``generations * population_size`` evaluations in total, the initial population included (thesis §5.1.2:
+    "300 generations (75,000 evaluations)").
+    """
+
+    algorithm: str = "ss"
+    maze: str = "medium"
+    population_size: int = 250          # Table A.1
+    generations: int = 300              # Table A.2
+    episode_steps: int = 400            # §4.1.1 (issue overrides Table A.2's 300 for medium/hard)
+    n_ns: int = 15                      # Table A.2 n_NS
+    k_ss: int = 200                     # Table A.2 / A.3 k_SS
+    n_ss: int = 1                       # §4.1.3 (1 medium/hard, 2 harder mazes); 2 in chapter 5
+    history: int = 2                    # h, §4.1.2 text (Table A.2 lists 1 for medium/hard; see docs)
+    lam: float = 0.6                    # λ, Table A.3
+    nss_normalise: str = "none"         # Eq. 3.3 is unnormalised
+    metric: str = "euclidean"           # §4.1.2; "mean_abs" = original code (maze-domain.md §5)
+    archive_threshold: float = 6.0      # Table A.1
+    archive_floor: float = 0.25         # maze-domain.md §6.1
+    archive_lower_after: int = 10
+    archive_lower_factor: float = 0.95
+    archive_raise_above: int = 4
+    archive_raise_factor: float = 1.2
+    kmeans_max_iter: int = 100
+    #: Behaviour-space box ((x0, x1), (y0, y1)) for SS_r predictions (thesis maze sizes, §4.1.1).
+    behaviour_bounds: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 300.0), (0.0, 150.0))
+    #: None = algorithm default (objective search does not stop, maze-domain.md §7.1; all others stop).
+    stop_at_solution: bool | None = None
+    #: Offspring proposed per run per lockstep round; 1 = exact steady state (see lockstep.py).
+    offspring_per_step: int = 1
+    record_positions: bool = True
+    neat: NeatParams = field(default_factory=NeatParams)
+
+    @property
+    def max_evaluations(self) -> int:
+        return self.generations * self.population_size
+
+    @property
+    def stops_at_solution(self) -> bool:
+        return (self.algorithm != "os") if self.stop_at_solution is None else bool(self.stop_at_solution)
+
+    @property
+    def archive(self) -> ArchiveParams:
+        return ArchiveParams(self.archive_threshold, self.archive_floor, self.archive_lower_after,
+                             self.archive_lower_factor, self.archive_raise_above, self.archive_raise_factor,
+                             self.metric)
+
+
+# Table A.2 (chapter 4) with the issue's episode steps; n_SS from §4.1.3.
+_CH4 = {
+    "medium": dict(episode_steps=400, generations=300, n_ns=15, k_ss=200, n_ss=1),
+    "hard": dict(episode_steps=400, generations=300, n_ns=15, k_ss=100, n_ss=1),
+    "very_hard": dict(episode_steps=500, generations=1000, n_ns=15, k_ss=200, n_ss=2),
+    "extremely_hard": dict(episode_steps=1000, generations=1000, n_ns=10, k_ss=220, n_ss=2),
+    "generated": dict(episode_steps=300, generations=600, n_ns=15, k_ss=200, n_ss=2),
+}
+# Table A.3 (chapter 5): n_SS = 2 everywhere (§5.1.2).
+_CH5 = {
+    "medium": dict(k_ss=100, lam=0.6),
+    "hard": dict(k_ss=50, lam=0.6),
+    "very_hard": dict(k_ss=200, lam=0.3),
+    "extremely_hard": dict(k_ss=220, lam=0.6),
+    "generated": dict(k_ss=200, lam=0.6),
+}
+# Maze sizes, thesis §4.1.1 / Fig. 4.1 (generated mazes: 200 x 200, Fig. 4.7).
+_BOUNDS = {"medium": ((0.0, 300.0), (0.0, 150.0))}
+_DEFAULT_BOUNDS = ((0.0, 200.0), (0.0, 200.0))
+
+
+def defaults_for(maze: str = "medium", algorithm: str = "ss", *, chapter: int | None = None) -> SearchParams:
+    """Thesis defaults for ``algorithm`` on ``maze``.
+
+    ``chapter`` 4 uses Table A.2 (+ §4.1.3 n_SS); 5 uses Table A.3 (k_SS, λ, n_SS = 2). Default: 5 for ``nss``,
+    4 otherwise.
+    """
+    if maze not in MAZES:
+        raise InputError("--maze", "", f"expected one of {', '.join(MAZES)}, got {maze!r}")
+    if algorithm not in ALGORITHMS:
+        raise InputError("--algorithm", "", f"expected one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
+    if chapter is None:
+        chapter = 5 if algorithm == "nss" else 4
+    if chapter not in (4, 5):
+        raise InputError("--chapter", "", f"expected 4 or 5, got {chapter!r}")
+    values: dict[str, Any] = dict(_CH4[maze])
+    values["lam"] = _CH5[maze]["lam"]
+    if chapter == 5:
+        values.update(_CH5[maze], n_ss=2)
+    params = SearchParams(algorithm=algorithm, maze=maze, behaviour_bounds=_BOUNDS.get(maze, _DEFAULT_BOUNDS),
+                          **values)
+    validate(params)
+    return params
+
+
+def _flag(name: str) -> str:
+    return "--" + name.replace("_", "-")
+
+
+def validate(p: SearchParams) -> SearchParams:
+    """Raise :class:`InputError` (source = the flag) for out-of-range or inconsistent values; return ``p``."""
+
+    def need(cond: bool, name: str, message: str) -> None:
+        if not cond:
+            raise InputError(_flag(name), "", message)
+
+    need(p.algorithm in ALGORITHMS, "algorithm", f"expected one of {', '.join(ALGORITHMS)}, got {p.algorithm!r}")
+    need(isinstance(p.population_size, int) and p.population_size > 0, "population_size",
+         f"must be a positive integer, got {p.population_size!r}")
+    need(isinstance(p.generations, int) and p.generations >= 1, "generations",
+         f"must be an integer >= 1, got {p.generations!r}")
+    need(isinstance(p.episode_steps, int) and p.episode_steps > 0, "episode_steps",
+         f"must be a positive integer, got {p.episode_steps!r}")
+    need(isinstance(p.n_ns, int) and p.n_ns >= 1, "n_ns", f"must be an integer >= 1, got {p.n_ns!r}")
+    need(isinstance(p.k_ss, int) and p.k_ss >= 1, "k_ss", f"must be an integer >= 1, got {p.k_ss!r}")
+    need(isinstance(p.n_ss, int) and p.n_ss >= 1, "n_ss", f"must be an integer >= 1, got {p.n_ss!r}")
+    need(p.n_ss <= p.k_ss, "n_ss", f"must be <= k_ss ({p.k_ss})")
+    need(isinstance(p.history, int) and p.history >= 1, "history", f"must be an integer >= 1, got {p.history!r}")
+    need(0.0 <= p.lam <= 1.0, "lam", f"must be in [0, 1], got {p.lam!r}")
+    need(p.nss_normalise in NORMALISATIONS, "nss_normalise",
+         f"expected one of {', '.join(NORMALISATIONS)}, got {p.nss_normalise!r}")
+    need(p.metric in METRICS, "metric", f"expected one of {', '.join(METRICS)}, got {p.metric!r}")
+    need(p.archive_threshold > 0, "archive_threshold", f"must be > 0, got {p.archive_threshold!r}")
+    need(0 < p.archive_floor <= p.archive_threshold, "archive_floor",
+         f"must be in (0, archive_threshold ({p.archive_threshold})], got {p.archive_floor!r}")
+    need(isinstance(p.archive_lower_after, int) and p.archive_lower_after >= 1, "archive_lower_after",
+         f"must be an integer >= 1, got {p.archive_lower_after!r}")
+    need(0 < p.archive_lower_factor <= 1, "archive_lower_factor", f"must be in (0, 1], got {p.archive_lower_factor!r}")
+    need(p.archive_raise_factor >= 1, "archive_raise_factor", f"must be >= 1, got {p.archive_raise_factor!r}")
+    need(isinstance(p.archive_raise_above, int) and p.archive_raise_above >= 0, "archive_raise_above",
+         f"must be an integer >= 0, got {p.archive_raise_above!r}")
+    need(isinstance(p.kmeans_max_iter, int) and p.kmeans_max_iter >= 1, "kmeans_max_iter",
+         f"must be an integer >= 1, got {p.kmeans_max_iter!r}")
+    (x0, x1), (y0, y1) = p.behaviour_bounds
+    need(all(math.isfinite(v) for v in (x0, x1, y0, y1)) and x0 < x1 and y0 < y1, "behaviour_bounds",
+         f"expected ((x0, x1), (y0, y1)) with x0 < x1 and y0 < y1, got {p.behaviour_bounds!r}")
+    need(isinstance(p.offspring_per_step, int) and 1 <= p.offspring_per_step <= p.population_size,
+         "offspring_per_step", f"must be an integer in [1, population_size ({p.population_size})], "
+         f"got {p.offspring_per_step!r}")
+    n = p.neat
+    for name in ("survival_thresh", "mutate_only_prob", "mutate_link_weights_prob", "mutate_toggle_enable_prob",
+                 "mutate_gene_reenable_prob", "mutate_add_node_prob", "mutate_add_link_prob",
+                 "interspecies_mate_rate", "mate_multipoint_prob", "mate_multipoint_avg_prob", "mate_only_prob",
+                 "recur_only_prob"):
+        v = getattr(n, name)
+        need(0.0 <= v <= 1.0, name, f"must be a probability in [0, 1], got {v!r}")
+    need(n.compat_threshold > 0, "compat_threshold", f"must be > 0, got {n.compat_threshold!r}")
+    need(n.compat_floor > 0, "compat_floor", f"must be > 0, got {n.compat_floor!r}")
+    need(n.compat_step >= 0, "compat_step", f"must be >= 0, got {n.compat_step!r}")
+    need(isinstance(n.compat_period, int) and n.compat_period >= 1, "compat_period",
+         f"must be an integer >= 1, got {n.compat_period!r}")
+    need(isinstance(n.species_target, int) and n.species_target >= 1, "species_target",
+         f"must be an integer >= 1, got {n.species_target!r}")
+    need(n.weight_mut_power >= 0, "weight_mut_power", f"must be >= 0, got {n.weight_mut_power!r}")
+    need(isinstance(n.newlink_tries, int) and n.newlink_tries >= 1, "newlink_tries",
+         f"must be an integer >= 1, got {n.newlink_tries!r}")
+    need(isinstance(n.innovation_reset_births, int) and n.innovation_reset_births >= 0, "innovation_reset_births",
+         f"must be an integer >= 0, got {n.innovation_reset_births!r}")
+    return p
+
+
+_TOP_FIELDS = {f.name for f in dataclasses.fields(SearchParams)} - {"neat"}
+_NEAT_FIELDS = {f.name for f in dataclasses.fields(NeatParams)}
+
+
+def apply_overrides(params: SearchParams, overrides: Mapping[str, Any] | argparse.Namespace | None) -> SearchParams:
+    """Return ``params`` with ``overrides`` applied and validated.
+
+    ``overrides`` maps field names (``n_ss`` or ``n-ss``; NEAT fields by their own name or as ``neat.<name>``)
+    to values; ``None`` values are ignored so that an ``argparse.Namespace`` with unset flags can be passed
+    directly. Unknown names raise :class:`InputError`.
+    """
+    if overrides is None:
+        return validate(params)
+    items = vars(overrides).items() if isinstance(overrides, argparse.Namespace) else overrides.items()
+    top: dict[str, Any] = {}
+    neat: dict[str, Any] = {}
+    strict = not isinstance(overrides, argparse.Namespace)
+    for raw, value in items:
+        if value is None:
+            continue
+        name = raw.replace("-", "_")
+        if name.startswith("neat."):
+            name = name[5:]
+            target = neat if name in _NEAT_FIELDS else None
+        elif name in _TOP_FIELDS:
+            target = top
+        elif name in _NEAT_FIELDS:
+            target = neat
+        else:
+            target = None
+        if target is None:
+            if strict:
+                raise InputError(_flag(name), "", "unknown parameter")
+            continue  # a Namespace also carries unrelated flags (e.g. --arch)
+        target[name] = value
+    if neat:
+        top["neat"] = dataclasses.replace(params.neat, **neat)
+    return validate(dataclasses.replace(params, **top))
+
+
+def build_scorer(p: SearchParams) -> Scorer:
+    """The scorer composition of ``p.algorithm`` (see the module table)."""
+    validate(p)
+
+    def surprise(mode: str) -> SurpriseScorer:
+        return SurpriseScorer(k=p.k_ss, n=p.n_ss, h=p.history, mode=mode, metric=p.metric,
+                              bounds=p.behaviour_bounds, max_iter=p.kmeans_max_iter)
+
+    if p.algorithm == "os":
+        return ObjectiveScorer()
+    if p.algorithm == "rs":
+        return RandomScorer()
+    if p.algorithm == "ns":
+        return NoveltyScorer(k=p.n_ns, archive=p.archive)
+    if p.algorithm == "ss":
+        return surprise("predict")
+    if p.algorithm == "ss-r":
+        return surprise("random")
+    if p.algorithm == "ss-np":
+        return surprise("current")
+    if p.algorithm == "nss":
+        return NoveltySurpriseScorer(NoveltyScorer(k=p.n_ns, archive=p.archive), surprise("predict"),
+                                     lam=p.lam, normalise=p.nss_normalise)
+    raise InputError("--algorithm", "", f"expected one of {', '.join(ALGORITHMS)}, got {p.algorithm!r}")

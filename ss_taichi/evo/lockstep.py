@@ -1,0 +1,274 @@
+"""Advance many independent steady-state runs in lockstep, with one batched evaluation per round.
+
+A steady-state run produces one offspring at a time, which alone would leave a batched simulator idle. Each
+round of :class:`LockstepRuns`, every active run proposes its next ``offspring_per_step`` offspring, ONE call to
+the injected evaluator simulates all of them, then each run scores and inserts its offspring (scoring is batched
+across runs). ``offspring_per_step = 1`` is the exact steady-state loop of maze-domain.md §7.3; ``B > 1`` is an
+approximation: the ``B`` offspring of a round are all bred from the same population, and inserted one after the
+other (each with its own birth events, scoring and removal of the worst).
+
+Seeding: run ``i`` draws from ``np.random.default_rng(np.random.SeedSequence(root_seed, spawn_key=(i,)))``
+(identical to ``SeedSequence(root_seed).spawn(n)[i]``), and nothing in a run depends on other runs, so a run's
+result is the same whether it is advanced alone or with any other runs.
+
+Evaluator protocol::
+
+    evaluator.evaluate(networks: list[Network], run_index: np.ndarray) -> Evaluation
+    # or any callable with the same signature
+
+``run_index[j]`` is the run that owns ``networks[j]``; the evaluation holds ``behaviour (n, 2)`` final positions,
+``distance_to_goal (n,)`` and ``reached (n,)`` bool.
+"""
+
+from __future__ import annotations
+
+import pickle
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from ss_taichi.evo.algorithms import SearchParams, build_scorer, validate
+from ss_taichi.evo.neat import Layout
+from ss_taichi.evo.rtneat import RunResult, SteadyStateRun
+from ss_taichi.networks import Network
+
+__all__ = ["Evaluation", "Evaluator", "LockstepRuns", "WeightHashEvaluator", "STATE_VERSION"]
+
+STATE_VERSION = 1
+
+
+@dataclass
+class Evaluation:
+    """Batch evaluation result: ``behaviour (n, 2)``, ``distance_to_goal (n,)``, ``reached (n,)`` bool."""
+
+    behaviour: np.ndarray
+    distance_to_goal: np.ndarray
+    reached: np.ndarray
+
+
+class Evaluator(Protocol):
+    def evaluate(self, networks: list[Network], run_index: np.ndarray) -> Evaluation: ...
+
+
+class WeightHashEvaluator:
+    """Cheap deterministic stand-in for the simulator (tests and driver benchmarks; no Taichi).
+
+    The final position is ``centre + half * tanh(sum_c w_c * (a_c, b_c))`` over enabled connections, with fixed
+    pseudo-random coefficients ``a_c, b_c`` per (src, dst) pair; ``reached`` when within ``radius`` of ``goal``.
+    """
+
+    def __init__(self, goal=(270.0, 100.0), box=((0.0, 300.0), (0.0, 150.0)), radius: float = 5.0) -> None:
+        self.goal = np.asarray(goal, np.float64)
+        (x0, x1), (y0, y1) = box
+        self.centre = np.array([(x0 + x1) / 2, (y0 + y1) / 2])
+        self.half = np.array([(x1 - x0) / 2, (y1 - y0) / 2])
+        self.radius = radius
+        self.calls = 0
+
+    def evaluate(self, networks: list[Network], run_index: np.ndarray) -> Evaluation:
+        self.calls += 1
+        out = np.zeros((len(networks), 2))
+        for j, net in enumerate(networks):
+            sx = sy = 0.0
+            for c in net.connections:
+                if c.enabled:
+                    h = c.src * 0.7548776662 + c.dst * 0.5698402910
+                    sx += c.weight * np.cos(h * 12.9898)
+                    sy += c.weight * np.sin(h * 78.233)
+            out[j] = (sx, sy)
+        behaviour = self.centre + self.half * np.tanh(out / 2.0)
+        dist = np.linalg.norm(behaviour - self.goal, axis=1)
+        return Evaluation(behaviour, dist, dist < self.radius)
+
+
+def _as_callable(evaluator) -> Callable[[list[Network], np.ndarray], Evaluation]:
+    if evaluator is None:
+        raise ValueError("an evaluator is required")
+    fn = getattr(evaluator, "evaluate", None)
+    return fn if callable(fn) else evaluator
+
+
+class LockstepRuns:
+    """Many independent runs of one algorithm, advanced together.
+
+    Args:
+        params: the experiment (:class:`~ss_taichi.evo.algorithms.SearchParams`).
+        evaluator: see the module docstring (not pickled; pass it again to :meth:`from_state_dict`).
+        root_seed: the experiment's root seed.
+        n_runs: number of runs (indices ``0 .. n_runs-1``), or
+        run_indices: explicit run indices (e.g. ``[7]`` to replay run 7 alone).
+
+    Attributes:
+        runs: the :class:`~ss_taichi.evo.rtneat.SteadyStateRun` objects; :meth:`results` summarises them.
+        rounds, eval_seconds, total_seconds: counters for throughput reports.
+    """
+
+    def __init__(self, params: SearchParams, evaluator: Evaluator | Callable, *, root_seed: int,
+                 n_runs: int | None = None, run_indices: Sequence[int] | None = None,
+                 layout: Layout | None = None) -> None:
+        self.params = validate(params)
+        if (n_runs is None) == (run_indices is None):
+            raise ValueError("give exactly one of n_runs and run_indices")
+        indices = list(range(n_runs)) if run_indices is None else [int(i) for i in run_indices]
+        self.root_seed = int(root_seed)
+        self.scorer = build_scorer(self.params)
+        self.runs = [SteadyStateRun(self.params, self.scorer, i,
+                                    np.random.SeedSequence(self.root_seed, spawn_key=(i,)), layout)
+                     for i in indices]
+        self.evaluator = evaluator
+        self.initialised = False
+        self.rounds = 0
+        self.eval_seconds = 0.0
+        self.total_seconds = 0.0
+
+    # --------------------------------------------------------------------------------------- helpers
+    def _evaluate(self, networks: list[Network], owners: np.ndarray) -> Evaluation:
+        t = time.perf_counter()
+        ev = _as_callable(self.evaluator)(networks, owners)
+        self.eval_seconds += time.perf_counter() - t
+        n = len(networks)
+        b = np.asarray(ev.behaviour, np.float64)
+        d = np.asarray(ev.distance_to_goal, np.float64)
+        r = np.asarray(ev.reached, bool)
+        if b.shape != (n, 2) or d.shape != (n,) or r.shape != (n,):
+            raise ValueError(f"evaluator returned shapes {b.shape}, {d.shape}, {r.shape}; expected ({n}, 2), "
+                             f"({n},), ({n},)")
+        return Evaluation(b, d, r)
+
+    def _score(self, runs: list[SteadyStateRun], slots: list[list[int]], *, rescore: bool) -> None:
+        scores = self.scorer.score([r.scorer_state for r in runs], [r.score_batch(s) for r, s in zip(runs, slots)],
+                                   [r.rng for r in runs], rescore=rescore)
+        for r, s, v in zip(runs, slots, scores):
+            r.set_scores(s, v)
+
+    def _rescore(self, runs: list[SteadyStateRun]) -> None:
+        if runs:
+            self._score(runs, [list(r.order) for r in runs], rescore=True)
+
+    def _events(self, runs: list[SteadyStateRun]) -> None:
+        """Birth events for each run's next birth ``n`` (maze-domain.md §7.3 steps 1–2), batched over runs."""
+        up = [r for r in runs if r.needs_model_update(r.births)]
+        if up:
+            for r in up:
+                if r.births > 0:
+                    r.log_generation()
+            self.scorer.update_model([r.scorer_state for r in up], [r.population_behaviour() for r in up],
+                                     [r.rng for r in up], initial=False)
+            if self.scorer.rescore_after_update:
+                self._rescore(up)
+        rs = [r for r in runs if r.needs_rescore(r.births)]
+        if rs:
+            self._rescore(rs)
+            for r in rs:
+                r.adjust_and_respeciate()
+
+    # ------------------------------------------------------------------------------------------ API
+    def initialise(self) -> None:
+        """Spawn, evaluate and score the initial populations (maze-domain.md §7.2)."""
+        nets, owners = [], []
+        for k, r in enumerate(self.runs):
+            n = r.initial_networks()
+            nets += n
+            owners += [r.run_index] * len(n)
+        ev = self._evaluate(nets, np.asarray(owners, np.int64))
+        start = 0
+        for r in self.runs:
+            p = len(r.order)
+            sl = slice(start, start + p)
+            r.record_evaluations(list(r.order), ev.behaviour[sl], ev.distance_to_goal[sl], ev.reached[sl])
+            start += p
+        runs = self.runs
+        self.scorer.begin([r.scorer_state for r in runs], [r.population_behaviour() for r in runs],
+                          [r.rng for r in runs])
+        self._score(runs, [list(r.order) for r in runs], rescore=False)
+        self.scorer.update_model([r.scorer_state for r in runs], [r.population_behaviour() for r in runs],
+                                 [r.rng for r in runs], initial=True)
+        for r in runs:
+            r.finish_initial()
+        self.initialised = True
+
+    def step(self) -> bool:
+        """One lockstep round; returns whether any run is still active."""
+        t0 = time.perf_counter()
+        if not self.initialised:
+            self.initialise()
+            self.total_seconds += time.perf_counter() - t0
+            return self.any_active
+        runs = [r for r in self.runs if r.active]
+        if not runs:
+            return False
+        b = self.params.offspring_per_step
+        counts = [min(b, r.budget_left) for r in runs]
+        self._events(runs)
+        kids = [r.propose(c) for r, c in zip(runs, counts)]
+        nets = [k.network for ks in kids for k in ks]
+        owners = np.repeat([r.run_index for r in runs], counts)
+        ev = self._evaluate(nets, owners)
+        offsets = np.concatenate([[0], np.cumsum(counts)])
+        for i in range(max(counts)):
+            live = [j for j, r in enumerate(runs) if counts[j] > i and not r.stopped]
+            if not live:
+                break
+            live_runs = [runs[j] for j in live]
+            if i > 0:
+                self._events(live_runs)
+            slots = []
+            for j in live:
+                r = runs[j]
+                s = r.place(kids[j][i])
+                row = offsets[j] + i
+                r.record_evaluations([s], ev.behaviour[row: row + 1], ev.distance_to_goal[row: row + 1],
+                                     ev.reached[row: row + 1])
+                slots.append([s])
+            self._score(live_runs, slots, rescore=False)
+            for r, s in zip(live_runs, slots):
+                r.insert(s[0])
+        for r in runs:
+            if not r.active:
+                r.log_generation()
+        self.rounds += 1
+        self.total_seconds += time.perf_counter() - t0
+        return self.any_active
+
+    @property
+    def any_active(self) -> bool:
+        return any(r.active for r in self.runs)
+
+    def run(self, max_rounds: int | None = None, callback: Callable[[LockstepRuns], Any] | None = None
+            ) -> list[RunResult]:
+        """Step until every run has stopped (or ``max_rounds``); ``callback(self)`` after each round."""
+        k = 0
+        while (max_rounds is None or k < max_rounds) and self.step():
+            k += 1
+            if callback is not None:
+                callback(self)
+        return self.results()
+
+    def results(self) -> list[RunResult]:
+        """Per-run results, in run order."""
+        return [r.result() for r in self.runs]
+
+    @property
+    def evaluations(self) -> int:
+        return sum(r.evaluations for r in self.runs)
+
+    # ---------------------------------------------------------------------------------- checkpoints
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["evaluator"] = None
+        return state
+
+    def state_dict(self) -> dict:
+        """Everything needed to resume (genomes, archives, surprise models, RNG states), as picklable data."""
+        return {"version": STATE_VERSION, "driver": pickle.dumps(self, protocol=pickle.HIGHEST_PROTOCOL)}
+
+    @classmethod
+    def from_state_dict(cls, state: dict, evaluator: Evaluator | Callable) -> LockstepRuns:
+        if state.get("version") != STATE_VERSION:
+            raise ValueError(f"unsupported checkpoint version {state.get('version')!r}")
+        obj = pickle.loads(state["driver"])
+        obj.evaluator = evaluator
+        return obj

@@ -1,0 +1,541 @@
+"""NEAT genomes for the maze controller: innovations, mutation, crossover, compatibility.
+
+The operators follow the benchmark's rtNEAT copy as described in ``maze-domain.md`` §7.4–§7.6 and §8
+(Lehman's Novelty Search C++, on which the thesis' software is built, thesis Appendix A / Table A.1).
+Genes are stored as small parallel NumPy arrays sorted by innovation number, which keeps the per-birth
+bookkeeping lean and lets compatibility be vectorised one-against-many (:func:`compatibility_many`).
+
+Documented departures (see ``docs/algorithms.md``):
+
+* Trait mutations change no behaviour (plasticity is off) and draw no random numbers here.
+* Random numbers come from a ``numpy.random.Generator``; runs are therefore not bit-identical to the C++.
+* The recurrence test of add-link is an exact reachability test (the original caps its recursion at
+  ``nodes**2`` visits, which only matters for pathological genomes).
+* A reused split innovation whose node id is already present in the genome (the same gene split twice
+  after a re-enable) gets fresh ids instead of duplicating a node.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from ss_taichi.networks import Connection, Network, Node
+
+__all__ = [
+    "Layout",
+    "NeatParams",
+    "Genome",
+    "InnovationTracker",
+    "seed_genome",
+    "spawn_genome",
+    "mutate",
+    "mutate_weights",
+    "mutate_add_node",
+    "mutate_add_link",
+    "mutate_toggle_enable",
+    "mutate_gene_reenable",
+    "crossover",
+    "compatibility",
+    "compatibility_many",
+    "WEIGHT_CAP",
+]
+
+#: Weights are clamped to ``[-WEIGHT_CAP, WEIGHT_CAP]`` after every weight mutation (maze-domain.md §7.5).
+WEIGHT_CAP = 3.0
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Fixed node ids of a controller: bias 1, inputs 2..n_inputs+1, seed hidden, outputs (maze-domain.md §8)."""
+
+    n_inputs: int = 10
+    n_outputs: int = 2
+
+    @property
+    def n_sensors(self) -> int:
+        return self.n_inputs + 1
+
+    @property
+    def seed_hidden(self) -> int:
+        return self.n_sensors + 1
+
+    @property
+    def output_ids(self) -> tuple[int, ...]:
+        return tuple(range(self.n_sensors + 2, self.n_sensors + 2 + self.n_outputs))
+
+    @property
+    def first_free_node(self) -> int:
+        return self.n_sensors + 2 + self.n_outputs
+
+
+@dataclass(frozen=True)
+class NeatParams:
+    """rtNEAT parameters (maze.ne, maze-domain.md §9; thesis Table A.1). Validation lives in ``algorithms``."""
+
+    weight_mut_power: float = 0.8
+    disjoint_coeff: float = 1.0
+    excess_coeff: float = 1.0
+    mutdiff_coeff: float = 3.0
+    compat_threshold: float = 4.0
+    compat_floor: float = 0.3
+    compat_step: float = 0.1
+    species_target: int = 16
+    compat_period: int = 12
+    survival_thresh: float = 0.4
+    mutate_only_prob: float = 0.3
+    mutate_link_weights_prob: float = 0.6
+    mutate_toggle_enable_prob: float = 0.1
+    mutate_gene_reenable_prob: float = 0.05
+    mutate_add_node_prob: float = 0.005
+    mutate_add_link_prob: float = 0.10
+    interspecies_mate_rate: float = 0.001
+    mate_multipoint_prob: float = 0.6
+    mate_multipoint_avg_prob: float = 0.4
+    mate_only_prob: float = 0.2
+    recur_only_prob: float = 0.2
+    newlink_tries: int = 40
+    add_node_tries: int = 20
+    spawn_weight_range: float = 1.0
+    #: Births after which the innovation memory is cleared; 0 = never (the real-time loop never clears it).
+    innovation_reset_births: int = 0
+
+
+class Genome:
+    """A NEAT genome: genes sorted by innovation number, plus the list of hidden node ids.
+
+    Attributes (``G`` = number of genes):
+        innov: ``(G,)`` int64 innovation numbers, strictly increasing.
+        src, dst: ``(G,)`` int64 node ids of each link.
+        weight: ``(G,)`` float64 link weights.
+        mutnum: ``(G,)`` float64 mutation numbers (the weight after the last weight mutation, §7.6).
+        enabled: ``(G,)`` bool.
+        recurrent: ``(G,)`` bool recurrence flag (bookkeeping only; activation ignores it).
+        hidden: sorted tuple of hidden node ids.
+    """
+
+    __slots__ = ("innov", "src", "dst", "weight", "mutnum", "enabled", "recurrent", "hidden", "layout")
+
+    def __init__(self, innov, src, dst, weight, mutnum, enabled, recurrent, hidden, layout: Layout) -> None:
+        self.innov = np.asarray(innov, dtype=np.int64)
+        self.src = np.asarray(src, dtype=np.int64)
+        self.dst = np.asarray(dst, dtype=np.int64)
+        self.weight = np.asarray(weight, dtype=np.float64)
+        self.mutnum = np.asarray(mutnum, dtype=np.float64)
+        self.enabled = np.asarray(enabled, dtype=bool)
+        self.recurrent = np.asarray(recurrent, dtype=bool)
+        self.hidden = tuple(sorted(hidden))
+        self.layout = layout
+
+    # ------------------------------------------------------------------ basics
+    def __len__(self) -> int:
+        return int(self.innov.shape[0])
+
+    def copy(self) -> Genome:
+        return Genome(self.innov.copy(), self.src.copy(), self.dst.copy(), self.weight.copy(),
+                      self.mutnum.copy(), self.enabled.copy(), self.recurrent.copy(), self.hidden, self.layout)
+
+    def __getstate__(self):
+        return {k: getattr(self, k) for k in self.__slots__}
+
+    def __setstate__(self, state) -> None:
+        for k, v in state.items():
+            object.__setattr__(self, k, v)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Genome):
+            return NotImplemented
+        return (self.hidden == other.hidden and self.layout == other.layout
+                and all(np.array_equal(getattr(self, k), getattr(other, k))
+                        for k in ("innov", "src", "dst", "weight", "mutnum", "enabled", "recurrent")))
+
+    __hash__ = None  # mutable arrays
+
+    def node_ids(self) -> list[int]:
+        """All node ids sorted (the original's node list order: sensors, seed hidden, outputs, added)."""
+        lay = self.layout
+        return sorted([*range(1, lay.n_sensors + 1), *lay.output_ids, *self.hidden])
+
+    @property
+    def n_connections(self) -> int:
+        """Number of enabled links (genome complexity as reported in the thesis)."""
+        return int(self.enabled.sum())
+
+    @property
+    def n_hidden(self) -> int:
+        return len(self.hidden)
+
+    def insert_genes(self, innov, src, dst, weight, mutnum, enabled, recurrent) -> None:
+        """Insert genes keeping innovation order (the original's ``add_gene``)."""
+        innov = np.atleast_1d(np.asarray(innov, np.int64))
+        pos = np.searchsorted(self.innov, innov)
+        self.innov = np.insert(self.innov, pos, innov)
+        self.src = np.insert(self.src, pos, src)
+        self.dst = np.insert(self.dst, pos, dst)
+        self.weight = np.insert(self.weight, pos, weight)
+        self.mutnum = np.insert(self.mutnum, pos, mutnum)
+        self.enabled = np.insert(self.enabled, pos, enabled)
+        self.recurrent = np.insert(self.recurrent, pos, recurrent)
+
+    # ----------------------------------------------------------------- compile
+    def to_network(self) -> Network:
+        """Compile to a :class:`Network`: nodes sorted by id, connections in gene (innovation) order."""
+        lay = self.layout
+        nodes = _static_nodes(lay) + tuple(_hidden_node(h) for h in self.hidden)
+        nodes = tuple(sorted(nodes, key=lambda n: n.id))
+        conns = tuple(Connection(int(s), int(d), float(w), bool(e)) for s, d, w, e in
+                      zip(self.src.tolist(), self.dst.tolist(), self.weight.tolist(), self.enabled.tolist()))
+        return Network(nodes, conns)
+
+
+@lru_cache(maxsize=8)
+def _static_nodes(layout: Layout) -> tuple[Node, ...]:
+    sensors = (Node(1, "bias", "identity"),) + tuple(Node(i, "input", "identity")
+                                                     for i in range(2, layout.n_sensors + 1))
+    return sensors + tuple(Node(i, "output", "sigmoid") for i in layout.output_ids)
+
+
+@lru_cache(maxsize=4096)
+def _hidden_node(node_id: int) -> Node:
+    return Node(node_id, "hidden", "sigmoid")
+
+
+def seed_genome(layout: Layout | None = None) -> Genome:
+    """The 11 -> 1 -> 2 start genome with zero weights (maze-domain.md §8; innovations 1..13)."""
+    layout = layout or Layout()
+    h = layout.seed_hidden
+    src = [*range(1, layout.n_sensors + 1), *([h] * layout.n_outputs)]
+    dst = [*([h] * layout.n_sensors), *layout.output_ids]
+    g = len(src)
+    return Genome(np.arange(1, g + 1), src, dst, np.zeros(g), np.zeros(g), np.ones(g, bool),
+                  np.zeros(g, bool), (h,), layout)
+
+
+def spawn_genome(seed: Genome, rng: np.random.Generator, weight_range: float = 1.0) -> Genome:
+    """A copy of ``seed`` with every weight replaced by U[-weight_range, weight_range] (§7.2); mutnum = weight."""
+    g = seed.copy()
+    g.weight = rng.uniform(-weight_range, weight_range, len(g))
+    g.mutnum = g.weight.copy()
+    return g
+
+
+class InnovationTracker:
+    """Per-run innovation memory (the original's ``pop->innovations`` list, kept as dicts).
+
+    The same structural mutation in the same run gets the same innovation number(s): a new link is keyed by
+    ``(src, dst, recurrent)`` and also reuses the first occurrence's weight, as the original does; a node split
+    is keyed by ``(src, dst, split innovation)`` and reuses the new node id and both innovation numbers.
+    The original real-time loop never clears this memory, so neither do we by default
+    (``NeatParams.innovation_reset_births`` > 0 clears it every that many births, like generational NEAT).
+    """
+
+    def __init__(self, next_innov: int, next_node: int) -> None:
+        self.next_innov = int(next_innov)
+        self.next_node = int(next_node)
+        self.links: dict[tuple[int, int, bool], tuple[int, float]] = {}
+        self.splits: dict[tuple[int, int, int], tuple[int, int, int]] = {}
+
+    @classmethod
+    def for_seed(cls, seed: Genome) -> InnovationTracker:
+        return cls(int(seed.innov.max()) + 1, seed.layout.first_free_node)
+
+    def clear(self) -> None:
+        self.links.clear()
+        self.splits.clear()
+
+
+# ---------------------------------------------------------------------------------------- mutations
+def mutate_weights(genome: Genome, rng: np.random.Generator, power: float = 0.8) -> None:
+    """Uniform severe/non-severe weight mutation with rate 1.0 (maze-domain.md §7.5), in place.
+
+    Per call ``severe`` w.p. 0.5. Per gene: step ``U[-power, power]`` and ``u ~ U[0, 1)``; perturb if
+    ``u > g``, replace if ``c < u <= g``, else unchanged, with (g, c) = (0.3, 0.1) when severe, (0.5, 0.3) for
+    genes with index > 0.8 G in genomes of >= 10 genes, else (0, 0). Then clamp to ±3 and set mutnum = weight.
+    """
+    n = len(genome)
+    if n == 0:
+        return
+    severe = rng.random() < 0.5
+    step = rng.uniform(-power, power, n)
+    u = rng.random(n)
+    if severe:
+        g = np.full(n, 0.3)
+        c = np.full(n, 0.1)
+    else:
+        g = np.zeros(n)
+        c = np.zeros(n)
+        if n >= 10:
+            tail = np.arange(n) > 0.8 * n
+            g[tail] = 0.5
+            c[tail] = 0.3
+    w = genome.weight
+    w = np.where(u > g, w + step, np.where(u > c, step, w))
+    np.clip(w, -WEIGHT_CAP, WEIGHT_CAP, out=w)
+    genome.weight = w
+    genome.mutnum = w.copy()
+
+
+def mutate_toggle_enable(genome: Genome, rng: np.random.Generator) -> None:
+    """Flip one random gene; disable only if its source keeps another enabled outgoing link (§7.4)."""
+    n = len(genome)
+    if n == 0:
+        return
+    i = int(rng.integers(n))
+    if genome.enabled[i]:
+        others = (genome.src == genome.src[i]) & genome.enabled
+        others[i] = False
+        if others.any():
+            genome.enabled[i] = False
+    else:
+        genome.enabled[i] = True
+
+
+def mutate_gene_reenable(genome: Genome) -> None:
+    """Enable the first disabled gene in genome order (§7.4)."""
+    off = np.flatnonzero(~genome.enabled)
+    if off.size:
+        genome.enabled[off[0]] = True
+
+
+def mutate_add_node(genome: Genome, tracker: InnovationTracker, rng: np.random.Generator,
+                    tries: int = 20) -> bool:
+    """Split a random enabled, non-bias link (up to ``tries`` draws): in-link weight 1.0, out-link 0.3 x old."""
+    n = len(genome)
+    if n == 0:
+        return False
+    found = -1
+    for _ in range(tries):
+        i = int(rng.integers(n))
+        if genome.enabled[i] and genome.src[i] != 1:
+            found = i
+            break
+    if found < 0:
+        return False
+    i = found
+    genome.enabled[i] = False
+    s, d, old_w, old_innov = int(genome.src[i]), int(genome.dst[i]), float(genome.weight[i]), int(genome.innov[i])
+    recur = bool(genome.recurrent[i])
+    key = (s, d, old_innov)
+    hit = tracker.splits.get(key)
+    if hit is not None and hit[0] not in genome.hidden:
+        node, i1, i2 = hit
+    else:
+        node = tracker.next_node
+        i1, i2 = tracker.next_innov, tracker.next_innov + 1
+        tracker.next_node += 1
+        tracker.next_innov += 2
+        if hit is None:
+            tracker.splits[key] = (node, i1, i2)
+    # The original gives both new genes mutation number 0 (Gene(..., 0)).
+    genome.insert_genes([i1, i2], [s, node], [node, d], [1.0, 0.3 * old_w], [0.0, 0.0], [True, True],
+                        [recur, False])
+    genome.hidden = tuple(sorted((*genome.hidden, node)))
+    return True
+
+
+def _is_recur(genome: Genome, potin: int, potout: int) -> bool:
+    """True if ``potin == potout`` or ``potout`` is an ancestor of ``potin`` via enabled non-recurrent links."""
+    if potin == potout:
+        return True
+    mask = genome.enabled & ~genome.recurrent
+    src = genome.src[mask].tolist()
+    dst = genome.dst[mask].tolist()
+    incoming: dict[int, list[int]] = {}
+    for a, b in zip(src, dst):
+        incoming.setdefault(b, []).append(a)
+    stack, seen = [potin], {potin}
+    while stack:
+        node = stack.pop()
+        for a in incoming.get(node, ()):
+            if a == potout:
+                return True
+            if a not in seen:
+                seen.add(a)
+                stack.append(a)
+    return False
+
+
+def mutate_add_link(genome: Genome, tracker: InnovationTracker, rng: np.random.Generator,
+                    tries: int = 40, recur_only_prob: float = 0.2) -> bool:
+    """Add a link (maze-domain.md §7.4 step 2, the original ``mutate_add_link``).
+
+    With probability ``recur_only_prob`` look for a recurrent link (each try a self-loop w.p. 0.5), otherwise a
+    feed-forward one. Links touching an output count as recurrent, as in the original. A novel link gets weight
+    U[-1, 1] (mutnum = weight); a link matching a remembered innovation reuses its number and weight
+    (mutnum 0), as the original does.
+    """
+    nodes = genome.node_ids()
+    n_nodes = len(nodes)
+    first_ns = genome.layout.n_sensors
+    outputs = set(genome.layout.output_ids)
+    do_recur = rng.random() < recur_only_prob
+    found = False
+    n1 = n2 = 0
+    for _ in range(tries):
+        if do_recur and rng.random() > 0.5:
+            a = b = int(rng.integers(first_ns, n_nodes))
+        else:
+            a = int(rng.integers(0, n_nodes))
+            b = int(rng.integers(first_ns, n_nodes))
+        n1, n2 = nodes[a], nodes[b]
+        exists = bool(np.any((genome.src == n1) & (genome.dst == n2) & (genome.recurrent == do_recur)))
+        if exists:
+            continue
+        recur = _is_recur(genome, n1, n2) or n1 in outputs or n2 in outputs
+        if recur == do_recur:
+            found = True
+            break
+    if not found:
+        return False
+    key = (n1, n2, do_recur)
+    hit = tracker.links.get(key)
+    if hit is None:
+        w = float(rng.random() * (1.0 if rng.random() > 0.5 else -1.0))
+        innov = tracker.next_innov
+        tracker.next_innov += 1
+        tracker.links[key] = (innov, w)
+        mut = w
+    else:
+        innov, w = hit
+        mut = 0.0
+    if np.any(genome.innov == innov):
+        # Same link innovation already present (e.g. disabled copy): the original would duplicate it; we
+        # re-enable instead so that innovation numbers stay unique within a genome.
+        genome.enabled[genome.innov == innov] = True
+        return True
+    genome.insert_genes([innov], [n1], [n2], [w], [mut], [True], [do_recur])
+    return True
+
+
+def mutate(genome: Genome, tracker: InnovationTracker, rng: np.random.Generator, p: NeatParams) -> None:
+    """One mutation event (exclusive order: add-node, else add-link, else the non-structural ones), in place."""
+    if rng.random() < p.mutate_add_node_prob:
+        mutate_add_node(genome, tracker, rng, p.add_node_tries)
+    elif rng.random() < p.mutate_add_link_prob:
+        mutate_add_link(genome, tracker, rng, p.newlink_tries, p.recur_only_prob)
+    else:
+        # Trait mutations (random/link/node trait) have no effect and draw nothing here.
+        if rng.random() < p.mutate_link_weights_prob:
+            mutate_weights(genome, rng, p.weight_mut_power)
+        if rng.random() < p.mutate_toggle_enable_prob:
+            mutate_toggle_enable(genome, rng)
+        if rng.random() < p.mutate_gene_reenable_prob:
+            mutate_gene_reenable(genome)
+
+
+# ---------------------------------------------------------------------------------------- crossover
+def crossover(mom: Genome, dad: Genome, rng: np.random.Generator, *, average: bool) -> Genome:
+    """Multipoint (``average=False``) or multipoint-average crossover (maze-domain.md §7.4).
+
+    Genes are aligned by innovation number. Matching genes come from a random parent (or have their weight and
+    mutation number averaged); a matching gene is disabled w.p. 0.75 when either copy is disabled (a copied
+    disabled gene stays disabled). All disjoint and excess genes of both parents are inherited. A gene is dropped
+    if it duplicates a link already in the child: same (src, dst, recurrent), or the reversed pair when both are
+    non-recurrent.
+    """
+    mi, di = mom.innov, dad.innov
+    allin = np.union1d(mi, di)
+    im = np.searchsorted(mi, allin)
+    idd = np.searchsorted(di, allin)
+    in_m = (im < len(mi)) & (mi[np.minimum(im, len(mi) - 1)] == allin) if len(mi) else np.zeros(len(allin), bool)
+    in_d = (idd < len(di)) & (di[np.minimum(idd, len(di) - 1)] == allin) if len(di) else np.zeros(len(allin), bool)
+    n = len(allin)
+    both = in_m & in_d
+    nb = int(both.sum())
+    # Per-gene source: True = mom. Draws are made for matching genes only, in innovation order.
+    from_mom = in_m.copy()
+    src = np.empty(n, np.int64)
+    dst = np.empty(n, np.int64)
+    w = np.empty(n)
+    mut = np.empty(n)
+    en = np.empty(n, bool)
+    rec = np.empty(n, bool)
+    imc = np.minimum(im, max(len(mi) - 1, 0))
+    idc = np.minimum(idd, max(len(di) - 1, 0))
+    if nb:
+        pick_mom = rng.random(nb) < 0.5
+        disable_draw = rng.random(nb) < 0.75
+    fm = from_mom & ~both
+    fd = ~in_m
+    for arrname, target in (("src", src), ("dst", dst), ("weight", w), ("mutnum", mut),
+                            ("enabled", en), ("recurrent", rec)):
+        a_m = getattr(mom, arrname)
+        a_d = getattr(dad, arrname)
+        if fm.any():
+            target[fm] = a_m[imc[fm]]
+        if fd.any():
+            target[fd] = a_d[idc[fd]]
+        if nb:
+            vm = a_m[imc[both]]
+            vd = a_d[idc[both]]
+            if average and arrname in ("weight", "mutnum"):
+                target[both] = (vm + vd) / 2.0
+            elif arrname == "enabled":
+                either_off = ~(vm & vd)
+                chosen = np.ones(nb, bool) if average else np.where(pick_mom, vm, vd)
+                target[both] = chosen & ~(either_off & disable_draw)
+            else:
+                target[both] = np.where(pick_mom, vm, vd)
+    # Duplicate-link check, in innovation order (small loop; genomes are tens of genes).
+    keep = np.ones(n, bool)
+    seen: set[tuple[int, int, bool]] = set()
+    seen_ff: set[tuple[int, int]] = set()
+    for k, (s, d, r) in enumerate(zip(src.tolist(), dst.tolist(), rec.tolist())):
+        if (s, d, r) in seen or (not r and (d, s) in seen_ff):
+            keep[k] = False
+            continue
+        seen.add((s, d, r))
+        if not r:
+            seen_ff.add((s, d))
+    if not keep.all():
+        allin, src, dst, w, mut, en, rec = (x[keep] for x in (allin, src, dst, w, mut, en, rec))
+    lay = mom.layout
+    fixed = lay.n_sensors
+    outs = set(lay.output_ids)
+    hidden = {x for x in (*src.tolist(), *dst.tolist()) if x > fixed and x not in outs}
+    return Genome(allin, src, dst, w, mut, en, rec, hidden, lay)
+
+
+# ------------------------------------------------------------------------------------ compatibility
+def compatibility(a: Genome, b: Genome, p: NeatParams | None = None) -> float:
+    """δ = c_d·D + c_e·E + c_w·W̄ without size normalisation (maze-domain.md §7.6; Table A.1 c1, c2, c3)."""
+    return float(compatibility_many(a, [b], p)[0])
+
+
+def compatibility_many(a: Genome, others: list[Genome], p: NeatParams | None = None) -> np.ndarray:
+    """Compatibility of ``a`` with each genome in ``others``; returns ``(len(others),)`` float64.
+
+    W̄ is the mean |mutnum difference| over matching genes (0 if none match); excess genes are those beyond the
+    other genome's largest innovation number.
+    """
+    p = p or NeatParams()
+    m = len(others)
+    if m == 0:
+        return np.zeros(0)
+    lens = np.fromiter((len(o) for o in others), np.int64, m)
+    seg = np.repeat(np.arange(m), lens)
+    b_innov = np.concatenate([o.innov for o in others]) if lens.sum() else np.zeros(0, np.int64)
+    b_mut = np.concatenate([o.mutnum for o in others]) if lens.sum() else np.zeros(0)
+    la = len(a)
+    if la:
+        pos = np.searchsorted(a.innov, b_innov)
+        posc = np.minimum(pos, la - 1)
+        match = a.innov[posc] == b_innov
+        diff = np.where(match, np.abs(a.mutnum[posc] - b_mut), 0.0)
+        a_max = a.innov[-1]
+    else:
+        match = np.zeros(len(b_innov), bool)
+        diff = np.zeros(len(b_innov))
+        a_max = -1
+    n_match = np.bincount(seg, weights=match, minlength=m)
+    sum_diff = np.bincount(seg, weights=diff, minlength=m)
+    b_excess = np.bincount(seg, weights=(b_innov > a_max), minlength=m)
+    b_max = np.array([o.innov[-1] if len(o) else -1 for o in others], np.int64)
+    a_excess = la - np.searchsorted(a.innov, b_max, side="right") if la else np.zeros(m)
+    unmatched = la + lens - 2 * n_match
+    excess = a_excess + b_excess
+    disjoint = unmatched - excess
+    wbar = np.divide(sum_diff, n_match, out=np.zeros(m), where=n_match > 0)
+    return p.disjoint_coeff * disjoint + p.excess_coeff * excess + p.mutdiff_coeff * wbar

@@ -1,0 +1,144 @@
+"""Novelty search pieces: behaviour distances, k-nearest-neighbour means and the novelty archive.
+
+Novelty score (thesis Eq. 2.3; Lehman & Stanley 2011): ``rho(x) = (1/k) sum_{i<=k} dist(x, mu_i)`` over the k
+nearest behaviours in archive ∪ population, the individual itself included (maze-domain.md §6.2). The archive
+follows the original's dynamic threshold (maze-domain.md §6.1, §6.3).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+__all__ = ["METRICS", "pairwise_distance", "knn_mean", "ArchiveParams", "NoveltyArchive"]
+
+#: ``euclidean`` (thesis §4.1.2) or ``mean_abs`` = (|dx| + |dy|) / 2, the original code's metric (§5).
+METRICS = ("euclidean", "mean_abs")
+
+
+def pairwise_distance(a: np.ndarray, b: np.ndarray, metric: str = "euclidean") -> np.ndarray:
+    """Distances between ``(n, d)`` and ``(m, d)`` behaviours; returns ``(n, m)`` float64."""
+    a = np.asarray(a, np.float64)
+    b = np.asarray(b, np.float64)
+    diff = a[:, None, :] - b[None, :, :]
+    if metric == "euclidean":
+        return np.sqrt(np.einsum("nmd,nmd->nm", diff, diff))
+    if metric == "mean_abs":
+        return np.abs(diff).mean(axis=2)
+    raise ValueError(f"unknown metric {metric!r}")
+
+
+def knn_mean(queries: np.ndarray, refs: np.ndarray, k: int, metric: str = "euclidean") -> np.ndarray:
+    """Mean distance of each query to its ``k`` nearest references (all of them if fewer than ``k``).
+
+    Args:
+        queries: ``(q, d)`` behaviours.
+        refs: ``(m, d)`` reference behaviours (may contain the queries themselves, giving zero distances).
+    Returns:
+        ``(q,)`` float64; zeros when ``refs`` is empty.
+    """
+    queries = np.asarray(queries, np.float64)
+    refs = np.asarray(refs, np.float64)
+    q, m = len(queries), len(refs)
+    if m == 0 or q == 0:
+        return np.zeros(q)
+    kk = min(k, m)
+    if q * m <= 20000:
+        d = pairwise_distance(queries, refs, metric)
+        if kk < m:
+            d = np.partition(d, kk - 1, axis=1)[:, :kk]
+        return d.mean(axis=1)
+    # Larger problems: a k-d tree (Minkowski p=2, or p=1 halved for the mean absolute difference).
+    p = 2 if metric == "euclidean" else 1
+    d, _ = cKDTree(refs).query(queries, k=kk, p=p)
+    d = np.asarray(d).reshape(q, kk)
+    if metric == "mean_abs":
+        d = d / refs.shape[1]
+    return d.mean(axis=1)
+
+
+@dataclass(frozen=True)
+class ArchiveParams:
+    """Archive constants (maze-domain.md §6.1; thesis Table A.1 initial threshold 6.0)."""
+
+    threshold: float = 6.0
+    floor: float = 0.25
+    lower_after: int = 10
+    lower_factor: float = 0.95
+    raise_above: int = 4
+    raise_factor: float = 1.2
+    metric: str = "euclidean"
+
+
+class NoveltyArchive:
+    """A growing archive of behaviours with the original's dynamic admission threshold.
+
+    Attributes:
+        points: ``(size, d)`` archived behaviours (a view of the internal buffer).
+        threshold: current admission threshold.
+        added_since_update: admissions since the last :meth:`update_threshold`.
+    """
+
+    def __init__(self, params: ArchiveParams, dim: int = 2) -> None:
+        self.params = params
+        self._buf = np.zeros((64, dim))
+        self.size = 0
+        self.threshold = float(params.threshold)
+        self.timeout = 0
+        self.added_since_update = 0
+
+    @property
+    def points(self) -> np.ndarray:
+        return self._buf[: self.size]
+
+    def _append(self, point: np.ndarray) -> None:
+        if self.size == len(self._buf):
+            self._buf = np.concatenate([self._buf, np.zeros_like(self._buf)])
+        self._buf[self.size] = point
+        self.size += 1
+        self.added_since_update += 1
+
+    def update_threshold(self) -> None:
+        """Once per generation, before admission (§6.3 step 1): lower after 10 empty updates, raise if > 4 added."""
+        p = self.params
+        a = self.added_since_update
+        if a == 0:
+            self.timeout += 1
+        else:
+            self.timeout = 0
+        if self.timeout >= p.lower_after:
+            self.threshold = max(p.floor, self.threshold * p.lower_factor)
+            self.timeout = 0
+        if a > p.raise_above:
+            self.threshold *= p.raise_factor
+        self.added_since_update = 0
+
+    def admission_pass(self, behaviours: np.ndarray) -> int:
+        """Test every behaviour in order (``(n, d)``): admit if nearest-archive distance > threshold (strict).
+
+        An empty archive admits the first one unconditionally; admitted points count for later ones. Returns the
+        number admitted.
+        """
+        behaviours = np.asarray(behaviours, np.float64)
+        metric = self.params.metric
+        added = 0
+        if len(behaviours) == 0:
+            return 0
+        start = 0
+        if self.size == 0:
+            self._append(behaviours[0])
+            added += 1
+            start = 1
+        # Distances to the archive as it was, then updated incrementally with new admissions.
+        nearest = pairwise_distance(behaviours[start:], self.points, metric).min(axis=1)
+        for j in range(start, len(behaviours)):
+            if nearest[j - start] > self.threshold:
+                self._append(behaviours[j])
+                added += 1
+                rest = behaviours[j + 1:]
+                if len(rest):
+                    dnew = pairwise_distance(rest, behaviours[j: j + 1], metric)[:, 0]
+                    np.minimum(nearest[j - start + 1:], dnew, out=nearest[j - start + 1:])
+        return added

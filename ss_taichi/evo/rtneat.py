@@ -1,0 +1,420 @@
+"""Steady-state NEAT (rtNEAT) population for one run, split into phases so that many runs can be lock-stepped.
+
+Follows maze-domain.md §7.2–§7.4 (the benchmark's real-time loop): roulette over species averages, uniform
+parents from the top 40 %, one offspring per birth, removal of the lowest fitness ÷ species size (newborn
+eligible), compatibility threshold ±0.1 toward 16 species every 12 births (floor 0.3), re-scoring and
+re-speciation every 12 births, model/archive update every population-size births.
+
+Speed: genomes never change after birth, so pairwise compatibilities are cached in a ``(capacity, capacity)``
+matrix (NaN = unknown) and re-speciation is vectorised between the (rare) organisms that change species — the
+result is identical to the original's sequential first-match pass.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ss_taichi.evo.algorithms import SearchParams
+from ss_taichi.evo.neat import (
+    Genome,
+    InnovationTracker,
+    Layout,
+    compatibility_many,
+    crossover,
+    mutate,
+    seed_genome,
+    spawn_genome,
+)
+from ss_taichi.evo.scorers import ScoreBatch, Scorer
+
+__all__ = ["Species", "Child", "GenerationStats", "RunResult", "SteadyStateRun"]
+
+
+@dataclass
+class Species:
+    """A species: ``members`` are population slots in join order (``members[0]`` is the representative)."""
+
+    id: int
+    members: list[int] = field(default_factory=list)
+    average: float = 0.0
+
+
+@dataclass
+class Child:
+    """An offspring waiting for evaluation."""
+
+    genome: Genome
+    network: object
+
+
+@dataclass
+class GenerationStats:
+    """One row of the per-generation log (recorded at every multiple of ``P`` births and at the end)."""
+
+    births: int
+    evaluations: int
+    best_distance: float        # best (smallest) final distance to the goal over all evaluations so far
+    population_best_distance: float
+    mean_score: float
+    n_species: int
+    compat_threshold: float
+    archive_size: float = float("nan")
+    mean_connections: float = float("nan")
+    mean_hidden: float = float("nan")
+
+
+@dataclass
+class RunResult:
+    """Per-run outcome.
+
+    Attributes:
+        run_index: index of the run (its seed is ``SeedSequence(root, spawn_key=(run_index,))``).
+        evaluations: evaluations performed.
+        evaluations_to_solve: evaluations up to and including the first solver, or ``None``.
+        champion: the first solver's genome, else the genome with the smallest final distance seen.
+        champion_distance: its final distance to the goal.
+        generations: per-generation statistics.
+        positions: ``(evaluations, 2)`` float32 final positions of every evaluation (empty if not recorded).
+        connections, hidden_nodes: champion complexity (enabled links, hidden nodes).
+    """
+
+    run_index: int
+    evaluations: int
+    evaluations_to_solve: int | None
+    champion: Genome
+    champion_distance: float
+    generations: list[GenerationStats]
+    positions: np.ndarray
+    connections: int
+    hidden_nodes: int
+
+
+class SteadyStateRun:
+    """One rtNEAT run. Drive it through :class:`ss_taichi.evo.lockstep.LockstepRuns` (or by hand):
+
+    ``initial_networks()`` → evaluate → ``tell_initial(...)``; then per birth ``n``: the driver runs the
+    batched events (:meth:`needs_model_update`, :meth:`needs_rescore`), ``propose(B)`` → evaluate →
+    ``place`` / score / ``insert`` for each child.
+    """
+
+    def __init__(self, params: SearchParams, scorer: Scorer, run_index: int, seed_sequence: np.random.SeedSequence,
+                 layout: Layout | None = None) -> None:
+        self.params = params
+        self.neat = params.neat
+        self.scorer = scorer
+        self.run_index = int(run_index)
+        self.rng = np.random.default_rng(seed_sequence)
+        self.layout = layout or Layout()
+        p = params.population_size
+        self.capacity = cap = p + params.offspring_per_step
+        self.genomes: list[Genome | None] = [None] * cap
+        self.behaviour = np.zeros((cap, 2))
+        self.distance = np.full(cap, np.inf)
+        self.fitness = np.zeros(cap)
+        self.spid = np.full(cap, -1, np.int64)
+        self.order: list[int] = []
+        self.free: list[int] = list(range(cap - 1, -1, -1))
+        self.species: list[Species] = []
+        self.sp_by_id: dict[int, Species] = {}
+        self.last_species_id = 0
+        self.sp_size = np.zeros(64)  # species id -> member count (vectorised remove_worst)
+        self.compat = np.full((cap, cap), np.nan)
+        self.compat_threshold = float(self.neat.compat_threshold)
+        seed = seed_genome(self.layout)
+        self.seed = seed
+        self.tracker = InnovationTracker.for_seed(seed)
+        self.scorer_state = scorer.new_state(cap)
+        self.births = 0
+        self.evaluations = 0
+        self.solved_at: int | None = None
+        self.stopped = False
+        self.champion: Genome | None = None
+        self.champion_distance = np.inf
+        self.best_distance = np.inf
+        self.stats: list[GenerationStats] = []
+        self._positions = np.zeros((0, 2), np.float32)
+
+    # ------------------------------------------------------------------------------- population basics
+    def _take_slot(self, genome: Genome) -> int:
+        s = self.free.pop()
+        self.genomes[s] = genome
+        self.compat[s, :] = np.nan
+        self.compat[:, s] = np.nan
+        self.compat[s, s] = 0.0
+        return s
+
+    def population_behaviour(self) -> np.ndarray:
+        """``(P', 2)`` behaviours in population order."""
+        return self.behaviour[self.order]
+
+    def _compat_block(self, rows: list[int], cols: list[int]) -> np.ndarray:
+        """``(len(rows), len(cols))`` compatibilities, filling the cache where unknown."""
+        ri = np.asarray(rows, np.int64)
+        ci = np.asarray(cols, np.int64)
+        block = self.compat[np.ix_(ri, ci)]
+        missing = np.isnan(block)
+        if missing.any():
+            miss_cols = np.flatnonzero(missing.any(axis=0))
+            miss_rows = np.flatnonzero(missing.any(axis=1))
+            genomes = self.genomes
+            if len(miss_cols) <= len(miss_rows):
+                for j in miss_cols:
+                    col = int(ci[j])
+                    need = ri[missing[:, j]]
+                    vals = compatibility_many(genomes[col], [genomes[r] for r in need], self.neat)
+                    self.compat[need, col] = vals
+                    self.compat[col, need] = vals
+                    block[missing[:, j], j] = vals
+            else:
+                for i in miss_rows:
+                    row = int(ri[i])
+                    need = ci[missing[i]]
+                    vals = compatibility_many(genomes[row], [genomes[c] for c in need], self.neat)
+                    self.compat[row, need] = vals
+                    self.compat[need, row] = vals
+                    block[i, missing[i]] = vals
+        return block
+
+    def _estimate(self, sp: Species) -> None:
+        sp.average = float(self.fitness[sp.members].mean()) if sp.members else 0.0
+
+    def _new_species(self) -> Species:
+        self.last_species_id += 1
+        sp = Species(self.last_species_id)
+        self.species.append(sp)
+        self.sp_by_id[sp.id] = sp
+        return sp
+
+    def _drop_species(self, sp: Species) -> None:
+        self.species.remove(sp)
+        del self.sp_by_id[sp.id]
+
+    def _first_match(self, slot: int) -> Species | None:
+        """First species (list order) whose representative is within the threshold (maze-domain.md §7.4)."""
+        if not self.species:
+            return None
+        reps = [sp.members[0] for sp in self.species]
+        ok = self._compat_block([slot], reps)[0] < self.compat_threshold
+        if not ok.any():
+            return None
+        return self.species[int(ok.argmax())]
+
+    def _join(self, slot: int, sp: Species) -> None:
+        sp.members.append(slot)
+        self.spid[slot] = sp.id
+        if sp.id >= len(self.sp_size):
+            self.sp_size = np.concatenate([self.sp_size, np.zeros(max(sp.id + 1, len(self.sp_size)))])
+        self.sp_size[sp.id] += 1
+
+    def _leave(self, slot: int, sp: Species) -> None:
+        sp.members.remove(slot)
+        self.sp_size[sp.id] -= 1
+
+    # -------------------------------------------------------------------------------- initialisation
+    def initial_networks(self) -> list:
+        """Spawn and speciate ``P`` randomised seed genomes (§7.2 steps 1–2); return their networks."""
+        nets = []
+        for _ in range(self.params.population_size):
+            g = spawn_genome(self.seed, self.rng, self.neat.spawn_weight_range)
+            s = self._take_slot(g)
+            self.order.append(s)
+            sp = self._first_match(s) or self._new_species()
+            self._join(s, sp)
+            nets.append(g.to_network())
+        return nets
+
+    def record_evaluations(self, slots: list[int], behaviour: np.ndarray, distance: np.ndarray,
+                           reached: np.ndarray) -> None:
+        """Store evaluation results for ``slots`` (in birth order) and track solution / champion."""
+        if self.params.record_positions:
+            need = self.evaluations + len(slots)
+            if need > len(self._positions):
+                grow = np.zeros((max(need, 2 * len(self._positions), 256), 2), np.float32)
+                grow[: self.evaluations] = self._positions[: self.evaluations]
+                self._positions = grow
+            self._positions[self.evaluations: need] = behaviour[: len(slots)]
+        for k, s in enumerate(slots):
+            self.evaluations += 1
+            self.behaviour[s] = behaviour[k]
+            self.distance[s] = distance[k]
+            if self.solved_at is None and reached[k]:
+                self.solved_at = self.evaluations
+                self.champion = self.genomes[s]
+                self.champion_distance = float(distance[k])
+            elif self.solved_at is None and distance[k] < self.champion_distance:
+                self.champion = self.genomes[s]
+                self.champion_distance = float(distance[k])
+            self.best_distance = min(self.best_distance, float(distance[k]))
+
+    def score_batch(self, slots: list[int]) -> ScoreBatch:
+        s = np.asarray(slots, np.int64)
+        return ScoreBatch(s, self.behaviour[s], self.distance[s], self.population_behaviour())
+
+    def set_scores(self, slots, scores: np.ndarray) -> None:
+        self.fitness[np.asarray(slots, np.int64)] = scores
+
+    def finish_initial(self) -> None:
+        """§7.2 step 5: species averages after the initial scoring; first log row."""
+        for sp in self.species:
+            self._estimate(sp)
+        if self.solved_at is not None and self.params.stops_at_solution:
+            self.stopped = True
+        self.log_generation()
+
+    # ------------------------------------------------------------------------------------ events
+    def needs_model_update(self, n: int) -> bool:
+        return n % self.params.population_size == 0
+
+    def needs_rescore(self, n: int) -> bool:
+        return n % self.neat.compat_period == 0
+
+    def adjust_and_respeciate(self) -> None:
+        """§7.3 step 2.2–2.3: threshold ±step toward the target, floor, then re-speciate everyone."""
+        nsp = len(self.species)
+        if nsp < self.neat.species_target:
+            self.compat_threshold -= self.neat.compat_step
+        elif nsp > self.neat.species_target:
+            self.compat_threshold += self.neat.compat_step
+        self.compat_threshold = max(self.compat_threshold, self.neat.compat_floor)
+        self.respeciate()
+
+    def respeciate(self) -> None:
+        """Sequential first-match reassignment of every organism in population order (``reassign_species``),
+        vectorised between switches."""
+        order = list(self.order)
+        i = 0
+        while i < len(order):
+            rest = order[i:]
+            reps = [sp.members[0] for sp in self.species]
+            block = self._compat_block(rest, reps) < self.compat_threshold
+            first = np.where(block.any(axis=1), block.argmax(axis=1), -1)
+            index_of = {sp.id: j for j, sp in enumerate(self.species)}
+            current = np.fromiter((index_of[int(self.spid[s])] for s in rest), np.int64, len(rest))
+            diff = np.flatnonzero(first != current)
+            if diff.size == 0:
+                break
+            j = int(diff[0])
+            slot = rest[j]
+            old = self.sp_by_id[int(self.spid[slot])]
+            new = self.species[int(first[j])] if first[j] >= 0 else self._new_species()
+            self._leave(slot, old)
+            self._join(slot, new)
+            if not old.members:
+                self._drop_species(old)
+            else:
+                self._estimate(old)
+            self._estimate(new)
+            i += j + 1
+
+    # ---------------------------------------------------------------------------------- reproduction
+    def _choose_species(self) -> Species:
+        """Roulette wheel on species averages (``choose_parent_species``; averages may be stale, §7.3)."""
+        avgs = np.fromiter((sp.average for sp in self.species), np.float64, len(self.species))
+        total = float(avgs.sum())
+        marble = self.rng.random() * total
+        idx = int(np.searchsorted(np.cumsum(avgs), marble, side="left"))
+        return self.species[min(idx, len(self.species) - 1)]
+
+    def _reproduce_one(self, sp: Species) -> Genome:
+        """``Species::reproduce_one`` (maze-domain.md §7.4)."""
+        p = self.neat
+        rng = self.rng
+        members = np.asarray(sp.members, np.int64)
+        ranked = members[np.argsort(-self.fitness[members], kind="stable")]
+        pool = int(np.floor((len(ranked) - 1) * p.survival_thresh))
+        if pool == 0 or rng.random() < p.mutate_only_prob:
+            mom = int(ranked[rng.integers(0, pool + 1)])
+            child = self.genomes[mom].copy()
+            mutate(child, self.tracker, rng, p)
+            return child
+        mom = int(ranked[rng.integers(0, pool + 1)])
+        if rng.random() > p.interspecies_mate_rate:
+            dad = int(ranked[rng.integers(0, pool + 1)])
+        else:
+            other = sp
+            tries = 0
+            while other is sp and tries < 5:
+                mult = min(rng.standard_normal() / 4.0, 1.0)
+                idx = int(np.floor(mult * (len(self.species) - 1.0) + 0.5))
+                other = self.species[min(max(idx, 0), len(self.species) - 1)]
+                tries += 1
+            dad = other.members[0]
+        average = not (rng.random() < p.mate_multipoint_prob)
+        child = crossover(self.genomes[mom], self.genomes[dad], rng, average=average)
+        same = mom == dad or float(self._compat_block([mom], [dad])[0, 0]) == 0.0
+        if rng.random() > p.mate_only_prob or same:
+            mutate(child, self.tracker, rng, p)
+        return child
+
+    def propose(self, count: int) -> list[Child]:
+        """Produce ``count`` offspring from the current state (§7.3 steps 3–4)."""
+        reset = self.neat.innovation_reset_births
+        kids = []
+        for k in range(count):
+            if reset and (self.births + k) % reset == 0:
+                self.tracker.clear()
+            g = self._reproduce_one(self._choose_species())
+            kids.append(Child(g, g.to_network()))
+        return kids
+
+    def place(self, child: Child) -> int:
+        """Add the offspring to the population and to the first compatible species (or a new one)."""
+        s = self._take_slot(child.genome)
+        self.order.append(s)
+        sp = self._first_match(s) or self._new_species()
+        self._join(s, sp)
+        return s
+
+    def insert(self, slot: int) -> None:
+        """After the offspring was evaluated and scored: re-estimate its species, stop or remove the worst."""
+        self._estimate(self.sp_by_id[int(self.spid[slot])])
+        self.births += 1
+        if self.solved_at is not None and self.params.stops_at_solution:
+            self.stopped = True
+            return
+        self.remove_worst()
+
+    def remove_worst(self) -> None:
+        """Remove the organism with the lowest fitness ÷ species size; ties go to the earliest (§7.3 step 7)."""
+        order = np.asarray(self.order, np.int64)
+        sizes = self.sp_size[self.spid[order]]
+        victim = int(order[int(np.argmin(self.fitness[order] / sizes))])
+        sp = self.sp_by_id[int(self.spid[victim])]
+        self._leave(victim, sp)
+        if sp.members:
+            self._estimate(sp)
+        else:
+            self._drop_species(sp)
+        self.order.remove(victim)
+        self.spid[victim] = -1
+        self.genomes[victim] = None
+        self.free.append(victim)
+
+    # -------------------------------------------------------------------------------------- logging
+    def log_generation(self) -> None:
+        order = self.order
+        conns = [self.genomes[s].n_connections for s in order]
+        hid = [self.genomes[s].n_hidden for s in order]
+        st = self.scorer.stats(self.scorer_state)
+        self.stats.append(GenerationStats(
+            births=self.births, evaluations=self.evaluations, best_distance=float(self.best_distance),
+            population_best_distance=float(self.distance[order].min()),
+            mean_score=float(self.fitness[order].mean()), n_species=len(self.species),
+            compat_threshold=self.compat_threshold, archive_size=st.get("archive_size", float("nan")),
+            mean_connections=float(np.mean(conns)), mean_hidden=float(np.mean(hid))))
+
+    @property
+    def budget_left(self) -> int:
+        return self.params.max_evaluations - self.evaluations
+
+    @property
+    def active(self) -> bool:
+        return not self.stopped and self.budget_left > 0
+
+    def result(self) -> RunResult:
+        champ = self.champion if self.champion is not None else self.genomes[self.order[0]]
+        pos = self._positions[: self.evaluations].copy() if self.params.record_positions else np.zeros((0, 2))
+        return RunResult(self.run_index, self.evaluations, self.solved_at, champ, float(self.champion_distance),
+                         list(self.stats), pos, champ.n_connections, champ.n_hidden)

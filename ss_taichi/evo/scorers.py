@@ -1,0 +1,261 @@
+"""Scorers: the pluggable reward of each search method, behind a name registry.
+
+Every algorithm in :mod:`ss_taichi.evo.algorithms` is the same steady-state NEAT loop with a different scorer.
+A scorer works on *batches of runs*: each call takes one list entry per run so that the driver can score the
+offspring of many lock-stepped runs together. Per-run state (an archive, a surprise model) is created by
+:meth:`Scorer.new_state` and lives inside the run, so it is pickled with it.
+
+Call protocol used by :class:`ss_taichi.evo.rtneat.SteadyStateRun` (maze-domain.md §7.2–§7.3, thesis Fig. 3.2):
+
+1. ``begin`` once on the evaluated initial population (surprise: initial model update).
+2. ``score`` on the initial population, then ``update_model(initial=True)`` (novelty: first admission pass).
+3. At each birth ``n`` with ``n % P == 0``: ``update_model(initial=False)``; if ``rescore_after_update`` the
+   population is re-scored at once (thesis Fig. 3.2 re-evaluates after each surprise-model update).
+4. Every ``compat_period`` births the population is re-scored (``score(..., rescore=True)``).
+5. Each offspring is scored once at birth (``rescore=False``), with itself in the population.
+
+Scores are maximised.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from ss_taichi.evo.novelty import ArchiveParams, NoveltyArchive, knn_mean
+from ss_taichi.evo.surprise import SurpriseModel, surprise_scores
+
+__all__ = [
+    "ScoreBatch",
+    "Scorer",
+    "ObjectiveScorer",
+    "RandomScorer",
+    "NoveltyScorer",
+    "SurpriseScorer",
+    "NoveltySurpriseScorer",
+    "SCORERS",
+    "make_scorer",
+    "objective_fitness",
+]
+
+
+def objective_fitness(distance: np.ndarray, max_fitness: float = 300.0, floor: float = 0.1) -> np.ndarray:
+    """Objective fitness ``max(300 - d_T, 0.1)`` from the final distance to the goal (maze-domain.md §4)."""
+    return np.maximum(max_fitness - np.asarray(distance, np.float64), floor)
+
+
+@dataclass
+class ScoreBatch:
+    """Inputs of one run for :meth:`Scorer.score`.
+
+    Attributes:
+        slots: ``(q,)`` population slots of the individuals being scored.
+        behaviour: ``(q, 2)`` their behaviours (final positions).
+        distance: ``(q,)`` their final distances to the goal.
+        population: ``(P', 2)`` behaviours of the whole current population (queries included).
+    """
+
+    slots: np.ndarray
+    behaviour: np.ndarray
+    distance: np.ndarray
+    population: np.ndarray
+
+
+class Scorer(ABC):
+    """Base class: batch scoring over runs; ``states`` and ``rngs`` are aligned with ``batches``."""
+
+    name: ClassVar[str] = ""
+    #: Re-score the population right after each generation's model update.
+    rescore_after_update: ClassVar[bool] = False
+
+    def new_state(self, capacity: int) -> Any:
+        """Per-run state (``capacity`` = maximum population slots)."""
+        return None
+
+    def begin(self, states: list, populations: list[np.ndarray], rngs: list[np.random.Generator]) -> None:
+        """Called once on the evaluated initial population, before its first scoring."""
+
+    def update_model(self, states: list, populations: list[np.ndarray], rngs: list[np.random.Generator],
+                     *, initial: bool) -> None:
+        """Generation boundary (every ``P`` births; ``initial`` = right after the initial scoring)."""
+
+    @abstractmethod
+    def score(self, states: list, batches: list[ScoreBatch], rngs: list[np.random.Generator], *,
+              rescore: bool) -> list[np.ndarray]:
+        """Return one ``(q,)`` float64 score array per run."""
+
+    def stats(self, state: Any) -> dict[str, float]:
+        """Scalar per-run statistics for the per-generation log (e.g. archive size)."""
+        return {}
+
+
+class ObjectiveScorer(Scorer):
+    """Objective search (OS): ``max(300 - d, 0.1)`` (thesis §4.1.2, maze-domain.md §4)."""
+
+    name = "objective"
+
+    def __init__(self, max_fitness: float = 300.0, floor: float = 0.1) -> None:
+        self.max_fitness = max_fitness
+        self.floor = floor
+
+    def score(self, states, batches, rngs, *, rescore):
+        return [objective_fitness(b.distance, self.max_fitness, self.floor) for b in batches]
+
+
+class RandomScorer(Scorer):
+    """Random search (RS): a U[0, 1) score drawn once per individual at birth and kept (thesis §4.1.2)."""
+
+    name = "random"
+
+    def new_state(self, capacity):
+        return np.zeros(capacity)
+
+    def score(self, states, batches, rngs, *, rescore):
+        out = []
+        for values, b, rng in zip(states, batches, rngs):
+            if not rescore:
+                values[b.slots] = rng.random(len(b.slots))
+            out.append(values[b.slots].copy())
+        return out
+
+
+@dataclass
+class _NoveltyState:
+    archive: NoveltyArchive
+
+
+class NoveltyScorer(Scorer):
+    """Novelty search (NS), Eq. 2.3: mean distance to the ``k`` nearest of archive ∪ population (self included)."""
+
+    name = "novelty"
+
+    def __init__(self, k: int = 15, archive: ArchiveParams | None = None) -> None:
+        self.k = k
+        self.archive_params = archive or ArchiveParams()
+
+    def new_state(self, capacity):
+        return _NoveltyState(NoveltyArchive(self.archive_params))
+
+    def update_model(self, states, populations, rngs, *, initial):
+        for st, pop in zip(states, populations):
+            if not initial:
+                st.archive.update_threshold()
+            st.archive.admission_pass(pop)
+
+    def score(self, states, batches, rngs, *, rescore):
+        metric = self.archive_params.metric
+        out = []
+        for st, b in zip(states, batches):
+            refs = np.concatenate([st.archive.points, b.population]) if st.archive.size else b.population
+            out.append(knn_mean(b.behaviour, refs, self.k, metric))
+        return out
+
+    def stats(self, state):
+        return {"archive_size": float(state.archive.size), "archive_threshold": state.archive.threshold}
+
+
+class SurpriseScorer(Scorer):
+    """Surprise search (Algorithm 2, Eqs. 3.1–3.2) and its baselines SS_r (``mode="random"``) and SS_np
+    (``mode="current"``, thesis §4.1.2).
+
+    Scores are U[0, 1) random while the model has fewer than ``h`` generations (Algorithm 2 lines 2–4).
+    """
+
+    name = "surprise"
+    rescore_after_update = True
+
+    def __init__(self, k: int = 200, n: int = 1, h: int = 2, mode: str = "predict", metric: str = "euclidean",
+                 bounds=None, max_iter: int = 100) -> None:
+        self.k, self.n, self.h, self.mode, self.metric = k, n, h, mode, metric
+        self.bounds = bounds
+        self.max_iter = max_iter
+
+    def new_state(self, capacity):
+        return SurpriseModel(self.k, self.h, self.mode, self.bounds, self.max_iter)
+
+    def begin(self, states, populations, rngs):
+        for model, pop, rng in zip(states, populations, rngs):
+            model.update(pop, rng)
+
+    def update_model(self, states, populations, rngs, *, initial):
+        if initial:
+            return  # the initial update happened in begin(), before the first scoring
+        for model, pop, rng in zip(states, populations, rngs):
+            model.update(pop, rng)
+
+    def score(self, states, batches, rngs, *, rescore):
+        out = []
+        for model, b, rng in zip(states, batches, rngs):
+            if model.predictions is None:
+                out.append(rng.random(len(b.slots)))
+            else:
+                out.append(surprise_scores(b.behaviour, model.predictions, self.n, self.metric))
+        return out
+
+    def stats(self, state):
+        return {"surprise_generations": float(state.generations)}
+
+
+class NoveltySurpriseScorer(Scorer):
+    """Novelty-surprise search (NSS), Eq. 3.3: ``lambda * n(i) + (1 - lambda) * s(i)``.
+
+    ``normalise="none"`` adds the raw scores as Eq. 3.3 is written; ``"running_max"`` divides each component by
+    the largest value of that component seen so far in the run (documented alternative; see docs/algorithms.md).
+    """
+
+    name = "novelty-surprise"
+    rescore_after_update = True
+
+    def __init__(self, novelty: NoveltyScorer, surprise: SurpriseScorer, lam: float = 0.6,
+                 normalise: str = "none") -> None:
+        self.novelty = novelty
+        self.surprise = surprise
+        self.lam = lam
+        self.normalise = normalise
+
+    def new_state(self, capacity):
+        # third entry: running maxima [novelty, surprise] for normalise="running_max"
+        return (self.novelty.new_state(capacity), self.surprise.new_state(capacity), np.full(2, 1e-12))
+
+    def begin(self, states, populations, rngs):
+        self.surprise.begin([s[1] for s in states], populations, rngs)
+
+    def update_model(self, states, populations, rngs, *, initial):
+        self.novelty.update_model([s[0] for s in states], populations, rngs, initial=initial)
+        self.surprise.update_model([s[1] for s in states], populations, rngs, initial=initial)
+
+    def score(self, states, batches, rngs, *, rescore):
+        n = self.novelty.score([s[0] for s in states], batches, rngs, rescore=rescore)
+        s = self.surprise.score([s[1] for s in states], batches, rngs, rescore=rescore)
+        if self.normalise == "running_max":
+            for st, a, b in zip(states, n, s):
+                st[2][0] = max(st[2][0], float(a.max()) if a.size else 0.0)
+                st[2][1] = max(st[2][1], float(b.max()) if b.size else 0.0)
+            n = [a / st[2][0] for st, a in zip(states, n)]
+            s = [b / st[2][1] for st, b in zip(states, s)]
+        return [self.lam * a + (1.0 - self.lam) * b for a, b in zip(n, s)]
+
+    def stats(self, state):
+        return {**self.novelty.stats(state[0]), **self.surprise.stats(state[1])}
+
+
+#: Scorer name -> class. Algorithms compose these (``ss_taichi.evo.algorithms.ALGORITHMS``).
+SCORERS: dict[str, type[Scorer]] = {
+    "objective": ObjectiveScorer,
+    "random": RandomScorer,
+    "novelty": NoveltyScorer,
+    "surprise": SurpriseScorer,
+    "novelty-surprise": NoveltySurpriseScorer,
+}
+
+
+def make_scorer(name: str, **kwargs) -> Scorer:
+    """Build a registered scorer by name."""
+    try:
+        cls = SCORERS[name]
+    except KeyError:
+        raise KeyError(f"unknown scorer {name!r}; expected one of {', '.join(SCORERS)}") from None
+    return cls(**kwargs)

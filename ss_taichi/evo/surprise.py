@@ -1,0 +1,121 @@
+"""Surprise search pieces: seeded k-means, the prediction model and the deviation score.
+
+Thesis ch. 3, Algorithm 2 and Eqs. 3.1–3.2 (Gravina, Liapis & Yannakakis): the behaviours of each generation are
+clustered into ``k_SS`` centroids; the predictive model ``m`` extrapolates the last ``h`` generations' centroids
+into expected behaviours ``p``; an individual's surprise is its mean distance to the ``n_SS`` nearest predictions.
+Centroids are seeded from the previous generation's so that cluster ``j`` of generation ``t`` continues cluster
+``j`` of generation ``t-1`` (this correspondence is what makes the linear prediction meaningful, thesis Fig. 4.3).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ss_taichi.evo.novelty import knn_mean, pairwise_distance
+
+__all__ = ["kmeans", "linear_prediction", "surprise_scores", "SurpriseModel"]
+
+
+def kmeans(points: np.ndarray, k: int, rng: np.random.Generator, init: np.ndarray | None = None,
+           max_iter: int = 100) -> tuple[np.ndarray, np.ndarray]:
+    """Lloyd's k-means with optional seeded centroids.
+
+    Args:
+        points: ``(n, d)`` behaviours.
+        k: number of clusters.
+        init: ``(k, d)`` starting centroids (the previous generation's); ``None`` picks ``k`` random points
+            (without replacement when ``k <= n``).
+        max_iter: iteration cap; stops earlier when assignments no longer change.
+    Returns:
+        ``(centroids (k, d), labels (n,))``. A cluster left empty keeps its previous centroid.
+    """
+    points = np.asarray(points, np.float64)
+    n = len(points)
+    if init is None:
+        idx = rng.choice(n, size=k, replace=k > n)
+        centroids = points[idx].copy()
+    else:
+        centroids = np.array(init, np.float64, copy=True)
+    labels = np.full(n, -1)
+    for _ in range(max_iter):
+        d2 = ((points[:, None, :] - centroids[None, :, :]) ** 2).sum(axis=2)
+        new = d2.argmin(axis=1)
+        if np.array_equal(new, labels):
+            break
+        labels = new
+        counts = np.bincount(labels, minlength=k)
+        sums = np.zeros_like(centroids)
+        np.add.at(sums, labels, points)
+        nonempty = counts > 0
+        centroids[nonempty] = sums[nonempty] / counts[nonempty, None]
+    return centroids, labels
+
+
+def linear_prediction(history: list[np.ndarray], h: int) -> np.ndarray:
+    """Prediction model ``m`` of Eq. 3.1 from the last ``h`` centroid sets, newest last.
+
+    ``h = 2``: one-step linear regression of two points, ``p = c_t + (c_t - c_{t-1})`` (thesis §4.1.2).
+    ``h = 1``: no trend can be fitted, so ``p = c_t`` (persistence); see docs/algorithms.md.
+    ``h > 2``: least-squares line through the last ``h`` centroids of each cluster, evaluated one step ahead.
+    Returns ``(k, d)``.
+    """
+    if len(history) < h:
+        raise ValueError(f"need {h} generations of centroids, have {len(history)}")
+    if h == 1:
+        return history[-1].copy()
+    if h == 2:
+        return 2.0 * history[-1] - history[-2]
+    stack = np.stack(history[-h:])  # (h, k, d)
+    t = np.arange(h, dtype=np.float64)
+    tc = t - t.mean()
+    slope = np.tensordot(tc, stack - stack.mean(axis=0), axes=(0, 0)) / (tc @ tc)
+    return stack.mean(axis=0) + slope * (h - t.mean())
+
+
+def surprise_scores(queries: np.ndarray, predictions: np.ndarray, n_ss: int, metric: str = "euclidean") -> np.ndarray:
+    """Eq. 3.2: mean distance of each ``(q, d)`` query to its ``n_ss`` nearest ``(k, d)`` predictions."""
+    return knn_mean(queries, predictions, n_ss, metric)
+
+
+@dataclass
+class SurpriseModel:
+    """Per-run surprise state: centroid history and current predictions.
+
+    Attributes:
+        history: centroid sets ``(k, d)`` of past generations, newest last (at most ``max(h, 2)`` kept).
+        predictions: ``(k, d)`` expected behaviours, or ``None`` while fewer than ``h`` generations exist.
+        generations: number of model updates so far.
+    """
+
+    k: int
+    h: int
+    mode: str = "predict"  # "predict" (SS), "random" (SS_r), "current" (SS_np)
+    bounds: tuple[tuple[float, float], tuple[float, float]] | None = None
+    max_iter: int = 100
+    history: list[np.ndarray] = field(default_factory=list)
+    predictions: np.ndarray | None = None
+    generations: int = 0
+
+    def update(self, behaviours: np.ndarray, rng: np.random.Generator) -> None:
+        """Cluster ``(n, d)`` behaviours of the generation just completed and refresh the predictions."""
+        self.generations += 1
+        if self.mode == "random":
+            (x0, x1), (y0, y1) = self.bounds
+            self.predictions = np.column_stack([rng.uniform(x0, x1, self.k), rng.uniform(y0, y1, self.k)])
+            return
+        init = self.history[-1] if self.history else None
+        centroids, _ = kmeans(behaviours, self.k, rng, init=init, max_iter=self.max_iter)
+        self.history.append(centroids)
+        del self.history[: max(0, len(self.history) - max(self.h, 2))]
+        if self.mode == "current":
+            self.predictions = centroids.copy()
+        elif len(self.history) >= self.h:
+            self.predictions = linear_prediction(self.history, self.h)
+        else:
+            self.predictions = None
+
+    def distances(self, queries: np.ndarray) -> np.ndarray:
+        """``(q, k)`` distances to the predictions (for inspection and tests)."""
+        return pairwise_distance(queries, self.predictions)
