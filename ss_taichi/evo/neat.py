@@ -435,67 +435,53 @@ def crossover(mom: Genome, dad: Genome, rng: np.random.Generator, *, average: bo
     if it duplicates a link already in the child: same (src, dst, recurrent), or the reversed pair when both are
     non-recurrent.
     """
-    mi, di = mom.innov, dad.innov
-    allin = np.union1d(mi, di)
-    im = np.searchsorted(mi, allin)
-    idd = np.searchsorted(di, allin)
-    in_m = (im < len(mi)) & (mi[np.minimum(im, len(mi) - 1)] == allin) if len(mi) else np.zeros(len(allin), bool)
-    in_d = (idd < len(di)) & (di[np.minimum(idd, len(di) - 1)] == allin) if len(di) else np.zeros(len(allin), bool)
-    n = len(allin)
-    both = in_m & in_d
-    nb = int(both.sum())
-    # Per-gene source: True = mom. Draws are made for matching genes only, in innovation order.
-    from_mom = in_m.copy()
-    src = np.empty(n, np.int64)
-    dst = np.empty(n, np.int64)
-    w = np.empty(n)
-    mut = np.empty(n)
-    en = np.empty(n, bool)
-    rec = np.empty(n, bool)
-    imc = np.minimum(im, max(len(mi) - 1, 0))
-    idc = np.minimum(idd, max(len(di) - 1, 0))
-    if nb:
-        pick_mom = rng.random(nb) < 0.5
-        disable_draw = rng.random(nb) < 0.75
-    fm = from_mom & ~both
-    fd = ~in_m
-    for arrname, target in (("src", src), ("dst", dst), ("weight", w), ("mutnum", mut),
-                            ("enabled", en), ("recurrent", rec)):
-        a_m = getattr(mom, arrname)
-        a_d = getattr(dad, arrname)
-        if fm.any():
-            target[fm] = a_m[imc[fm]]
-        if fd.any():
-            target[fd] = a_d[idc[fd]]
-        if nb:
-            vm = a_m[imc[both]]
-            vd = a_d[idc[both]]
-            if average and arrname in ("weight", "mutnum"):
-                target[both] = (vm + vd) / 2.0
-            elif arrname == "enabled":
-                either_off = ~(vm & vd)
-                chosen = np.ones(nb, bool) if average else np.where(pick_mom, vm, vd)
-                target[both] = chosen & ~(either_off & disable_draw)
-            else:
-                target[both] = np.where(pick_mom, vm, vd)
-    # Duplicate-link check, in innovation order (small loop; genomes are tens of genes).
-    keep = np.ones(n, bool)
+    # Small genomes (tens of genes): a Python merge over lists beats many tiny NumPy calls.
+    m_in, d_in = mom.innov.tolist(), dad.innov.tolist()
+    m_rows = list(zip(m_in, mom.src.tolist(), mom.dst.tolist(), mom.weight.tolist(), mom.mutnum.tolist(),
+                      mom.enabled.tolist(), mom.recurrent.tolist()))
+    d_rows = list(zip(d_in, dad.src.tolist(), dad.dst.tolist(), dad.weight.tolist(), dad.mutnum.tolist(),
+                      dad.enabled.tolist(), dad.recurrent.tolist()))
+    d_index = {g: k for k, g in enumerate(d_in)}
+    n_match = sum(1 for g in m_in if g in d_index)
+    if n_match:
+        pick_mom = (rng.random(n_match) < 0.5).tolist()
+        disable_draw = (rng.random(n_match) < 0.75).tolist()
+    out = []
     seen: set[tuple[int, int, bool]] = set()
     seen_ff: set[tuple[int, int]] = set()
-    for k, (s, d, r) in enumerate(zip(src.tolist(), dst.tolist(), rec.tolist())):
-        if (s, d, r) in seen or (not r and (d, s) in seen_ff):
-            keep[k] = False
+    i = j = k = 0
+    nm, nd = len(m_rows), len(d_rows)
+    while i < nm or j < nd:
+        if j >= nd or (i < nm and m_rows[i][0] < d_rows[j][0]):
+            gene = m_rows[i]
+            i += 1
+        elif i >= nm or d_rows[j][0] < m_rows[i][0]:
+            gene = d_rows[j]
+            j += 1
+        else:
+            a, b = m_rows[i], d_rows[j]
+            i += 1
+            j += 1
+            off = disable_draw[k] and not (a[5] and b[5])
+            if average:
+                gene = (a[0], a[1], a[2], (a[3] + b[3]) / 2.0, (a[4] + b[4]) / 2.0, not off, a[6])
+            else:
+                c = a if pick_mom[k] else b
+                gene = (c[0], c[1], c[2], c[3], c[4], c[5] and not off, c[6])
+            k += 1
+        key = (gene[1], gene[2], gene[6])
+        if key in seen or (not gene[6] and (gene[2], gene[1]) in seen_ff):
             continue
-        seen.add((s, d, r))
-        if not r:
-            seen_ff.add((s, d))
-    if not keep.all():
-        allin, src, dst, w, mut, en, rec = (x[keep] for x in (allin, src, dst, w, mut, en, rec))
+        seen.add(key)
+        if not gene[6]:
+            seen_ff.add((gene[1], gene[2]))
+        out.append(gene)
     lay = mom.layout
     fixed = lay.n_sensors
     outs = set(lay.output_ids)
-    hidden = {x for x in (*src.tolist(), *dst.tolist()) if x > fixed and x not in outs}
-    return Genome(allin, src, dst, w, mut, en, rec, hidden, lay)
+    cols = list(zip(*out)) if out else [[]] * 7
+    hidden = {x for x in (*cols[1], *cols[2]) if x > fixed and x not in outs}
+    return Genome(cols[0], cols[1], cols[2], cols[3], cols[4], cols[5], cols[6], hidden, lay)
 
 
 # ------------------------------------------------------------------------------------ compatibility
@@ -514,28 +500,42 @@ def compatibility_many(a: Genome, others: list[Genome], p: NeatParams | None = N
     m = len(others)
     if m == 0:
         return np.zeros(0)
-    lens = np.fromiter((len(o) for o in others), np.int64, m)
-    seg = np.repeat(np.arange(m), lens)
-    b_innov = np.concatenate([o.innov for o in others]) if lens.sum() else np.zeros(0, np.int64)
-    b_mut = np.concatenate([o.mutnum for o in others]) if lens.sum() else np.zeros(0)
-    la = len(a)
-    if la:
-        pos = np.searchsorted(a.innov, b_innov)
-        posc = np.minimum(pos, la - 1)
-        match = a.innov[posc] == b_innov
-        diff = np.where(match, np.abs(a.mutnum[posc] - b_mut), 0.0)
-        a_max = a.innov[-1]
-    else:
-        match = np.zeros(len(b_innov), bool)
-        diff = np.zeros(len(b_innov))
-        a_max = -1
-    n_match = np.bincount(seg, weights=match, minlength=m)
-    sum_diff = np.bincount(seg, weights=diff, minlength=m)
-    b_excess = np.bincount(seg, weights=(b_innov > a_max), minlength=m)
-    b_max = np.array([o.innov[-1] if len(o) else -1 for o in others], np.int64)
-    a_excess = la - np.searchsorted(a.innov, b_max, side="right") if la else np.zeros(m)
-    unmatched = la + lens - 2 * n_match
+    lens = np.array([o.innov.shape[0] for o in others], np.int64)
+    ends = np.cumsum(lens)
+    total = int(ends[-1])
+    la = a.innov.shape[0]
+    if total == 0 or la == 0 or (lens == 0).any():
+        return _compat_slow(a, others, p)
+    b_innov = np.concatenate([o.innov for o in others])
+    b_mut = np.concatenate([o.mutnum for o in others])
+    starts = ends - lens
+    posc = np.minimum(np.searchsorted(a.innov, b_innov), la - 1)
+    match = a.innov[posc] == b_innov
+    diff = np.abs(a.mutnum[posc] - b_mut)
+    diff[~match] = 0.0
+    a_max = a.innov[-1]
+    stacked = np.stack([match.astype(np.float64), diff, (b_innov > a_max).astype(np.float64)])
+    sums = np.add.reduceat(stacked, starts, axis=1)
+    n_match, sum_diff, b_excess = sums
+    b_max = b_innov[ends - 1]
+    a_excess = la - np.searchsorted(a.innov, b_max, side="right")
     excess = a_excess + b_excess
-    disjoint = unmatched - excess
+    disjoint = la + lens - 2 * n_match - excess
     wbar = np.divide(sum_diff, n_match, out=np.zeros(m), where=n_match > 0)
     return p.disjoint_coeff * disjoint + p.excess_coeff * excess + p.mutdiff_coeff * wbar
+
+
+def _compat_slow(a: Genome, others: list[Genome], p: NeatParams) -> np.ndarray:
+    """Reference implementation (also covers empty genomes)."""
+    out = np.zeros(len(others))
+    ai = dict(zip(a.innov.tolist(), a.mutnum.tolist()))
+    a_max = max(ai) if ai else -1
+    for k, o in enumerate(others):
+        bi = dict(zip(o.innov.tolist(), o.mutnum.tolist()))
+        b_max = max(bi) if bi else -1
+        common = ai.keys() & bi.keys()
+        excess = sum(1 for g in ai if g > b_max) + sum(1 for g in bi if g > a_max)
+        disjoint = len(ai) + len(bi) - 2 * len(common) - excess
+        wbar = sum(abs(ai[g] - bi[g]) for g in common) / len(common) if common else 0.0
+        out[k] = p.disjoint_coeff * disjoint + p.excess_coeff * excess + p.mutdiff_coeff * wbar
+    return out

@@ -290,8 +290,9 @@ class SteadyStateRun:
             reps = [sp.members[0] for sp in self.species]
             block = self._compat_block(rest, reps) < self.compat_threshold
             first = np.where(block.any(axis=1), block.argmax(axis=1), -1)
-            index_of = {sp.id: j for j, sp in enumerate(self.species)}
-            current = np.fromiter((index_of[int(self.spid[s])] for s in rest), np.int64, len(rest))
+            pos_of = np.full(self.last_species_id + 1, -1, np.int64)
+            pos_of[[sp.id for sp in self.species]] = np.arange(len(self.species))
+            current = pos_of[self.spid[np.asarray(rest, np.int64)]]
             diff = np.flatnonzero(first != current)
             if diff.size == 0:
                 break
