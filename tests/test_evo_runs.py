@@ -1,0 +1,154 @@
+"""Steady-state runs driven in lockstep with a fake evaluator: determinism, batching, resume, validation."""
+
+from __future__ import annotations
+
+import argparse
+import pickle
+
+import numpy as np
+import pytest
+
+from ss_taichi.errors import InputError
+from ss_taichi.evo.algorithms import ALGORITHMS, apply_overrides, defaults_for
+from ss_taichi.evo.lockstep import Evaluation, LockstepRuns, WeightHashEvaluator
+
+SMALL = {"population_size": 30, "generations": 6, "k_ss": 6, "n_ss": 2, "n_ns": 5}
+
+
+def params(algo="ss", **kw):
+    return apply_overrides(defaults_for("medium", algo), {**SMALL, **kw})
+
+
+def hard_evaluator():
+    return WeightHashEvaluator(goal=(299.0, 1.0), radius=0.5)  # essentially never reached
+
+
+def _f(x):
+    return None if np.isnan(x) else x
+
+
+def summary(res):
+    return [(r.evaluations, r.evaluations_to_solve, r.champion.innov.tolist(), r.champion.weight.tolist(),
+             [(g.births, g.best_distance, g.mean_score, g.n_species, _f(g.archive_size)) for g in r.generations],
+             r.positions.tobytes()) for r in res]
+
+
+@pytest.mark.parametrize("algo", ALGORITHMS)
+def test_every_algorithm_runs_and_keeps_invariants(algo):
+    p = params(algo)
+    d = LockstepRuns(p, hard_evaluator(), root_seed=3, n_runs=2)
+    d.run()
+    for run in d.runs:
+        assert run.evaluations == p.max_evaluations == 180
+        assert len(run.order) == p.population_size
+        members = sorted(s for sp in run.species for s in sp.members)
+        assert members == sorted(run.order)  # every organism in exactly one species
+        for sp in run.species:
+            assert sp.members and all(run.spid[s] == sp.id for s in sp.members)
+            assert run.sp_size[sp.id] == len(sp.members)
+        assert run.compat_threshold >= p.neat.compat_floor
+        res = run.result()
+        assert res.positions.shape == (180, 2)
+        assert [g.births for g in res.generations] == [0, 30, 60, 90, 120, 150]
+
+
+def test_seeded_run_is_deterministic_and_seed_sensitive():
+    a = summary(LockstepRuns(params(), hard_evaluator(), root_seed=5, n_runs=2).run())
+    b = summary(LockstepRuns(params(), hard_evaluator(), root_seed=5, n_runs=2).run())
+    c = summary(LockstepRuns(params(), hard_evaluator(), root_seed=6, n_runs=2).run())
+    assert a == b
+    assert a != c
+
+
+@pytest.mark.parametrize("algo,b", [("ns", 1), ("nss", 1), ("ss", 3)])
+def test_batched_equals_single(algo, b):
+    p = params(algo, offspring_per_step=b)
+    together = summary(LockstepRuns(p, hard_evaluator(), root_seed=11, n_runs=3).run())
+    alone = [summary(LockstepRuns(p, hard_evaluator(), root_seed=11, run_indices=[i]).run())[0] for i in range(3)]
+    assert together == alone
+    assert together[0] != together[1]
+
+
+def test_resume_equals_uninterrupted():
+    p = params("nss")
+    full = LockstepRuns(p, hard_evaluator(), root_seed=2, n_runs=2)
+    full.run()
+    part = LockstepRuns(p, hard_evaluator(), root_seed=2, n_runs=2)
+    part.run(max_rounds=37)
+    blob = pickle.dumps(part.state_dict())
+    resumed = LockstepRuns.from_state_dict(pickle.loads(blob), hard_evaluator())
+    resumed.run()
+    assert summary(resumed.results()) == summary(full.results())
+
+
+def test_stop_at_solution_and_first_solution_recorded():
+    ev = WeightHashEvaluator(goal=(150.0, 75.0), radius=15.0)  # near the box centre: solved early
+    ns = LockstepRuns(params("ns"), ev, root_seed=1, n_runs=3).run()
+    os_ = LockstepRuns(params("os"), ev, root_seed=1, n_runs=3).run()
+    for r in ns:
+        assert r.evaluations_to_solve is not None
+        assert r.evaluations == max(r.evaluations_to_solve, 30)  # the initial population is evaluated whole
+        assert r.champion_distance < 15.0
+    for r in os_:
+        assert r.evaluations == 180 and r.evaluations_to_solve is not None  # objective runs do not stop
+    keep = LockstepRuns(params("ns", stop_at_solution=False), ev, root_seed=1, n_runs=1).run()
+    assert keep[0].evaluations == 180
+
+
+def test_evaluator_receives_run_index_and_bad_shapes_rejected():
+    seen = []
+
+    def evaluator(networks, run_index):
+        seen.append(np.asarray(run_index).copy())
+        n = len(networks)
+        return Evaluation(np.zeros((n, 2)), np.full(n, 100.0), np.zeros(n, bool))
+
+    d = LockstepRuns(params("os"), evaluator, root_seed=0, run_indices=[4, 9])
+    d.step()
+    d.step()
+    assert seen[0].tolist() == [4] * 30 + [9] * 30 and seen[1].tolist() == [4, 9]
+
+    def bad(networks, run_index):
+        return Evaluation(np.zeros((len(networks), 3)), np.zeros(len(networks)), np.zeros(len(networks), bool))
+
+    with pytest.raises(ValueError, match="shapes"):
+        LockstepRuns(params("os"), bad, root_seed=0, n_runs=1).step()
+
+
+def test_defaults_follow_thesis_tables():
+    p = defaults_for("hard", "ss")
+    assert (p.k_ss, p.n_ss, p.history, p.episode_steps, p.generations, p.max_evaluations) == (100, 1, 2, 400, 300,
+                                                                                               75000)
+    p = defaults_for("extremely_hard", "ns")
+    assert (p.n_ns, p.k_ss, p.n_ss, p.episode_steps, p.generations) == (10, 220, 2, 1000, 1000)
+    p = defaults_for("hard", "nss")  # chapter 5: Table A.3
+    assert (p.k_ss, p.n_ss, p.lam) == (50, 2, 0.6)
+    assert defaults_for("very_hard", "nss").lam == 0.3
+    assert defaults_for("generated", "ss").episode_steps == 300
+    assert defaults_for("medium", "ss").behaviour_bounds == ((0.0, 300.0), (0.0, 150.0))
+    assert not defaults_for("medium", "os").stops_at_solution and defaults_for("medium", "ss").stops_at_solution
+
+
+@pytest.mark.parametrize("override,flag,text", [
+    ({"n_ss": 300}, "--n-ss", "must be <= k_ss (200)"),
+    ({"lam": 1.5}, "--lam", "[0, 1]"),
+    ({"population_size": 0}, "--population-size", "positive"),
+    ({"metric": "manhattan"}, "--metric", "euclidean"),
+    ({"mutate_add_node_prob": 2.0}, "--mutate-add-node-prob", "probability"),
+    ({"offspring_per_step": 0}, "--offspring-per-step", "[1, population_size"),
+    ({"bogus": 1}, "--bogus", "unknown parameter"),
+])
+def test_parameter_validation(override, flag, text):
+    with pytest.raises(InputError) as err:
+        apply_overrides(defaults_for("medium", "ss"), override)
+    assert err.value.source == flag and text in err.value.message
+
+
+def test_overrides_from_namespace_and_neat_prefix():
+    ns = argparse.Namespace(k_ss=50, n_ss=None, arch="cpu", **{"neat.compat_threshold": 3.0})
+    p = apply_overrides(defaults_for("medium", "ss"), ns)
+    assert p.k_ss == 50 and p.n_ss == 1 and p.neat.compat_threshold == 3.0
+    with pytest.raises(InputError):
+        defaults_for("tiny", "ss")
+    with pytest.raises(InputError):
+        defaults_for("medium", "xx")

@@ -1,0 +1,179 @@
+"""Scorers on hand-computed cases (thesis Eqs. 2.3, 3.1–3.3; maze-domain.md §4–§6)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ss_taichi.evo.novelty import ArchiveParams, NoveltyArchive, knn_mean, pairwise_distance
+from ss_taichi.evo.scorers import (
+    SCORERS,
+    NoveltyScorer,
+    NoveltySurpriseScorer,
+    ObjectiveScorer,
+    RandomScorer,
+    ScoreBatch,
+    SurpriseScorer,
+    make_scorer,
+    objective_fitness,
+)
+from ss_taichi.evo.surprise import SurpriseModel, kmeans, linear_prediction, surprise_scores
+
+
+def batch(points, population=None, distance=None):
+    points = np.asarray(points, float)
+    pop = points if population is None else np.asarray(population, float)
+    d = np.zeros(len(points)) if distance is None else np.asarray(distance, float)
+    return ScoreBatch(np.arange(len(points)), points, d, pop)
+
+
+def test_objective_floor():
+    np.testing.assert_allclose(objective_fitness([0.0, 100.0, 299.95, 500.0]), [300.0, 200.0, 0.1, 0.1])
+    out = ObjectiveScorer().score([None], [batch([[0, 0]], distance=[250.0])], [None], rescore=False)
+    assert out[0].tolist() == [50.0]
+
+
+def test_metrics():
+    a = np.array([[0.0, 0.0]])
+    b = np.array([[3.0, 4.0]])
+    assert pairwise_distance(a, b)[0, 0] == 5.0
+    assert pairwise_distance(a, b, "mean_abs")[0, 0] == 3.5
+
+
+def test_knn_mean_self_included_and_few_refs():
+    pop = np.array([[0.0, 0.0], [3.0, 4.0], [6.0, 8.0]])
+    # query = member 0: distances 0 (itself), 5, 10
+    assert knn_mean(pop[:1], pop, 2)[0] == pytest.approx(2.5)
+    assert knn_mean(pop[:1], pop, 15)[0] == pytest.approx(5.0)  # fewer than k: mean over all
+    assert knn_mean(pop[:1], pop, 2, "mean_abs")[0] == pytest.approx(1.75)
+    # the k-d tree path agrees with the dense path
+    rng = np.random.default_rng(0)
+    q, r = rng.uniform(0, 100, (300, 2)), rng.uniform(0, 100, (400, 2))
+    dense = np.sort(pairwise_distance(q, r), axis=1)[:, :15].mean(axis=1)
+    np.testing.assert_allclose(knn_mean(q, r, 15), dense)
+    dense1 = np.sort(pairwise_distance(q, r, "mean_abs"), axis=1)[:, :15].mean(axis=1)
+    np.testing.assert_allclose(knn_mean(q, r, 15, "mean_abs"), dense1)
+
+
+def test_novelty_scorer_uses_archive_and_population():
+    sc = NoveltyScorer(k=2)
+    st = sc.new_state(10)
+    st.archive._append(np.array([0.0, 10.0]))
+    out = sc.score([st], [batch([[0.0, 0.0]], population=[[0.0, 0.0], [0.0, 4.0]])], [None], rescore=False)
+    assert out[0][0] == pytest.approx((0.0 + 4.0) / 2)
+
+
+def test_archive_admission_and_threshold_dynamics():
+    arc = NoveltyArchive(ArchiveParams(threshold=6.0))
+    pts = np.array([[0.0, 0.0], [5.0, 0.0], [7.0, 0.0], [12.0, 0.0], [20.0, 0.0]])
+    # first admitted unconditionally; 5 (d=5) rejected; 7 (d=7>6) admitted; 12 (d=5 to 7) rejected; 20 admitted
+    assert arc.admission_pass(pts) == 3
+    assert arc.points[:, 0].tolist() == [0.0, 7.0, 20.0]
+    assert arc.admission_pass(pts) == 0  # archived members have distance 0, never added twice
+    arc.update_threshold()  # 3 added since the last update: no change, timeout reset
+    assert arc.threshold == 6.0 and arc.timeout == 0
+    for _ in range(9):
+        arc.update_threshold()
+    assert arc.threshold == 6.0 and arc.timeout == 9
+    arc.update_threshold()  # tenth empty generation: x0.95
+    assert arc.threshold == pytest.approx(5.7) and arc.timeout == 0
+    arc.admission_pass(np.array([[100.0 * i, 50.0] for i in range(1, 6)]))  # 5 > 4 added
+    arc.update_threshold()
+    assert arc.threshold == pytest.approx(5.7 * 1.2)
+    low = NoveltyArchive(ArchiveParams(threshold=0.26, floor=0.25))
+    for _ in range(10):
+        low.update_threshold()
+    assert low.threshold == 0.25  # floored
+
+
+def test_kmeans_seeded_from_previous_and_empty_cluster_keeps_centroid(rng):
+    pts = np.array([[0.0, 0.0], [1.0, 0.0], [10.0, 0.0], [11.0, 0.0]])
+    init = np.array([[10.0, 1.0], [0.0, 1.0], [50.0, 50.0]])  # third centroid gets no points
+    cent, labels = kmeans(pts, 3, rng, init=init)
+    np.testing.assert_allclose(cent, [[10.5, 0.0], [0.5, 0.0], [50.0, 50.0]])
+    assert labels.tolist() == [1, 1, 0, 0]  # cluster identities follow the seeds
+
+
+def test_linear_prediction():
+    c0 = np.array([[0.0, 0.0], [10.0, 10.0]])
+    c1 = np.array([[1.0, 2.0], [10.0, 7.0]])
+    np.testing.assert_allclose(linear_prediction([c0, c1], 2), [[2.0, 4.0], [10.0, 4.0]])
+    np.testing.assert_allclose(linear_prediction([c0, c1], 1), c1)
+    c2 = 2 * c1 - c0
+    np.testing.assert_allclose(linear_prediction([c0, c1, c2], 3), 2 * c2 - c1)  # exact line
+    with pytest.raises(ValueError):
+        linear_prediction([c0], 2)
+
+
+def test_surprise_score_eq_3_2():
+    preds = np.array([[0.0, 0.0], [0.0, 10.0], [100.0, 0.0]])
+    assert surprise_scores(np.array([[0.0, 4.0]]), preds, 1)[0] == pytest.approx(4.0)
+    assert surprise_scores(np.array([[0.0, 4.0]]), preds, 2)[0] == pytest.approx(5.0)
+
+
+def test_surprise_model_random_phase_then_predictions(rng):
+    sc = SurpriseScorer(k=2, n=1, h=2)
+    st = sc.new_state(4)
+    gen0 = np.array([[0.0, 0.0], [0.0, 1.0], [10.0, 0.0], [10.0, 1.0]])
+    sc.begin([st], [gen0], [rng])
+    s0 = sc.score([st], [batch(gen0)], [rng], rescore=False)[0]
+    assert st.predictions is None and np.all((0 <= s0) & (s0 < 1))  # Algorithm 2, lines 2–4
+    c0 = st.history[-1].copy()
+    gen1 = gen0 + np.array([2.0, 0.0])
+    sc.update_model([st], [gen1], [rng], initial=False)
+    c1 = st.history[-1]
+    # clusters stay connected: the centroid moved by +2 in x, same index
+    np.testing.assert_allclose(c1 - c0, [[2.0, 0.0], [2.0, 0.0]])
+    np.testing.assert_allclose(st.predictions, 2 * c1 - c0)
+    s = sc.score([st], [batch(np.array([[4.0, 0.5]]))], [rng], rescore=False)[0]
+    assert s[0] == pytest.approx(np.min(np.linalg.norm(st.predictions - [4.0, 0.5], axis=1)))
+    sc.update_model([st], [gen1], [rng], initial=True)  # the initial call after begin() is a no-op
+    assert st.generations == 2
+
+
+def test_surprise_variants(rng):
+    pop = rng.uniform(0, 50, (40, 2))
+    ssr = SurpriseScorer(k=7, n=2, mode="random", bounds=((0.0, 300.0), (0.0, 150.0)))
+    st = ssr.new_state(40)
+    ssr.begin([st], [pop], [rng])
+    assert st.predictions.shape == (7, 2)
+    assert np.all((st.predictions >= 0) & (st.predictions <= [300.0, 150.0]))
+    ssnp = SurpriseScorer(k=5, n=1, mode="current")
+    st2 = ssnp.new_state(40)
+    ssnp.begin([st2], [pop], [rng])
+    np.testing.assert_allclose(st2.predictions, st2.history[-1])  # no prediction phase
+
+
+def test_novelty_surprise_linear_combination(rng):
+    pop = np.array([[0.0, 0.0], [3.0, 4.0], [30.0, 40.0]])
+    nov, sur = NoveltyScorer(k=2), SurpriseScorer(k=2, n=1, mode="current")
+    nss = NoveltySurpriseScorer(nov, sur, lam=0.25)
+    st = nss.new_state(3)
+    nss.begin([st], [pop], [rng])
+    nss.update_model([st], [pop], [rng], initial=True)
+    got = nss.score([st], [batch(pop)], [rng], rescore=True)[0]
+    n = nov.score([st[0]], [batch(pop)], [rng], rescore=True)[0]
+    s = sur.score([st[1]], [batch(pop)], [rng], rescore=True)[0]
+    np.testing.assert_allclose(got, 0.25 * n + 0.75 * s)
+    assert not np.allclose(got, n)
+    norm = NoveltySurpriseScorer(nov, sur, lam=0.5, normalise="running_max")
+    st3 = norm.new_state(3)
+    norm.begin([st3], [pop], [rng])
+    out = norm.score([st3], [batch(pop)], [rng], rescore=True)[0]
+    assert out.max() <= 1.0 + 1e-12
+
+
+def test_random_scorer_keeps_value_on_rescore(rng):
+    sc = RandomScorer()
+    st = sc.new_state(5)
+    b = ScoreBatch(np.array([3]), np.zeros((1, 2)), np.zeros(1), np.zeros((1, 2)))
+    first = sc.score([st], [b], [rng], rescore=False)[0]
+    again = sc.score([st], [b], [rng], rescore=True)[0]
+    assert first.tolist() == again.tolist()
+
+
+def test_registry():
+    assert set(SCORERS) == {"objective", "random", "novelty", "surprise", "novelty-surprise"}
+    assert isinstance(make_scorer("novelty", k=3), NoveltyScorer)
+    with pytest.raises(KeyError):
+        make_scorer("nope")
