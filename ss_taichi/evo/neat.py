@@ -185,8 +185,8 @@ class Genome:
         lay = self.layout
         nodes = _static_nodes(lay) + tuple(_hidden_node(h) for h in self.hidden)
         nodes = tuple(sorted(nodes, key=lambda n: n.id))
-        conns = tuple(Connection(int(s), int(d), float(w), bool(e)) for s, d, w, e in
-                      zip(self.src.tolist(), self.dst.tolist(), self.weight.tolist(), self.enabled.tolist()))
+        conns = tuple(map(Connection, self.src.tolist(), self.dst.tolist(), self.weight.tolist(),
+                          self.enabled.tolist()))
         return Network(nodes, conns)
 
 
@@ -335,16 +335,19 @@ def mutate_add_node(genome: Genome, tracker: InnovationTracker, rng: np.random.G
     return True
 
 
-def _is_recur(genome: Genome, potin: int, potout: int) -> bool:
+def _incoming_ff(genome: Genome) -> dict[int, list[int]]:
+    """Sources of each node's enabled non-recurrent incoming links (the phenotype used by ``is_recur``)."""
+    mask = genome.enabled & ~genome.recurrent
+    incoming: dict[int, list[int]] = {}
+    for a, b in zip(genome.src[mask].tolist(), genome.dst[mask].tolist()):
+        incoming.setdefault(b, []).append(a)
+    return incoming
+
+
+def _is_recur(incoming: dict[int, list[int]], potin: int, potout: int) -> bool:
     """True if ``potin == potout`` or ``potout`` is an ancestor of ``potin`` via enabled non-recurrent links."""
     if potin == potout:
         return True
-    mask = genome.enabled & ~genome.recurrent
-    src = genome.src[mask].tolist()
-    dst = genome.dst[mask].tolist()
-    incoming: dict[int, list[int]] = {}
-    for a, b in zip(src, dst):
-        incoming.setdefault(b, []).append(a)
     stack, seen = [potin], {potin}
     while stack:
         node = stack.pop()
@@ -373,6 +376,8 @@ def mutate_add_link(genome: Genome, tracker: InnovationTracker, rng: np.random.G
     do_recur = rng.random() < recur_only_prob
     found = False
     n1 = n2 = 0
+    existing = set(zip(genome.src.tolist(), genome.dst.tolist(), genome.recurrent.tolist()))
+    incoming = _incoming_ff(genome)
     for _ in range(tries):
         if do_recur and rng.random() > 0.5:
             a = b = int(rng.integers(first_ns, n_nodes))
@@ -380,10 +385,9 @@ def mutate_add_link(genome: Genome, tracker: InnovationTracker, rng: np.random.G
             a = int(rng.integers(0, n_nodes))
             b = int(rng.integers(first_ns, n_nodes))
         n1, n2 = nodes[a], nodes[b]
-        exists = bool(np.any((genome.src == n1) & (genome.dst == n2) & (genome.recurrent == do_recur)))
-        if exists:
+        if (n1, n2, do_recur) in existing:
             continue
-        recur = _is_recur(genome, n1, n2) or n1 in outputs or n2 in outputs
+        recur = n1 in outputs or n2 in outputs or _is_recur(incoming, n1, n2)
         if recur == do_recur:
             found = True
             break

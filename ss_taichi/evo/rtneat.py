@@ -110,7 +110,7 @@ class SteadyStateRun:
         p = params.population_size
         self.capacity = cap = p + params.offspring_per_step
         self.genomes: list[Genome | None] = [None] * cap
-        self.behaviour = np.zeros((cap, 2))
+        self.behaviour = np.full((cap, 2), np.inf)  # free slots are infinitely far (novelty k-NN)
         self.distance = np.full(cap, np.inf)
         self.fitness = np.zeros(cap)
         self.spid = np.full(cap, -1, np.int64)
@@ -121,6 +121,7 @@ class SteadyStateRun:
         self.last_species_id = 0
         self.sp_size = np.zeros(64)  # species id -> member count (vectorised remove_worst)
         self.compat = np.full((cap, cap), np.nan)
+        self._present = None
         self.compat_threshold = float(self.neat.compat_threshold)
         seed = seed_genome(self.layout)
         self.seed = seed
@@ -143,7 +144,70 @@ class SteadyStateRun:
         self.compat[s, :] = np.nan
         self.compat[:, s] = np.nan
         self.compat[s, s] = 0.0
+        self._write_dense(s, genome)
         return s
+
+    # Dense per-slot gene tables (innovation-indexed) make one-vs-many compatibility a few array ops.
+    # They are derived data: dropped from pickles and rebuilt on load.
+    def _ensure_dense(self) -> None:
+        if getattr(self, "_present", None) is None:
+            width = max(256, 2 * self.tracker.next_innov)
+            self._present = np.zeros((self.capacity, width), bool)
+            self._mut = np.zeros((self.capacity, width))
+            self._glen = np.zeros(self.capacity, np.int64)
+            self._gmax = np.zeros(self.capacity, np.int64)
+            for s, g in enumerate(self.genomes):
+                if g is not None:
+                    self._write_dense(s, g)
+
+    def _write_dense(self, slot: int, g: Genome) -> None:
+        self._ensure_dense()
+        need = int(g.innov[-1]) + 1 if len(g) else 1
+        if need > self._present.shape[1]:
+            width = max(need, 2 * self._present.shape[1])
+            pres = np.zeros((self.capacity, width), bool)
+            pres[:, : self._present.shape[1]] = self._present
+            mut = np.zeros((self.capacity, width))
+            mut[:, : self._mut.shape[1]] = self._mut
+            self._present, self._mut = pres, mut
+        self._present[slot] = False
+        self._present[slot, g.innov] = True
+        self._mut[slot, g.innov] = g.mutnum
+        self._glen[slot] = len(g)
+        self._gmax[slot] = int(g.innov[-1]) if len(g) else -1
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        for k in ("_present", "_mut", "_glen", "_gmax"):
+            state.pop(k, None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._present = None
+        self._ensure_dense()
+
+    def _compat_one_many(self, a: int, slots: np.ndarray) -> np.ndarray:
+        """Compatibility (maze-domain.md §7.6) of the genome in slot ``a`` with those in ``slots``: ``(n,)``."""
+        g = self.genomes[a]
+        p = self.neat
+        if len(g) == 0 or (self._glen[slots] == 0).any() or p.disjoint_coeff != p.excess_coeff:
+            return compatibility_many(g, [self.genomes[s] for s in slots], p)
+        idx = g.innov
+        rows = slots[:, None]
+        pres = self._present[rows, idx]
+        n_match = pres.sum(axis=1)
+        sum_diff = np.where(pres, np.abs(self._mut[rows, idx] - g.mutnum), 0.0).sum(axis=1)
+        unmatched = len(g) + self._glen[slots] - 2 * n_match  # D + E (equal coefficients)
+        wbar = np.divide(sum_diff, n_match, out=np.zeros(len(slots)), where=n_match > 0)
+        return p.disjoint_coeff * unmatched + p.mutdiff_coeff * wbar
+
+    def _pair(self, a: int, b: int) -> float:
+        v = self.compat[a, b]
+        if v != v:  # NaN: unknown
+            v = float(self._compat_one_many(a, np.array([b]))[0])
+            self.compat[a, b] = self.compat[b, a] = v
+        return float(v)
 
     def population_behaviour(self) -> np.ndarray:
         """``(P', 2)`` behaviours in population order."""
@@ -163,7 +227,7 @@ class SteadyStateRun:
                 for j in miss_cols:
                     col = int(ci[j])
                     need = ri[missing[:, j]]
-                    vals = compatibility_many(genomes[col], [genomes[r] for r in need], self.neat)
+                    vals = self._compat_one_many(col, need)
                     self.compat[need, col] = vals
                     self.compat[col, need] = vals
                     block[missing[:, j], j] = vals
@@ -171,14 +235,15 @@ class SteadyStateRun:
                 for i in miss_rows:
                     row = int(ri[i])
                     need = ci[missing[i]]
-                    vals = compatibility_many(genomes[row], [genomes[c] for c in need], self.neat)
+                    vals = self._compat_one_many(row, need)
                     self.compat[row, need] = vals
                     self.compat[need, row] = vals
                     block[i, missing[i]] = vals
         return block
 
     def _estimate(self, sp: Species) -> None:
-        sp.average = float(self.fitness[sp.members].mean()) if sp.members else 0.0
+        m = sp.members
+        sp.average = float(self.fitness[m].sum()) / len(m) if m else 0.0
 
     def _new_species(self) -> Species:
         self.last_species_id += 1
@@ -195,8 +260,14 @@ class SteadyStateRun:
         """First species (list order) whose representative is within the threshold (maze-domain.md §7.4)."""
         if not self.species:
             return None
-        reps = [sp.members[0] for sp in self.species]
-        ok = self._compat_block([slot], reps)[0] < self.compat_threshold
+        reps = np.array([sp.members[0] for sp in self.species], np.int64)
+        vals = self.compat[slot, reps]
+        unknown = vals != vals
+        if unknown.any():
+            vals[unknown] = self._compat_one_many(slot, reps[unknown])
+            self.compat[slot, reps] = vals
+            self.compat[reps, slot] = vals
+        ok = vals < self.compat_threshold
         if not ok.any():
             return None
         return self.species[int(ok.argmax())]
@@ -250,7 +321,7 @@ class SteadyStateRun:
 
     def score_batch(self, slots: list[int]) -> ScoreBatch:
         s = np.asarray(slots, np.int64)
-        return ScoreBatch(s, self.behaviour[s], self.distance[s], self.population_behaviour())
+        return ScoreBatch(s, self.behaviour[s], self.distance[s], self.behaviour)
 
     def set_scores(self, slots, scores: np.ndarray) -> None:
         self.fitness[np.asarray(slots, np.int64)] = scores
@@ -281,33 +352,48 @@ class SteadyStateRun:
         self.respeciate()
 
     def respeciate(self) -> None:
-        """Sequential first-match reassignment of every organism in population order (``reassign_species``),
-        vectorised between switches."""
-        order = list(self.order)
+        """Sequential first-match reassignment of every organism in population order (``reassign_species``).
+
+        Vectorised: the (organism x representative) test matrix is computed once and patched column-wise
+        after each switch (new species: new column; representative left: its column recomputed; species
+        emptied: column dropped), so the outcome equals the original's one-by-one pass.
+        """
+        order = np.asarray(self.order, np.int64)
+        thr = self.compat_threshold
+        species = self.species  # the live list; kept aligned with the columns of ``ok``
+        ok = self._compat_block(order, [sp.members[0] for sp in species]) < thr
         i = 0
-        while i < len(order):
-            rest = order[i:]
-            reps = [sp.members[0] for sp in self.species]
-            block = self._compat_block(rest, reps) < self.compat_threshold
-            first = np.where(block.any(axis=1), block.argmax(axis=1), -1)
+        n = len(order)
+        while i < n:
             pos_of = np.full(self.last_species_id + 1, -1, np.int64)
-            pos_of[[sp.id for sp in self.species]] = np.arange(len(self.species))
-            current = pos_of[self.spid[np.asarray(rest, np.int64)]]
+            pos_of[[sp.id for sp in species]] = np.arange(len(species))
+            sub = ok[i:]
+            first = np.where(sub.any(axis=1), sub.argmax(axis=1), -1)
+            current = pos_of[self.spid[order[i:]]]
             diff = np.flatnonzero(first != current)
             if diff.size == 0:
                 break
-            j = int(diff[0])
-            slot = rest[j]
+            j = i + int(diff[0])
+            slot = int(order[j])
             old = self.sp_by_id[int(self.spid[slot])]
-            new = self.species[int(first[j])] if first[j] >= 0 else self._new_species()
+            old_col = species.index(old)
+            was_rep = old.members[0] == slot
+            if first[j - i] >= 0:
+                new = species[int(first[j - i])]
+            else:
+                new = self._new_species()
+                ok = np.concatenate([ok, (self._compat_block(order, [slot]) < thr)], axis=1)
             self._leave(slot, old)
             self._join(slot, new)
             if not old.members:
                 self._drop_species(old)
+                ok = np.delete(ok, old_col, axis=1)
             else:
                 self._estimate(old)
+                if was_rep:
+                    ok[:, old_col] = self._compat_block(order, [old.members[0]])[:, 0] < thr
             self._estimate(new)
-            i += j + 1
+            i = j + 1
 
     # ---------------------------------------------------------------------------------- reproduction
     def _choose_species(self) -> Species:
@@ -344,7 +430,7 @@ class SteadyStateRun:
             dad = other.members[0]
         average = not (rng.random() < p.mate_multipoint_prob)
         child = crossover(self.genomes[mom], self.genomes[dad], rng, average=average)
-        same = mom == dad or float(self._compat_block([mom], [dad])[0, 0]) == 0.0
+        same = mom == dad or self._pair(mom, dad) == 0.0
         if rng.random() > p.mate_only_prob or same:
             mutate(child, self.tracker, rng, p)
         return child
@@ -391,6 +477,7 @@ class SteadyStateRun:
         self.order.remove(victim)
         self.spid[victim] = -1
         self.genomes[victim] = None
+        self.behaviour[victim] = np.inf
         self.free.append(victim)
 
     # -------------------------------------------------------------------------------------- logging

@@ -55,7 +55,8 @@ class ScoreBatch:
         slots: ``(q,)`` population slots of the individuals being scored.
         behaviour: ``(q, 2)`` their behaviours (final positions).
         distance: ``(q,)`` their final distances to the goal.
-        population: ``(P', 2)`` behaviours of the whole current population (queries included).
+        population: ``(C, 2)`` behaviours of the current population (queries included); rows of free slots
+            hold ``inf`` and must be ignored (they never rank among the nearest).
     """
 
     slots: np.ndarray
@@ -147,11 +148,35 @@ class NoveltyScorer(Scorer):
 
     def score(self, states, batches, rngs, *, rescore):
         metric = self.archive_params.metric
+        if batches and all(len(b.slots) == 1 for b in batches):
+            return self._score_singles(states, batches, metric)
         out = []
         for st, b in zip(states, batches):
-            refs = np.concatenate([st.archive.points, b.population]) if st.archive.size else b.population
+            pop = b.population[np.isfinite(b.population[:, 0])]
+            refs = np.concatenate([st.archive.points, pop]) if st.archive.size else pop
             out.append(knn_mean(b.behaviour, refs, self.k, metric))
         return out
+
+    def _score_singles(self, states, batches, metric):
+        """One query per run, all runs at once: a padded ``(R, M)`` distance matrix and one partition."""
+        r = len(batches)
+        width = max(st.archive.size + len(b.population) for st, b in zip(states, batches))
+        refs = np.full((r, width, 2), np.inf)
+        for j, (st, b) in enumerate(zip(states, batches)):
+            a = st.archive.size
+            refs[j, :a] = st.archive.points
+            refs[j, a: a + len(b.population)] = b.population
+        q = np.concatenate([b.behaviour for b in batches])[:, None, :]
+        with np.errstate(invalid="ignore"):
+            diff = np.abs(refs - q)
+        d = np.sqrt((diff * diff).sum(axis=2)) if metric == "euclidean" else diff.mean(axis=2)
+        d[np.isnan(d)] = np.inf
+        finite = np.isfinite(d).sum(axis=1)
+        k = min(self.k, width)
+        part = np.partition(d, k - 1, axis=1)[:, :k]
+        kk = np.minimum(k, finite)
+        part[np.arange(k)[None, :] >= kk[:, None]] = 0.0
+        return list((part.sum(axis=1) / np.maximum(kk, 1))[:, None])
 
     def stats(self, state):
         return {"archive_size": float(state.archive.size), "archive_threshold": state.archive.threshold}
