@@ -196,10 +196,14 @@ class SteadyStateRun:
         idx = g.innov
         rows = slots[:, None]
         pres = self._present[rows, idx]
-        n_match = pres.sum(axis=1)
-        sum_diff = np.where(pres, np.abs(self._mut[rows, idx] - g.mutnum), 0.0).sum(axis=1)
+        diff = self._mut[rows, idx]
+        diff -= g.mutnum
+        np.abs(diff, out=diff)
+        diff *= pres
+        n_match = np.count_nonzero(pres, axis=1)
+        sum_diff = diff.sum(axis=1)
         unmatched = len(g) + self._glen[slots] - 2 * n_match  # D + E (equal coefficients)
-        wbar = np.divide(sum_diff, n_match, out=np.zeros(len(slots)), where=n_match > 0)
+        wbar = sum_diff / np.maximum(n_match, 1)  # 0 when nothing matches
         return p.disjoint_coeff * unmatched + p.mutdiff_coeff * wbar
 
     def _pair(self, a: int, b: int) -> float:
@@ -398,11 +402,17 @@ class SteadyStateRun:
     # ---------------------------------------------------------------------------------- reproduction
     def _choose_species(self) -> Species:
         """Roulette wheel on species averages (``choose_parent_species``; averages may be stale, §7.3)."""
-        avgs = np.fromiter((sp.average for sp in self.species), np.float64, len(self.species))
-        total = float(avgs.sum())
+        species = self.species
+        total = 0.0
+        for sp in species:
+            total += sp.average
         marble = self.rng.random() * total
-        idx = int(np.searchsorted(np.cumsum(avgs), marble, side="left"))
-        return self.species[min(idx, len(self.species) - 1)]
+        spin = species[0].average
+        k = 0
+        while spin < marble and k + 1 < len(species):  # the original's spin loop
+            k += 1
+            spin += species[k].average
+        return species[k]
 
     def _reproduce_one(self, sp: Species) -> Genome:
         """``Species::reproduce_one`` (maze-domain.md §7.4)."""
@@ -430,7 +440,9 @@ class SteadyStateRun:
             dad = other.members[0]
         average = not (rng.random() < p.mate_multipoint_prob)
         child = crossover(self.genomes[mom], self.genomes[dad], rng, average=average)
-        same = mom == dad or self._pair(mom, dad) == 0.0
+        gm, gd = self.genomes[mom], self.genomes[dad]
+        # δ = 0 exactly iff same innovations and equal mutation numbers (no need to compute δ)
+        same = mom == dad or (np.array_equal(gm.innov, gd.innov) and np.array_equal(gm.mutnum, gd.mutnum))
         if rng.random() > p.mate_only_prob or same:
             mutate(child, self.tracker, rng, p)
         return child
