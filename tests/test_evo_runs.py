@@ -152,3 +152,54 @@ def test_overrides_from_namespace_and_neat_prefix():
         defaults_for("tiny", "ss")
     with pytest.raises(InputError):
         defaults_for("medium", "xx")
+
+
+def _naive_respeciate(run):
+    """The original's one-by-one ``reassign_species`` pass, computing δ directly (reference for the fast path)."""
+    from ss_taichi.evo.neat import compatibility
+
+    for slot in list(run.order):
+        target = None
+        for sp in run.species:
+            if compatibility(run.genomes[slot], run.genomes[sp.members[0]], run.neat) < run.compat_threshold:
+                target = sp
+                break
+        old = run.sp_by_id[int(run.spid[slot])]
+        if target is old:
+            continue
+        if target is None:
+            target = run._new_species()
+        run._leave(slot, old)
+        run._join(slot, target)
+        if not old.members:
+            run._drop_species(old)
+
+
+@pytest.mark.parametrize("threshold", [0.3, 1.0, 2.5, 6.0])
+def test_fast_respeciation_equals_sequential_pass(threshold):
+    import copy
+
+    d = LockstepRuns(params("ns", population_size=60, generations=8), hard_evaluator(), root_seed=9, n_runs=1)
+    d.run(max_rounds=300)
+    run = d.runs[0]
+    run.compat_threshold = threshold
+    ref = copy.deepcopy(run)
+    run.respeciate()
+    _naive_respeciate(ref)
+    assert [(sp.id, sp.members) for sp in run.species] == [(sp.id, sp.members) for sp in ref.species]
+    assert len(run.species) > 1
+
+
+def test_cached_compatibility_matches_direct():
+    from ss_taichi.evo.neat import compatibility
+
+    d = LockstepRuns(params("ss", population_size=40), hard_evaluator(), root_seed=4, n_runs=1)
+    d.run(max_rounds=150)
+    run = d.runs[0]
+    known = np.argwhere(~np.isnan(run.compat))
+    checked = 0
+    for a, b in known[:400]:
+        if run.genomes[a] is not None and run.genomes[b] is not None:
+            assert run.compat[a, b] == pytest.approx(compatibility(run.genomes[a], run.genomes[b], run.neat))
+            checked += 1
+    assert checked > 50

@@ -177,3 +177,29 @@ def test_registry():
     assert isinstance(make_scorer("novelty", k=3), NoveltyScorer)
     with pytest.raises(KeyError):
         make_scorer("nope")
+
+
+def test_batched_single_queries_match_per_run_path(rng):
+    from ss_taichi.evo.novelty import ArchiveParams
+
+    for metric in ("euclidean", "mean_abs"):
+        nov = NoveltyScorer(k=4, archive=ArchiveParams(metric=metric))
+        sur = SurpriseScorer(k=5, n=2, mode="current", metric=metric)
+        nst, sst, batches = [], [], []
+        for r in range(3):
+            pop = np.full((12, 2), np.inf)
+            pop[: 8 + r] = rng.uniform(0, 100, (8 + r, 2))  # free slots are inf
+            st = nov.new_state(12)
+            st.archive.admission_pass(rng.uniform(0, 100, (r * 3, 2)))
+            nst.append(st)
+            m = sur.new_state(12)
+            m.update(pop[np.isfinite(pop[:, 0])], rng)
+            sst.append(m)
+            batches.append(ScoreBatch(np.array([r]), pop[r: r + 1], np.zeros(1), pop))
+        fast_n = nov.score(nst, batches, [rng] * 3, rescore=False)
+        fast_s = sur.score(sst, batches, [rng] * 3, rescore=False)
+        for st, m, b, fn, fs in zip(nst, sst, batches, fast_n, fast_s):
+            pop = b.population[np.isfinite(b.population[:, 0])]
+            refs = np.concatenate([st.archive.points, pop])
+            assert fn[0] == pytest.approx(knn_mean(b.behaviour, refs, 4, metric)[0])
+            assert fs[0] == pytest.approx(knn_mean(b.behaviour, m.predictions, 2, metric)[0])

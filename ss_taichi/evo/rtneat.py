@@ -366,36 +366,50 @@ class SteadyStateRun:
         thr = self.compat_threshold
         species = self.species  # the live list; kept aligned with the columns of ``ok``
         ok = self._compat_block(order, [sp.members[0] for sp in species]) < thr
+        has = ok.any(axis=1)
+        first = np.where(has, ok.argmax(axis=1), -1)  # first matching species of each organism
+        pos_of = np.full(self.last_species_id + 1, -1, np.int64)
+        pos_of[[sp.id for sp in species]] = np.arange(len(species))
+        cur = pos_of[self.spid[order]]  # current species index of each organism
         i = 0
-        n = len(order)
-        while i < n:
-            pos_of = np.full(self.last_species_id + 1, -1, np.int64)
-            pos_of[[sp.id for sp in species]] = np.arange(len(species))
-            sub = ok[i:]
-            first = np.where(sub.any(axis=1), sub.argmax(axis=1), -1)
-            current = pos_of[self.spid[order[i:]]]
-            diff = np.flatnonzero(first != current)
+        while True:
+            diff = np.flatnonzero(first[i:] != cur[i:])
             if diff.size == 0:
                 break
             j = i + int(diff[0])
             slot = int(order[j])
-            old = self.sp_by_id[int(self.spid[slot])]
-            old_col = species.index(old)
+            old_col = int(cur[j])
+            old = species[old_col]
             was_rep = old.members[0] == slot
-            if first[j - i] >= 0:
-                new = species[int(first[j - i])]
+            if first[j] >= 0:
+                new_col = int(first[j])
+                new = species[new_col]
             else:
                 new = self._new_species()
-                ok = np.concatenate([ok, (self._compat_block(order, [slot]) < thr)], axis=1)
+                new_col = len(species) - 1
+                col = self._compat_block(order, [slot])[:, 0] < thr
+                ok = np.concatenate([ok, col[:, None]], axis=1)
+                upd = (first == -1) & col
+                first[upd] = new_col
             self._leave(slot, old)
             self._join(slot, new)
+            cur[j] = new_col
             if not old.members:
                 self._drop_species(old)
                 ok = np.delete(ok, old_col, axis=1)
+                redo = first == old_col
+                first[first > old_col] -= 1
+                cur[cur > old_col] -= 1
+                if redo.any():
+                    sub = ok[redo]
+                    first[redo] = np.where(sub.any(axis=1), sub.argmax(axis=1), -1)
             else:
                 self._estimate(old)
                 if was_rep:
                     ok[:, old_col] = self._compat_block(order, [old.members[0]])[:, 0] < thr
+                    redo = (first == -1) | (first >= old_col)
+                    sub = ok[redo]
+                    first[redo] = np.where(sub.any(axis=1), sub.argmax(axis=1), -1)
             self._estimate(new)
             i = j + 1
 

@@ -212,6 +212,9 @@ class SurpriseScorer(Scorer):
             model.update(pop, rng)
 
     def score(self, states, batches, rngs, *, rescore):
+        if (len(batches) > 1 and all(len(b.slots) == 1 for b in batches)
+                and all(m.predictions is not None for m in states)):
+            return self._score_singles(states, batches)
         out = []
         for model, b, rng in zip(states, batches, rngs):
             if model.predictions is None:
@@ -219,6 +222,17 @@ class SurpriseScorer(Scorer):
             else:
                 out.append(surprise_scores(b.behaviour, model.predictions, self.n, self.metric))
         return out
+
+    def _score_singles(self, states, batches):
+        """One query per run: all runs' predictions as one padded ``(R, k, d)`` array, one partition."""
+        preds = np.stack([m.predictions for m in states])  # same k for every run
+        q = np.concatenate([b.behaviour for b in batches])[:, None, :]
+        diff = preds - q
+        d = np.sqrt((diff * diff).sum(axis=2)) if self.metric == "euclidean" else np.abs(diff).mean(axis=2)
+        n = min(self.n, d.shape[1])
+        if n < d.shape[1]:
+            d = np.partition(d, n - 1, axis=1)[:, :n]
+        return list(d.mean(axis=1)[:, None])
 
     def stats(self, state):
         return {"surprise_generations": float(state.generations)}
