@@ -34,7 +34,10 @@ __all__ = ["Species", "Child", "GenerationStats", "RunResult", "SteadyStateRun"]
 
 @dataclass
 class Species:
-    """A species: ``members`` are population slots in join order (``members[0]`` is the representative)."""
+    """A species: ``members`` are population slots; ``members[0]`` is the representative (``first()``).
+
+    New members are appended; the list is re-sorted by fitness whenever the species reproduces (``rank()``).
+    """
 
     id: int
     members: list[int] = field(default_factory=list)
@@ -331,8 +334,9 @@ class SteadyStateRun:
         self.fitness[np.asarray(slots, np.int64)] = scores
 
     def finish_initial(self) -> None:
-        """§7.2 step 5: species averages after the initial scoring; first log row."""
+        """§7.2 step 5: rank each species' members by fitness and compute the averages; first log row."""
         for sp in self.species:
+            self._rank(sp)
             self._estimate(sp)
         if self.solved_at is not None and self.params.stops_at_solution:
             self.stopped = True
@@ -428,12 +432,19 @@ class SteadyStateRun:
             spin += species[k].average
         return species[k]
 
+    def _rank(self, sp: Species) -> np.ndarray:
+        """``Species::rank``: sort the member list in place, fittest first (this also makes the fittest member
+        the representative, ``first()``). Stable, so ties keep list order (the C++ ``std::sort`` is unstable)."""
+        members = np.asarray(sp.members, np.int64)
+        ranked = members[np.argsort(-self.fitness[members], kind="stable")]
+        sp.members = ranked.tolist()
+        return ranked
+
     def _reproduce_one(self, sp: Species) -> Genome:
         """``Species::reproduce_one`` (maze-domain.md §7.4)."""
         p = self.neat
         rng = self.rng
-        members = np.asarray(sp.members, np.int64)
-        ranked = members[np.argsort(-self.fitness[members], kind="stable")]
+        ranked = self._rank(sp)
         pool = int(np.floor((len(ranked) - 1) * p.survival_thresh))
         if pool == 0 or rng.random() < p.mutate_only_prob:
             mom = int(ranked[rng.integers(0, pool + 1)])

@@ -40,16 +40,16 @@ def kmeans(points: np.ndarray, k: int, rng: np.random.Generator, init: np.ndarra
         centroids = np.array(init, np.float64, copy=True)
     labels = np.full(n, -1)
     for _ in range(max_iter):
-        d2 = ((points[:, None, :] - centroids[None, :, :]) ** 2).sum(axis=2)
-        new = d2.argmin(axis=1)
+        diff = points[:, None, :] - centroids[None, :, :]
+        new = np.einsum("nkd,nkd->nk", diff, diff).argmin(axis=1)
         if np.array_equal(new, labels):
             break
         labels = new
         counts = np.bincount(labels, minlength=k)
-        sums = np.zeros_like(centroids)
-        np.add.at(sums, labels, points)
         nonempty = counts > 0
-        centroids[nonempty] = sums[nonempty] / counts[nonempty, None]
+        for dim in range(points.shape[1]):
+            sums = np.bincount(labels, weights=points[:, dim], minlength=k)
+            centroids[nonempty, dim] = sums[nonempty] / counts[nonempty]
     return centroids, labels
 
 
