@@ -375,6 +375,7 @@ class SteadyStateRun:
         pos_of = np.full(self.last_species_id + 1, -1, np.int64)
         pos_of[[sp.id for sp in species]] = np.arange(len(species))
         cur = pos_of[self.spid[order]]  # current species index of each organism
+        touched: dict[int, Species] = {}  # averages are re-estimated once at the end (fitness is fixed here)
         i = 0
         while True:
             diff = np.flatnonzero(first[i:] != cur[i:])
@@ -408,14 +409,17 @@ class SteadyStateRun:
                     sub = ok[redo]
                     first[redo] = np.where(sub.any(axis=1), sub.argmax(axis=1), -1)
             else:
-                self._estimate(old)
+                touched[old.id] = old
                 if was_rep:
                     ok[:, old_col] = self._compat_block(order, [old.members[0]])[:, 0] < thr
                     redo = (first == -1) | (first >= old_col)
                     sub = ok[redo]
                     first[redo] = np.where(sub.any(axis=1), sub.argmax(axis=1), -1)
-            self._estimate(new)
+            touched[new.id] = new
             i = j + 1
+        for sp in touched.values():
+            if sp.members:
+                self._estimate(sp)
 
     # ---------------------------------------------------------------------------------- reproduction
     def _choose_species(self) -> Species:
