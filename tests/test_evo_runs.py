@@ -15,8 +15,9 @@ from ss_taichi.evo.lockstep import Evaluation, LockstepRuns, WeightHashEvaluator
 SMALL = {"population_size": 30, "generations": 6, "k_ss": 6, "n_ss": 2, "n_ns": 5}
 
 
-def params(algo="ss", **kw):
-    return apply_overrides(defaults_for("medium", algo), {**SMALL, **kw})
+def params(algo="ss", neat=None, **kw):
+    over = {**SMALL, **kw, **{f"neat.{k}": v for k, v in (neat or {}).items()}}
+    return apply_overrides(defaults_for("medium", algo), over)
 
 
 def hard_evaluator():
@@ -203,3 +204,28 @@ def test_cached_compatibility_matches_direct():
             assert run.compat[a, b] == pytest.approx(compatibility(run.genomes[a], run.genomes[b], run.neat))
             checked += 1
     assert checked > 50
+
+
+def test_innovation_memory_reset_and_archive_logged():
+    p = params("ns", neat={"mutate_add_node_prob": 0.2, "mutate_add_link_prob": 0.5})
+    d = LockstepRuns(p, hard_evaluator(), root_seed=8, n_runs=1)
+    d.run()
+    run = d.runs[0]
+    assert run.tracker.links or run.tracker.splits  # the run-wide memory is kept by default
+    sizes = [g.archive_size for g in run.stats]
+    assert sizes[0] >= 1 and sizes == sorted(sizes) and sizes[-1] > sizes[0]
+    p2 = params("ns", neat={"mutate_add_node_prob": 0.2, "mutate_add_link_prob": 0.5, "innovation_reset_births": 1})
+    d2 = LockstepRuns(p2, hard_evaluator(), root_seed=8, n_runs=1)
+    d2.run()
+    # cleared before every birth: at most one birth's worth of innovations is remembered
+    assert len(d2.runs[0].tracker.links) + len(d2.runs[0].tracker.splits) <= 2
+
+
+def test_minibatch_stops_at_first_solution():
+    ev = WeightHashEvaluator(goal=(150.0, 75.0), radius=6.0)
+    res = LockstepRuns(params("ss", offspring_per_step=4, generations=20), ev, root_seed=3, n_runs=4).run()
+    solved = [r for r in res if r.evaluations_to_solve is not None]
+    assert solved
+    for r in solved:
+        assert r.evaluations == max(r.evaluations_to_solve, 30)
+        assert r.champion_distance < 6.0

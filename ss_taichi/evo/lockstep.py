@@ -272,3 +272,38 @@ class LockstepRuns:
         obj = pickle.loads(state["driver"])
         obj.evaluator = evaluator
         return obj
+
+
+def benchmark(algorithm: str = "ss", maze: str = "medium", n_runs: int = 50, generations: int = 6,
+              offspring_per_step: int = 1, root_seed: int = 0) -> dict[str, float]:
+    """Driver throughput with :class:`WeightHashEvaluator` (goal practically unreachable, so no run stops early).
+
+    Returns evaluations, wall seconds, evaluator seconds and evaluations per second with and without the
+    evaluator's own time.
+    """
+    from ss_taichi.evo.algorithms import apply_overrides, defaults_for
+
+    p = apply_overrides(defaults_for(maze, algorithm), {"generations": generations,
+                                                        "offspring_per_step": offspring_per_step})
+    driver = LockstepRuns(p, WeightHashEvaluator(goal=(299.0, 1.0), radius=0.5), root_seed=root_seed,
+                          n_runs=n_runs)
+    t = time.perf_counter()
+    driver.run()
+    wall = time.perf_counter() - t
+    ev = driver.evaluations
+    return {"evaluations": ev, "wall_s": wall, "evaluator_s": driver.eval_seconds,
+            "driver_evals_per_s": ev / max(wall - driver.eval_seconds, 1e-9), "evals_per_s": ev / wall}
+
+
+if __name__ == "__main__":
+    import argparse
+    import json
+
+    ap = argparse.ArgumentParser(description="lockstep driver throughput with the fake evaluator")
+    ap.add_argument("--algorithm", default="ss")
+    ap.add_argument("--maze", default="medium")
+    ap.add_argument("--runs", type=int, default=50)
+    ap.add_argument("--generations", type=int, default=6)
+    ap.add_argument("--offspring-per-step", type=int, default=1)
+    a = ap.parse_args()
+    print(json.dumps(benchmark(a.algorithm, a.maze, a.runs, a.generations, a.offspring_per_step)))
