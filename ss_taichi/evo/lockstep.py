@@ -31,7 +31,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from ss_taichi.evo.algorithms import SearchParams, build_scorer, validate
-from ss_taichi.evo.neat import Layout
+from ss_taichi.evo.neat import Layout, network_from_spec
 from ss_taichi.evo.rtneat import RunResult, SteadyStateRun
 from ss_taichi.networks import Network
 
@@ -119,6 +119,7 @@ class LockstepRuns:
                                     np.random.SeedSequence(self.root_seed, spawn_key=(i,)), layout)
                      for i in indices]
         self.evaluator = evaluator
+        self._pending = None
         self.initialised = False
         self.rounds = 0
         self.eval_seconds = 0.0
@@ -165,15 +166,20 @@ class LockstepRuns:
             for r in rs:
                 r.adjust_and_respeciate()
 
-    # ------------------------------------------------------------------------------------------ API
-    def initialise(self) -> None:
-        """Spawn, evaluate and score the initial populations (maze-domain.md §7.2)."""
-        nets, owners = [], []
-        for k, r in enumerate(self.runs):
-            n = r.initial_networks()
-            nets += n
-            owners += [r.run_index] * len(n)
-        ev = self._evaluate(nets, np.asarray(owners, np.int64))
+    # ------------------------------------------------------------------------------ round phases
+    # Each round is split into a propose phase (events, reproduction) and a tell phase (placement, scoring,
+    # removal) around the single evaluator call, so that ParallelLockstepRuns can run the phases in workers.
+    def _initial_propose(self) -> tuple[list, np.ndarray]:
+        """Spawn the initial populations; returns ``(genome specs, owners)``."""
+        specs, owners = [], []
+        for r in self.runs:
+            gs = r.initial_genomes()
+            specs += [g.spec() for g in gs]
+            owners += [r.run_index] * len(gs)
+        return specs, np.asarray(owners, np.int64)
+
+    def _initial_tell(self, ev: Evaluation) -> None:
+        """Evaluate results of the initial populations → first scoring (maze-domain.md §7.2)."""
         start = 0
         for r in self.runs:
             p = len(r.order)
@@ -190,23 +196,24 @@ class LockstepRuns:
             r.finish_initial()
         self.initialised = True
 
-    def step(self) -> bool:
-        """One lockstep round; returns whether any run is still active."""
-        t0 = time.perf_counter()
-        if not self.initialised:
-            self.initialise()
-            self.total_seconds += time.perf_counter() - t0
-            return self.any_active
+    def _round_propose(self) -> tuple[list, np.ndarray] | None:
+        """Birth events and reproduction for every active run; returns ``(genome specs, owners)`` or None."""
         runs = [r for r in self.runs if r.active]
         if not runs:
-            return False
+            self._pending = None
+            return None
         b = self.params.offspring_per_step
         counts = [min(b, r.budget_left) for r in runs]
         self._events(runs)
         kids = [r.propose(c) for r, c in zip(runs, counts)]
-        nets = [k.network for ks in kids for k in ks]
-        owners = np.repeat([r.run_index for r in runs], counts)
-        ev = self._evaluate(nets, owners)
+        self._pending = (runs, counts, kids)
+        specs = [k.genome.spec() for ks in kids for k in ks]
+        return specs, np.repeat(np.asarray([r.run_index for r in runs], np.int64), counts)
+
+    def _round_tell(self, ev: Evaluation) -> None:
+        """Insert the evaluated offspring of the pending round, one birth at a time."""
+        runs, counts, kids = self._pending
+        self._pending = None
         offsets = np.concatenate([[0], np.cumsum(counts)])
         for i in range(max(counts)):
             live = [j for j, r in enumerate(runs) if counts[j] > i and not r.stopped]
@@ -230,6 +237,28 @@ class LockstepRuns:
             if not r.active:
                 r.log_generation()
         self.rounds += 1
+
+    def _compile(self, specs: list) -> list[Network]:
+        lay = self.runs[0].layout if self.runs else Layout()
+        return [network_from_spec(lay, sp) for sp in specs]
+
+    # ------------------------------------------------------------------------------------------ API
+    def initialise(self) -> None:
+        """Spawn, evaluate and score the initial populations (maze-domain.md §7.2)."""
+        specs, owners = self._initial_propose()
+        self._initial_tell(self._evaluate(self._compile(specs), owners))
+
+    def step(self) -> bool:
+        """One lockstep round; returns whether any run is still active."""
+        t0 = time.perf_counter()
+        if not self.initialised:
+            self.initialise()
+        else:
+            out = self._round_propose()
+            if out is None:
+                return False
+            specs, owners = out
+            self._round_tell(self._evaluate(self._compile(specs), owners))
         self.total_seconds += time.perf_counter() - t0
         return self.any_active
 

@@ -30,6 +30,7 @@ __all__ = [
     "Genome",
     "InnovationTracker",
     "seed_genome",
+    "network_from_spec",
     "spawn_genome",
     "mutate",
     "mutate_weights",
@@ -182,12 +183,18 @@ class Genome:
     # ----------------------------------------------------------------- compile
     def to_network(self) -> Network:
         """Compile to a :class:`Network`: nodes sorted by id, connections in gene (innovation) order."""
-        lay = self.layout
-        nodes = _static_nodes(lay) + tuple(_hidden_node(h) for h in self.hidden)
-        nodes = tuple(sorted(nodes, key=lambda n: n.id))
-        conns = tuple(map(Connection, self.src.tolist(), self.dst.tolist(), self.weight.tolist(),
-                          self.enabled.tolist()))
-        return Network(nodes, conns)
+        return network_from_spec(self.layout, self.spec())
+
+    def spec(self) -> tuple:
+        """Compact, cheaply picklable phenotype description (see :func:`network_from_spec`)."""
+        return (self.hidden, self.src.tolist(), self.dst.tolist(), self.weight.tolist(), self.enabled.tolist())
+
+
+def network_from_spec(layout: Layout, spec: tuple) -> Network:
+    """Build the :class:`Network` of a :meth:`Genome.spec` ``(hidden, src, dst, weight, enabled)``."""
+    hidden, src, dst, weight, enabled = spec
+    nodes = tuple(sorted(_static_nodes(layout) + tuple(_hidden_node(h) for h in hidden), key=lambda n: n.id))
+    return Network(nodes, tuple(map(Connection, src, dst, weight, enabled)))
 
 
 @lru_cache(maxsize=8)

@@ -46,10 +46,9 @@ class Species:
 
 @dataclass
 class Child:
-    """An offspring waiting for evaluation."""
+    """An offspring waiting for evaluation (its network is compiled by the driver)."""
 
     genome: Genome
-    network: object
 
 
 @dataclass
@@ -293,6 +292,10 @@ class SteadyStateRun:
     # -------------------------------------------------------------------------------- initialisation
     def initial_networks(self) -> list:
         """Spawn and speciate ``P`` randomised seed genomes (§7.2 steps 1–2); return their networks."""
+        return [g.to_network() for g in self.initial_genomes()]
+
+    def initial_genomes(self) -> list[Genome]:
+        """Spawn and speciate ``P`` randomised seed genomes (§7.2 steps 1–2); return them in population order."""
         nets = []
         for _ in range(self.params.population_size):
             g = spawn_genome(self.seed, self.rng, self.neat.spawn_weight_range)
@@ -300,7 +303,7 @@ class SteadyStateRun:
             self.order.append(s)
             sp = self._first_match(s) or self._new_species()
             self._join(s, sp)
-            nets.append(g.to_network())
+            nets.append(g)
         return nets
 
     def record_evaluations(self, slots: list[int], behaviour: np.ndarray, distance: np.ndarray,
@@ -484,7 +487,7 @@ class SteadyStateRun:
             if reset and (self.births + k) % reset == 0:
                 self.tracker.clear()
             g = self._reproduce_one(self._choose_species())
-            kids.append(Child(g, g.to_network()))
+            kids.append(Child(g))
         return kids
 
     def place(self, child: Child) -> int:
