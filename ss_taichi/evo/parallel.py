@@ -1,0 +1,230 @@
+"""Lock-stepped runs whose NEAT bookkeeping is spread over worker processes.
+
+:class:`ParallelLockstepRuns` has the interface of :class:`~ss_taichi.evo.lockstep.LockstepRuns`, but the runs live
+in ``workers`` processes (each holds a ``LockstepRuns`` over its share of the run indices, without an evaluator).
+Each round: every worker runs its birth events and reproduction in parallel and sends back compact genome specs;
+the parent compiles them to :class:`~ss_taichi.networks.Network` objects, makes the ONE evaluator call, and sends
+each worker its slice of the evaluation, which the workers then score and insert in parallel. The simulation and
+the bookkeeping phases alternate, so both can use all cores.
+
+Results are identical to the in-process driver (every run owns its random stream and nothing is shared between
+runs); only the wall-clock time changes. Workers are started with the ``spawn`` method (safe next to a Taichi
+runtime in the parent) and must be closed: use the object as a context manager or call :meth:`close`.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import pickle
+import time
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from ss_taichi.evo.algorithms import SearchParams, validate
+from ss_taichi.evo.lockstep import STATE_VERSION, Evaluation, LockstepRuns, _as_callable
+from ss_taichi.evo.neat import Layout, network_from_spec
+from ss_taichi.evo.rtneat import RunResult
+
+__all__ = ["ParallelLockstepRuns"]
+
+
+def _worker(conn, blob: bytes) -> None:
+    driver: LockstepRuns = pickle.loads(blob)
+    while True:
+        cmd, arg = conn.recv()
+        try:
+            if cmd == "init_propose":
+                out = driver._initial_propose()
+            elif cmd == "init_tell":
+                driver._initial_tell(arg)
+                out = driver.any_active
+            elif cmd == "propose":
+                out = driver._round_propose()
+            elif cmd == "tell":
+                driver._round_tell(arg)
+                out = driver.any_active
+            elif cmd == "results":
+                out = driver.results()
+            elif cmd == "evaluations":
+                out = driver.evaluations
+            elif cmd == "state":
+                out = pickle.dumps(driver, protocol=pickle.HIGHEST_PROTOCOL)
+            elif cmd == "close":
+                conn.send(("ok", None))
+                return
+            else:
+                raise ValueError(f"unknown command {cmd!r}")
+            conn.send(("ok", out))
+        except Exception as error:  # forwarded to the parent, which re-raises
+            conn.send(("error", error))
+
+
+class ParallelLockstepRuns:
+    """Same API as :class:`LockstepRuns` (``step``, ``run``, ``results``, ``state_dict``), plus ``workers``.
+
+    Runs are dealt round-robin to the workers; per-run results come back in run order.
+    """
+
+    def __init__(self, params: SearchParams, evaluator, *, root_seed: int, n_runs: int | None = None,
+                 run_indices: Sequence[int] | None = None, workers: int = 2, layout: Layout | None = None,
+                 _parts: list[bytes] | None = None) -> None:
+        self.params = validate(params)
+        self.evaluator = evaluator
+        self.layout = layout or Layout()
+        self.root_seed = int(root_seed)
+        if _parts is None:
+            if (n_runs is None) == (run_indices is None):
+                raise ValueError("give exactly one of n_runs and run_indices")
+            indices = list(range(n_runs)) if run_indices is None else [int(i) for i in run_indices]
+            workers = max(1, min(int(workers), len(indices)))
+            shares = [indices[w::workers] for w in range(workers)]
+            _parts = [pickle.dumps(LockstepRuns(self.params, None, root_seed=root_seed, run_indices=sh,
+                                                layout=self.layout)) for sh in shares]
+            self.run_indices = indices
+        ctx = mp.get_context("spawn")
+        self._conns, self._procs = [], []
+        for blob in _parts:
+            parent, child = ctx.Pipe()
+            proc = ctx.Process(target=_worker, args=(child, blob), daemon=True)
+            proc.start()
+            child.close()
+            self._conns.append(parent)
+            self._procs.append(proc)
+        self.initialised = False
+        self._active = True
+        self.rounds = 0
+        self.eval_seconds = 0.0
+        self.total_seconds = 0.0
+
+    # ------------------------------------------------------------------------------------ plumbing
+    def _call(self, cmd: str, args=None) -> list:
+        args = args if args is not None else [None] * len(self._conns)
+        for conn, a in zip(self._conns, args):
+            conn.send((cmd, a))
+        out = []
+        for conn in self._conns:
+            status, value = conn.recv()
+            if status == "error":
+                raise value
+            out.append(value)
+        return out
+
+    def _evaluate_parts(self, parts: list) -> list[Evaluation | None]:
+        specs, owners, sizes = [], [], []
+        for part in parts:
+            if part is None:
+                sizes.append(0)
+                continue
+            sp, ow = part
+            specs += sp
+            owners.append(ow)
+            sizes.append(len(sp))
+        nets = [network_from_spec(self.layout, sp) for sp in specs]
+        t = time.perf_counter()
+        ev = _as_callable(self.evaluator)(nets, np.concatenate(owners) if owners else np.zeros(0, np.int64))
+        self.eval_seconds += time.perf_counter() - t
+        b = np.asarray(ev.behaviour, np.float64)
+        d = np.asarray(ev.distance_to_goal, np.float64)
+        r = np.asarray(ev.reached, bool)
+        n = len(nets)
+        if b.shape != (n, 2) or d.shape != (n,) or r.shape != (n,):
+            raise ValueError(f"evaluator returned shapes {b.shape}, {d.shape}, {r.shape}; expected ({n}, 2), "
+                             f"({n},), ({n},)")
+        out, start = [], 0
+        for size in sizes:
+            out.append(Evaluation(b[start: start + size], d[start: start + size], r[start: start + size])
+                       if size else None)
+            start += size
+        return out
+
+    # ------------------------------------------------------------------------------------------ API
+    def step(self) -> bool:
+        t0 = time.perf_counter()
+        if not self.initialised:
+            evs = self._evaluate_parts(self._call("init_propose"))
+            self._active = any(self._call("init_tell", evs))
+            self.initialised = True
+        else:
+            parts = self._call("propose")
+            if all(p is None for p in parts):
+                self._active = False
+                return False
+            evs = self._evaluate_parts(parts)
+            todo = [i for i, p in enumerate(parts) if p is not None]
+            for i in todo:
+                self._conns[i].send(("tell", evs[i]))
+            active = False
+            for i in todo:
+                status, value = self._conns[i].recv()
+                if status == "error":
+                    raise value
+                active |= value
+            self._active = active
+            self.rounds += 1
+        self.total_seconds += time.perf_counter() - t0
+        return self._active
+
+    @property
+    def any_active(self) -> bool:
+        return self._active
+
+    def run(self, max_rounds: int | None = None, callback: Callable | None = None) -> list[RunResult]:
+        k = 0
+        while (max_rounds is None or k < max_rounds) and self.step():
+            k += 1
+            if callback is not None:
+                callback(self)
+        return self.results()
+
+    def results(self) -> list[RunResult]:
+        res = [r for part in self._call("results") for r in part]
+        return sorted(res, key=lambda r: self.run_indices.index(r.run_index))
+
+    @property
+    def evaluations(self) -> int:
+        return int(sum(self._call("evaluations")))
+
+    def state_dict(self) -> dict:
+        """Picklable checkpoint; :meth:`from_state_dict` resumes with the same worker split."""
+        meta = {"params": self.params, "root_seed": self.root_seed, "layout": self.layout,
+                "run_indices": self.run_indices, "initialised": self.initialised, "active": self._active,
+                "rounds": self.rounds}
+        return {"version": STATE_VERSION, "parallel": meta, "parts": self._call("state")}
+
+    @classmethod
+    def from_state_dict(cls, state: dict, evaluator) -> ParallelLockstepRuns:
+        if state.get("version") != STATE_VERSION or "parallel" not in state:
+            raise ValueError("not a ParallelLockstepRuns checkpoint of a supported version")
+        m = state["parallel"]
+        obj = cls(m["params"], evaluator, root_seed=m["root_seed"], layout=m["layout"], _parts=state["parts"])
+        obj.run_indices = m["run_indices"]
+        obj.initialised = m["initialised"]
+        obj._active = m["active"]
+        obj.rounds = m["rounds"]
+        return obj
+
+    def close(self) -> None:
+        """Stop the worker processes (idempotent)."""
+        for conn, proc in zip(self._conns, self._procs):
+            try:
+                conn.send(("close", None))
+                conn.recv()
+            except (OSError, EOFError, BrokenPipeError):
+                pass
+            proc.join(timeout=5)
+            if proc.is_alive():
+                proc.terminate()
+        self._conns, self._procs = [], []
+
+    def __enter__(self) -> ParallelLockstepRuns:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:
+            pass

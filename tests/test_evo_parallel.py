@@ -1,0 +1,28 @@
+"""The process-parallel driver gives exactly the in-process results (and resumes from its checkpoints)."""
+
+from __future__ import annotations
+
+import pickle
+
+from ss_taichi.evo.algorithms import apply_overrides, defaults_for
+from ss_taichi.evo.lockstep import LockstepRuns, WeightHashEvaluator
+from ss_taichi.evo.parallel import ParallelLockstepRuns
+
+
+def _key(res):
+    return [(r.run_index, r.evaluations, r.evaluations_to_solve, r.champion.innov.tolist(),
+             r.champion.weight.tolist(), r.positions.tobytes()) for r in res]
+
+
+def test_parallel_equals_serial_and_resumes():
+    p = apply_overrides(defaults_for("medium", "nss"),
+                        {"population_size": 30, "generations": 5, "k_ss": 6, "n_ss": 2, "n_ns": 5})
+    ev = WeightHashEvaluator(goal=(299.0, 1.0), radius=0.5)
+    serial = _key(LockstepRuns(p, ev, root_seed=21, n_runs=3).run())
+    with ParallelLockstepRuns(p, ev, root_seed=21, n_runs=3, workers=2) as par:
+        assert _key(par.run()) == serial
+    with ParallelLockstepRuns(p, ev, root_seed=21, n_runs=3, workers=2) as par:
+        par.run(max_rounds=40)
+        state = pickle.loads(pickle.dumps(par.state_dict()))
+    with ParallelLockstepRuns.from_state_dict(state, ev) as resumed:
+        assert _key(resumed.run()) == serial
