@@ -94,11 +94,19 @@ class RunResult:
 
 
 class SteadyStateRun:
-    """One rtNEAT run. Drive it through :class:`ss_taichi.evo.lockstep.LockstepRuns` (or by hand):
+    """One rtNEAT run, split into phases so that a driver can lock-step many runs
+    (:class:`ss_taichi.evo.lockstep.LockstepRuns` does this; see its ``_initial_*`` / ``_round_*`` phases).
 
-    ``initial_networks()`` → evaluate → ``tell_initial(...)``; then per birth ``n``: the driver runs the
-    batched events (:meth:`needs_model_update`, :meth:`needs_rescore`), ``propose(B)`` → evaluate →
-    ``place`` / score / ``insert`` for each child.
+    Order of calls: ``initial_genomes()`` → evaluate → ``record_evaluations`` → scorer ``begin`` / score /
+    ``update_model(initial=True)`` → ``finish_initial()``. Then per birth ``n``: the batched events
+    (:meth:`needs_model_update`, :meth:`needs_rescore`, :meth:`adjust_and_respeciate`), ``propose(B)`` → evaluate
+    → for each child ``place`` → ``record_evaluations`` → score → ``insert``.
+
+    Attributes (``C`` = capacity = population + offspring per step):
+        genomes: ``C`` slots (``None`` = free); ``order`` lists the occupied slots in population order.
+        behaviour: ``(C, 2)`` final positions (``inf`` for free slots); ``distance``, ``fitness``: ``(C,)``.
+        species: species in creation order; ``spid``: ``(C,)`` species id of each slot.
+        compat: ``(C, C)`` cached compatibilities (NaN = not computed yet).
     """
 
     def __init__(self, params: SearchParams, scorer: Scorer, run_index: int, seed_sequence: np.random.SeedSequence,
