@@ -307,8 +307,8 @@ def benchmark(algorithm: str = "ss", maze: str = "medium", n_runs: int = 50, gen
               offspring_per_step: int = 1, root_seed: int = 0) -> dict[str, float]:
     """Driver throughput with :class:`WeightHashEvaluator` (goal practically unreachable, so no run stops early).
 
-    Returns evaluations, wall seconds, evaluator seconds and evaluations per second with and without the
-    evaluator's own time.
+    Returns evaluations, wall and process-CPU seconds, evaluator seconds, and evaluations per second with and
+    without the evaluator's own time (per wall second and per CPU second).
     """
     from ss_taichi.evo.algorithms import apply_overrides, defaults_for
 
@@ -317,11 +317,17 @@ def benchmark(algorithm: str = "ss", maze: str = "medium", n_runs: int = 50, gen
     driver = LockstepRuns(p, WeightHashEvaluator(goal=(299.0, 1.0), radius=0.5), root_seed=root_seed,
                           n_runs=n_runs)
     t = time.perf_counter()
+    c = time.process_time()
     driver.run()
     wall = time.perf_counter() - t
+    cpu = time.process_time() - c
     ev = driver.evaluations
-    return {"evaluations": ev, "wall_s": wall, "evaluator_s": driver.eval_seconds,
-            "driver_evals_per_s": ev / max(wall - driver.eval_seconds, 1e-9), "evals_per_s": ev / wall}
+    # CPU time is reported too: on a shared machine wall-clock rates understate the driver's own speed.
+    return {"evaluations": ev, "wall_s": round(wall, 3), "cpu_s": round(cpu, 3),
+            "evaluator_s": round(driver.eval_seconds, 3),
+            "driver_evals_per_s": round(ev / max(wall - driver.eval_seconds, 1e-9)),
+            "driver_evals_per_cpu_s": round(ev / max(cpu - driver.eval_seconds, 1e-9)),
+            "evals_per_s": round(ev / wall)}
 
 
 if __name__ == "__main__":

@@ -255,6 +255,18 @@ class SteadyStateRun:
                     block[i, missing[i]] = vals
         return block
 
+    def _compat_column(self, rows: np.ndarray, col: int) -> np.ndarray:
+        """``(len(rows),)`` compatibilities with the genome in slot ``col`` (cache-filling fast path)."""
+        vals = self.compat[rows, col]
+        miss = vals != vals
+        if miss.any():
+            need = rows[miss]
+            got = self._compat_one_many(col, need)
+            vals[miss] = got
+            self.compat[need, col] = got
+            self.compat[col, need] = got
+        return vals
+
     def _estimate(self, sp: Species) -> None:
         m = sp.members
         sp.average = float(self.fitness[m].sum()) / len(m) if m else 0.0
@@ -403,7 +415,7 @@ class SteadyStateRun:
             else:
                 new = self._new_species()
                 new_col = len(species) - 1
-                col = self._compat_block(order, [slot])[:, 0] < thr
+                col = self._compat_column(order, slot) < thr
                 ok = np.concatenate([ok, col[:, None]], axis=1)
                 upd = (first == -1) & col
                 first[upd] = new_col
@@ -422,7 +434,7 @@ class SteadyStateRun:
             else:
                 touched[old.id] = old
                 if was_rep:
-                    ok[:, old_col] = self._compat_block(order, [old.members[0]])[:, 0] < thr
+                    ok[:, old_col] = self._compat_column(order, old.members[0]) < thr
                     redo = (first == -1) | (first >= old_col)
                     sub = ok[redo]
                     first[redo] = np.where(sub.any(axis=1), sub.argmax(axis=1), -1)
