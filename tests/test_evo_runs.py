@@ -138,6 +138,8 @@ def test_defaults_follow_thesis_tables():
     ({"mutate_add_node_prob": 2.0}, "--mutate-add-node-prob", "probability"),
     ({"offspring_per_step": 0}, "--offspring-per-step", "[1, population_size"),
     ({"bogus": 1}, "--bogus", "unknown parameter"),
+    ({"behaviour_bounds": (1, 2)}, "--behaviour-bounds", "x0 < x1"),
+    ({"behaviour_bounds": ((0, 1), (5, 5))}, "--behaviour-bounds", "x0 < x1"),
 ])
 def test_parameter_validation(override, flag, text):
     with pytest.raises(InputError) as err:

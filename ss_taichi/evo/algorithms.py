@@ -189,8 +189,12 @@ def validate(p: SearchParams) -> SearchParams:
          f"must be an integer >= 0, got {p.archive_raise_above!r}")
     need(isinstance(p.kmeans_max_iter, int) and p.kmeans_max_iter >= 1, "kmeans_max_iter",
          f"must be an integer >= 1, got {p.kmeans_max_iter!r}")
-    (x0, x1), (y0, y1) = p.behaviour_bounds
-    need(all(math.isfinite(v) for v in (x0, x1, y0, y1)) and x0 < x1 and y0 < y1, "behaviour_bounds",
+    try:
+        (x0, x1), (y0, y1) = p.behaviour_bounds
+        bounds_ok = all(math.isfinite(v) for v in (x0, x1, y0, y1)) and x0 < x1 and y0 < y1
+    except (TypeError, ValueError):
+        bounds_ok = False
+    need(bounds_ok, "behaviour_bounds",
          f"expected ((x0, x1), (y0, y1)) with x0 < x1 and y0 < y1, got {p.behaviour_bounds!r}")
     need(isinstance(p.offspring_per_step, int) and 1 <= p.offspring_per_step <= p.population_size,
          "offspring_per_step", f"must be an integer in [1, population_size ({p.population_size})], "
