@@ -203,10 +203,10 @@ class SteadyStateRun:
         p = self.neat
         if len(g) == 0 or (self._glen[slots] == 0).any() or p.disjoint_coeff != p.excess_coeff:
             return compatibility_many(g, [self.genomes[s] for s in slots], p)
-        idx = g.innov
-        rows = slots[:, None]
-        pres = self._present[rows, idx]
-        diff = self._mut[rows, idx]
+        # flat take() on the (C, W) tables is cheaper than 2-D fancy indexing
+        flat = (slots * self._present.shape[1])[:, None] + g.innov
+        pres = self._present.ravel().take(flat)
+        diff = self._mut.ravel().take(flat)
         diff -= g.mutnum
         np.abs(diff, out=diff)
         diff *= pres
