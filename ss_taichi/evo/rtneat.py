@@ -1,0 +1,572 @@
+"""Steady-state NEAT (rtNEAT) population for one run, split into phases so that many runs can be lock-stepped.
+
+Follows maze-domain.md §7.2–§7.4 (the benchmark's real-time loop): roulette over species averages, uniform
+parents from the top 40 %, one offspring per birth, removal of the lowest fitness ÷ species size (newborn
+eligible), compatibility threshold ±0.1 toward 16 species every 12 births (floor 0.3), re-scoring and
+re-speciation every 12 births, model/archive update every population-size births.
+
+Speed: genomes never change after birth, so pairwise compatibilities are cached in a ``(capacity, capacity)``
+matrix (NaN = unknown) and re-speciation is vectorised between the (rare) organisms that change species — the
+result is identical to the original's sequential first-match pass.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ss_taichi.evo.algorithms import SearchParams
+from ss_taichi.evo.neat import (
+    Genome,
+    InnovationTracker,
+    Layout,
+    compatibility_many,
+    crossover,
+    mutate,
+    seed_genome,
+    spawn_genome,
+)
+from ss_taichi.evo.scorers import ScoreBatch, Scorer
+
+__all__ = ["Species", "Child", "GenerationStats", "RunResult", "SteadyStateRun"]
+
+
+@dataclass
+class Species:
+    """A species: ``members`` are population slots; ``members[0]`` is the representative (``first()``).
+
+    New members are appended; the list is re-sorted by fitness whenever the species reproduces (``rank()``).
+    """
+
+    id: int
+    members: list[int] = field(default_factory=list)
+    average: float = 0.0
+
+
+@dataclass
+class Child:
+    """An offspring waiting for evaluation (its network is compiled by the driver)."""
+
+    genome: Genome
+
+
+@dataclass
+class GenerationStats:
+    """One row of the per-generation log (recorded at every multiple of ``P`` births and at the end)."""
+
+    births: int
+    evaluations: int
+    best_distance: float        # best (smallest) final distance to the goal over all evaluations so far
+    population_best_distance: float
+    mean_score: float
+    n_species: int
+    compat_threshold: float
+    archive_size: float = float("nan")
+    mean_connections: float = float("nan")
+    mean_hidden: float = float("nan")
+
+
+@dataclass
+class RunResult:
+    """Per-run outcome.
+
+    Attributes:
+        run_index: index of the run (its seed is ``SeedSequence(root, spawn_key=(run_index,))``).
+        evaluations: evaluations performed.
+        evaluations_to_solve: evaluations up to and including the first solver, or ``None``.
+        champion: the first solver's genome, else the genome with the smallest final distance seen.
+        champion_distance: its final distance to the goal.
+        generations: per-generation statistics.
+        positions: ``(evaluations, 2)`` float32 final positions of every evaluation (empty if not recorded).
+        connections, hidden_nodes: champion complexity (enabled links, hidden nodes).
+    """
+
+    run_index: int
+    evaluations: int
+    evaluations_to_solve: int | None
+    champion: Genome
+    champion_distance: float
+    generations: list[GenerationStats]
+    positions: np.ndarray
+    connections: int
+    hidden_nodes: int
+
+
+class SteadyStateRun:
+    """One rtNEAT run, split into phases so that a driver can lock-step many runs
+    (:class:`ss_taichi.evo.lockstep.LockstepRuns` does this; see its ``_initial_*`` / ``_round_*`` phases).
+
+    Order of calls: ``initial_genomes()`` → evaluate → ``record_evaluations`` → scorer ``begin`` / score /
+    ``update_model(initial=True)`` → ``finish_initial()``. Then per birth ``n``: the batched events
+    (:meth:`needs_model_update`, :meth:`needs_rescore`, :meth:`adjust_and_respeciate`), ``propose(B)`` → evaluate
+    → for each child ``place`` → ``record_evaluations`` → score → ``insert``.
+
+    Attributes (``C`` = capacity = population + offspring per step):
+        genomes: ``C`` slots (``None`` = free); ``order`` lists the occupied slots in population order.
+        behaviour: ``(C, 2)`` final positions (``inf`` for free slots); ``distance``, ``fitness``: ``(C,)``.
+        species: species in creation order; ``spid``: ``(C,)`` species id of each slot.
+        compat: ``(C, C)`` cached compatibilities (NaN = not computed yet).
+    """
+
+    def __init__(self, params: SearchParams, scorer: Scorer, run_index: int, seed_sequence: np.random.SeedSequence,
+                 layout: Layout | None = None) -> None:
+        self.params = params
+        self.neat = params.neat
+        self.scorer = scorer
+        self.run_index = int(run_index)
+        self.rng = np.random.default_rng(seed_sequence)
+        self.layout = layout or Layout()
+        p = params.population_size
+        self.capacity = cap = p + params.offspring_per_step
+        self.genomes: list[Genome | None] = [None] * cap
+        self.behaviour = np.full((cap, 2), np.inf)  # free slots are infinitely far (novelty k-NN)
+        self.distance = np.full(cap, np.inf)
+        self.fitness = np.zeros(cap)
+        self.spid = np.full(cap, -1, np.int64)
+        self.order: list[int] = []
+        self.free: list[int] = list(range(cap - 1, -1, -1))
+        self.species: list[Species] = []
+        self.sp_by_id: dict[int, Species] = {}
+        self.last_species_id = 0
+        self.sp_size = np.zeros(64)  # species id -> member count (vectorised remove_worst)
+        self.compat = np.full((cap, cap), np.nan)
+        self._present = None
+        self.compat_threshold = float(self.neat.compat_threshold)
+        seed = seed_genome(self.layout)
+        self.seed = seed
+        self.tracker = InnovationTracker.for_seed(seed)
+        self.scorer_state = scorer.new_state(cap)
+        self.births = 0
+        self.evaluations = 0
+        self.solved_at: int | None = None
+        self.stopped = False
+        self.champion: Genome | None = None
+        self.champion_distance = np.inf
+        self.best_distance = np.inf
+        self.stats: list[GenerationStats] = []
+        self._positions = np.zeros((0, 2), np.float32)
+
+    # ------------------------------------------------------------------------------- population basics
+    def _take_slot(self, genome: Genome) -> int:
+        s = self.free.pop()
+        self.genomes[s] = genome
+        self.compat[s, :] = np.nan
+        self.compat[:, s] = np.nan
+        self.compat[s, s] = 0.0
+        self._write_dense(s, genome)
+        return s
+
+    # Dense per-slot gene tables (innovation-indexed) make one-vs-many compatibility a few array ops.
+    # They are derived data: dropped from pickles and rebuilt on load.
+    def _ensure_dense(self) -> None:
+        if getattr(self, "_present", None) is None:
+            width = max(256, 2 * self.tracker.next_innov)
+            self._present = np.zeros((self.capacity, width), bool)
+            self._mut = np.zeros((self.capacity, width))
+            self._glen = np.zeros(self.capacity, np.int64)
+            self._gmax = np.zeros(self.capacity, np.int64)
+            for s, g in enumerate(self.genomes):
+                if g is not None:
+                    self._write_dense(s, g)
+
+    def _write_dense(self, slot: int, g: Genome) -> None:
+        self._ensure_dense()
+        need = int(g.innov[-1]) + 1 if len(g) else 1
+        if need > self._present.shape[1]:
+            width = max(need, 2 * self._present.shape[1])
+            pres = np.zeros((self.capacity, width), bool)
+            pres[:, : self._present.shape[1]] = self._present
+            mut = np.zeros((self.capacity, width))
+            mut[:, : self._mut.shape[1]] = self._mut
+            self._present, self._mut = pres, mut
+        self._present[slot] = False
+        self._present[slot, g.innov] = True
+        self._mut[slot, g.innov] = g.mutnum
+        self._glen[slot] = len(g)
+        self._gmax[slot] = int(g.innov[-1]) if len(g) else -1
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        for k in ("_present", "_mut", "_glen", "_gmax"):
+            state.pop(k, None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._present = None
+        self._ensure_dense()
+
+    def _compat_one_many(self, a: int, slots: np.ndarray) -> np.ndarray:
+        """Compatibility (maze-domain.md §7.6) of the genome in slot ``a`` with those in ``slots``: ``(n,)``."""
+        g = self.genomes[a]
+        p = self.neat
+        if len(g) == 0 or (self._glen[slots] == 0).any() or p.disjoint_coeff != p.excess_coeff:
+            return compatibility_many(g, [self.genomes[s] for s in slots], p)
+        # flat take() on the (C, W) tables is cheaper than 2-D fancy indexing
+        flat = (slots * self._present.shape[1])[:, None] + g.innov
+        pres = self._present.ravel().take(flat)
+        diff = self._mut.ravel().take(flat)
+        diff -= g.mutnum
+        np.abs(diff, out=diff)
+        diff *= pres
+        n_match = np.count_nonzero(pres, axis=1)
+        sum_diff = diff.sum(axis=1)
+        unmatched = len(g) + self._glen[slots] - 2 * n_match  # D + E (equal coefficients)
+        wbar = sum_diff / np.maximum(n_match, 1)  # 0 when nothing matches
+        return p.disjoint_coeff * unmatched + p.mutdiff_coeff * wbar
+
+    def _pair(self, a: int, b: int) -> float:
+        v = self.compat[a, b]
+        if v != v:  # NaN: unknown
+            v = float(self._compat_one_many(a, np.array([b]))[0])
+            self.compat[a, b] = self.compat[b, a] = v
+        return float(v)
+
+    def population_behaviour(self) -> np.ndarray:
+        """``(P', 2)`` behaviours in population order."""
+        return self.behaviour[self.order]
+
+    def _compat_block(self, rows: list[int], cols: list[int]) -> np.ndarray:
+        """``(len(rows), len(cols))`` compatibilities, filling the cache where unknown."""
+        ri = np.asarray(rows, np.int64)
+        ci = np.asarray(cols, np.int64)
+        block = self.compat[np.ix_(ri, ci)]
+        missing = np.isnan(block)
+        if missing.any():
+            miss_cols = np.flatnonzero(missing.any(axis=0))
+            miss_rows = np.flatnonzero(missing.any(axis=1))
+            genomes = self.genomes
+            if len(miss_cols) <= len(miss_rows):
+                for j in miss_cols:
+                    col = int(ci[j])
+                    need = ri[missing[:, j]]
+                    vals = self._compat_one_many(col, need)
+                    self.compat[need, col] = vals
+                    self.compat[col, need] = vals
+                    block[missing[:, j], j] = vals
+            else:
+                for i in miss_rows:
+                    row = int(ri[i])
+                    need = ci[missing[i]]
+                    vals = self._compat_one_many(row, need)
+                    self.compat[row, need] = vals
+                    self.compat[need, row] = vals
+                    block[i, missing[i]] = vals
+        return block
+
+    def _compat_column(self, rows: np.ndarray, col: int) -> np.ndarray:
+        """``(len(rows),)`` compatibilities with the genome in slot ``col`` (cache-filling fast path)."""
+        vals = self.compat[rows, col]
+        miss = vals != vals
+        if miss.any():
+            need = rows[miss]
+            got = self._compat_one_many(col, need)
+            vals[miss] = got
+            self.compat[need, col] = got
+            self.compat[col, need] = got
+        return vals
+
+    def _estimate(self, sp: Species) -> None:
+        m = sp.members
+        sp.average = float(self.fitness[m].sum()) / len(m) if m else 0.0
+
+    def _new_species(self) -> Species:
+        self.last_species_id += 1
+        sp = Species(self.last_species_id)
+        self.species.append(sp)
+        self.sp_by_id[sp.id] = sp
+        return sp
+
+    def _drop_species(self, sp: Species) -> None:
+        self.species.remove(sp)
+        del self.sp_by_id[sp.id]
+
+    def _first_match(self, slot: int) -> Species | None:
+        """First species (list order) whose representative is within the threshold (maze-domain.md §7.4)."""
+        if not self.species:
+            return None
+        reps = np.array([sp.members[0] for sp in self.species], np.int64)
+        vals = self.compat[slot, reps]
+        unknown = vals != vals
+        if unknown.any():
+            vals[unknown] = self._compat_one_many(slot, reps[unknown])
+            self.compat[slot, reps] = vals
+            self.compat[reps, slot] = vals
+        ok = vals < self.compat_threshold
+        if not ok.any():
+            return None
+        return self.species[int(ok.argmax())]
+
+    def _join(self, slot: int, sp: Species) -> None:
+        sp.members.append(slot)
+        self.spid[slot] = sp.id
+        if sp.id >= len(self.sp_size):
+            self.sp_size = np.concatenate([self.sp_size, np.zeros(max(sp.id + 1, len(self.sp_size)))])
+        self.sp_size[sp.id] += 1
+
+    def _leave(self, slot: int, sp: Species) -> None:
+        sp.members.remove(slot)
+        self.sp_size[sp.id] -= 1
+
+    # -------------------------------------------------------------------------------- initialisation
+    def initial_networks(self) -> list:
+        """Spawn and speciate ``P`` randomised seed genomes (§7.2 steps 1–2); return their networks."""
+        return [g.to_network() for g in self.initial_genomes()]
+
+    def initial_genomes(self) -> list[Genome]:
+        """Spawn and speciate ``P`` randomised seed genomes (§7.2 steps 1–2); return them in population order."""
+        nets = []
+        for _ in range(self.params.population_size):
+            g = spawn_genome(self.seed, self.rng, self.neat.spawn_weight_range)
+            s = self._take_slot(g)
+            self.order.append(s)
+            sp = self._first_match(s) or self._new_species()
+            self._join(s, sp)
+            nets.append(g)
+        return nets
+
+    def record_evaluations(self, slots: list[int], behaviour: np.ndarray, distance: np.ndarray,
+                           reached: np.ndarray) -> None:
+        """Store evaluation results for ``slots`` (in birth order) and track solution / champion."""
+        if self.params.record_positions:
+            need = self.evaluations + len(slots)
+            if need > len(self._positions):
+                grow = np.zeros((max(need, 2 * len(self._positions), 256), 2), np.float32)
+                grow[: self.evaluations] = self._positions[: self.evaluations]
+                self._positions = grow
+            self._positions[self.evaluations: need] = behaviour[: len(slots)]
+        for k, s in enumerate(slots):
+            self.evaluations += 1
+            self.behaviour[s] = behaviour[k]
+            self.distance[s] = distance[k]
+            if self.solved_at is None and reached[k]:
+                self.solved_at = self.evaluations
+                self.champion = self.genomes[s]
+                self.champion_distance = float(distance[k])
+            elif self.solved_at is None and distance[k] < self.champion_distance:
+                self.champion = self.genomes[s]
+                self.champion_distance = float(distance[k])
+            self.best_distance = min(self.best_distance, float(distance[k]))
+
+    def score_batch(self, slots: list[int]) -> ScoreBatch:
+        s = np.asarray(slots, np.int64)
+        return ScoreBatch(s, self.behaviour[s], self.distance[s], self.behaviour)
+
+    def set_scores(self, slots, scores: np.ndarray) -> None:
+        self.fitness[np.asarray(slots, np.int64)] = scores
+
+    def finish_initial(self) -> None:
+        """§7.2 step 5: rank each species' members by fitness and compute the averages; first log row."""
+        for sp in self.species:
+            self._rank(sp)
+            self._estimate(sp)
+        if self.solved_at is not None and self.params.stops_at_solution:
+            self.stopped = True
+        self.log_generation()
+
+    # ------------------------------------------------------------------------------------ events
+    def needs_model_update(self, n: int) -> bool:
+        return n % self.params.population_size == 0
+
+    def needs_rescore(self, n: int) -> bool:
+        return n % self.neat.compat_period == 0
+
+    def adjust_and_respeciate(self) -> None:
+        """§7.3 step 2.2–2.3: threshold ±step toward the target, floor, then re-speciate everyone."""
+        nsp = len(self.species)
+        if nsp < self.neat.species_target:
+            self.compat_threshold -= self.neat.compat_step
+        elif nsp > self.neat.species_target:
+            self.compat_threshold += self.neat.compat_step
+        self.compat_threshold = max(self.compat_threshold, self.neat.compat_floor)
+        self.respeciate()
+
+    def respeciate(self) -> None:
+        """Sequential first-match reassignment of every organism in population order (``reassign_species``).
+
+        Vectorised: the (organism x representative) test matrix is computed once and patched column-wise
+        after each switch (new species: new column; representative left: its column recomputed; species
+        emptied: column dropped), so the outcome equals the original's one-by-one pass.
+        """
+        order = np.asarray(self.order, np.int64)
+        thr = self.compat_threshold
+        species = self.species  # the live list; kept aligned with the columns of ``ok``
+        ok = self._compat_block(order, [sp.members[0] for sp in species]) < thr
+        has = ok.any(axis=1)
+        first = np.where(has, ok.argmax(axis=1), -1)  # first matching species of each organism
+        pos_of = np.full(self.last_species_id + 1, -1, np.int64)
+        pos_of[[sp.id for sp in species]] = np.arange(len(species))
+        cur = pos_of[self.spid[order]]  # current species index of each organism
+        touched: dict[int, Species] = {}  # averages are re-estimated once at the end (fitness is fixed here)
+        i = 0
+        while True:
+            diff = np.flatnonzero(first[i:] != cur[i:])
+            if diff.size == 0:
+                break
+            j = i + int(diff[0])
+            slot = int(order[j])
+            old_col = int(cur[j])
+            old = species[old_col]
+            was_rep = old.members[0] == slot
+            if first[j] >= 0:
+                new_col = int(first[j])
+                new = species[new_col]
+            else:
+                new = self._new_species()
+                new_col = len(species) - 1
+                col = self._compat_column(order, slot) < thr
+                ok = np.concatenate([ok, col[:, None]], axis=1)
+                upd = (first == -1) & col
+                first[upd] = new_col
+            self._leave(slot, old)
+            self._join(slot, new)
+            cur[j] = new_col
+            if not old.members:
+                self._drop_species(old)
+                ok = np.delete(ok, old_col, axis=1)
+                redo = first == old_col
+                first[first > old_col] -= 1
+                cur[cur > old_col] -= 1
+                if redo.any():
+                    sub = ok[redo]
+                    first[redo] = np.where(sub.any(axis=1), sub.argmax(axis=1), -1)
+            else:
+                touched[old.id] = old
+                if was_rep:
+                    ok[:, old_col] = self._compat_column(order, old.members[0]) < thr
+                    redo = (first == -1) | (first >= old_col)
+                    sub = ok[redo]
+                    first[redo] = np.where(sub.any(axis=1), sub.argmax(axis=1), -1)
+            touched[new.id] = new
+            i = j + 1
+        for sp in touched.values():
+            if sp.members:
+                self._estimate(sp)
+
+    # ---------------------------------------------------------------------------------- reproduction
+    def _choose_species(self) -> Species:
+        """Roulette wheel on species averages (``choose_parent_species``; averages may be stale, §7.3)."""
+        species = self.species
+        total = 0.0
+        for sp in species:
+            total += sp.average
+        marble = self.rng.random() * total
+        spin = species[0].average
+        k = 0
+        while spin < marble and k + 1 < len(species):  # the original's spin loop
+            k += 1
+            spin += species[k].average
+        return species[k]
+
+    def _rank(self, sp: Species) -> np.ndarray:
+        """``Species::rank``: sort the member list in place, fittest first (this also makes the fittest member
+        the representative, ``first()``). Stable, so ties keep list order (the C++ ``std::sort`` is unstable)."""
+        members = np.asarray(sp.members, np.int64)
+        ranked = members[np.argsort(-self.fitness[members], kind="stable")]
+        sp.members = ranked.tolist()
+        return ranked
+
+    def _reproduce_one(self, sp: Species) -> Genome:
+        """``Species::reproduce_one`` (maze-domain.md §7.4)."""
+        p = self.neat
+        rng = self.rng
+        ranked = self._rank(sp)
+        pool = int(np.floor((len(ranked) - 1) * p.survival_thresh))
+        if pool == 0 or rng.random() < p.mutate_only_prob:
+            mom = int(ranked[rng.integers(0, pool + 1)])
+            child = self.genomes[mom].copy()
+            mutate(child, self.tracker, rng, p)
+            return child
+        mom = int(ranked[rng.integers(0, pool + 1)])
+        if rng.random() > p.interspecies_mate_rate:
+            dad = int(ranked[rng.integers(0, pool + 1)])
+        else:
+            other = sp
+            tries = 0
+            while other is sp and tries < 5:
+                mult = min(rng.standard_normal() / 4.0, 1.0)
+                idx = int(np.floor(mult * (len(self.species) - 1.0) + 0.5))
+                other = self.species[min(max(idx, 0), len(self.species) - 1)]
+                tries += 1
+            dad = other.members[0]
+        average = not (rng.random() < p.mate_multipoint_prob)
+        child = crossover(self.genomes[mom], self.genomes[dad], rng, average=average)
+        gm, gd = self.genomes[mom], self.genomes[dad]
+        # δ = 0 exactly iff same innovations and equal mutation numbers (no need to compute δ)
+        same = mom == dad or (np.array_equal(gm.innov, gd.innov) and np.array_equal(gm.mutnum, gd.mutnum))
+        if rng.random() > p.mate_only_prob or same:
+            mutate(child, self.tracker, rng, p)
+        return child
+
+    def propose(self, count: int) -> list[Child]:
+        """Produce ``count`` offspring from the current state (§7.3 steps 3–4)."""
+        reset = self.neat.innovation_reset_births
+        kids = []
+        for k in range(count):
+            if reset and (self.births + k) % reset == 0:
+                self.tracker.clear()
+            g = self._reproduce_one(self._choose_species())
+            kids.append(Child(g))
+        return kids
+
+    def place(self, child: Child) -> int:
+        """Add the offspring to the population and to the first compatible species (or a new one)."""
+        s = self._take_slot(child.genome)
+        self.order.append(s)
+        sp = self._first_match(s) or self._new_species()
+        self._join(s, sp)
+        return s
+
+    def insert(self, slot: int) -> None:
+        """After the offspring was evaluated and scored: re-estimate its species, stop or remove the worst."""
+        self._estimate(self.sp_by_id[int(self.spid[slot])])
+        self.births += 1
+        if self.solved_at is not None and self.params.stops_at_solution:
+            self.stopped = True
+            return
+        self.remove_worst()
+
+    def remove_worst(self) -> None:
+        """Remove the organism with the lowest fitness ÷ species size; ties go to the earliest (§7.3 step 7)."""
+        order = np.asarray(self.order, np.int64)
+        sizes = self.sp_size[self.spid[order]]
+        victim = int(order[int(np.argmin(self.fitness[order] / sizes))])
+        sp = self.sp_by_id[int(self.spid[victim])]
+        self._leave(victim, sp)
+        if sp.members:
+            self._estimate(sp)
+        else:
+            self._drop_species(sp)
+        self.order.remove(victim)
+        self.spid[victim] = -1
+        self.genomes[victim] = None
+        self.behaviour[victim] = np.inf
+        self.free.append(victim)
+
+    # -------------------------------------------------------------------------------------- logging
+    def log_generation(self) -> None:
+        order = self.order
+        conns = [self.genomes[s].n_connections for s in order]
+        hid = [self.genomes[s].n_hidden for s in order]
+        st = self.scorer.stats(self.scorer_state)
+        self.stats.append(GenerationStats(
+            births=self.births, evaluations=self.evaluations, best_distance=float(self.best_distance),
+            population_best_distance=float(self.distance[order].min()),
+            mean_score=float(self.fitness[order].mean()), n_species=len(self.species),
+            compat_threshold=self.compat_threshold, archive_size=st.get("archive_size", float("nan")),
+            mean_connections=float(np.mean(conns)), mean_hidden=float(np.mean(hid))))
+
+    @property
+    def budget_left(self) -> int:
+        return self.params.max_evaluations - self.evaluations
+
+    @property
+    def active(self) -> bool:
+        return not self.stopped and self.budget_left > 0
+
+    def result(self) -> RunResult:
+        champ = self.champion if self.champion is not None else self.genomes[self.order[0]]
+        pos = self._positions[: self.evaluations].copy() if self.params.record_positions else np.zeros((0, 2))
+        return RunResult(self.run_index, self.evaluations, self.solved_at, champ, float(self.champion_distance),
+                         list(self.stats), pos, champ.n_connections, champ.n_hidden)
