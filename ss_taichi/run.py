@@ -19,6 +19,7 @@ __all__ = ["main", "COMMANDS"]
 
 #: command name -> module under ss_taichi.cli that implements it.
 COMMANDS: dict[str, str] = {
+    "maze": "ss_taichi.cli.maze",
     "mazes": "ss_taichi.cli.mazes",
     "replay": "ss_taichi.cli.replay",
 }

@@ -33,6 +33,7 @@ class RuntimeInfo:
         threads: CPU threads Taichi may use (``None`` = all cores).
         seed: the seed handed to ``ti.init(random_seed=...)``.
         debug: whether bounds checks are on.
+        fast_math: whether Taichi's fast-math optimisations are on.
     """
 
     requested: str
@@ -40,6 +41,7 @@ class RuntimeInfo:
     threads: int | None
     seed: int
     debug: bool
+    fast_math: bool = False
 
     @property
     def is_gpu(self) -> bool:
@@ -82,6 +84,9 @@ def init(
     global _current
     if arch not in ARCHES:
         raise ValueError(f"arch must be one of {', '.join(ARCHES)}, got {arch!r}")
+    if (_current is not None and _current.requested == arch and _current.threads == threads
+            and _current.seed == int(seed) and _current.debug == bool(debug) and _current.fast_math == bool(fast_math)):
+        return _current  # already running as asked: re-initialising would only recompile every kernel
     ti = _ti()
     kwargs: dict = dict(random_seed=int(seed), debug=bool(debug), fast_math=bool(fast_math), log_level=ti.ERROR)
     if threads is not None:
@@ -93,7 +98,8 @@ def init(
     # ti.init prints "[Taichi] Starting on arch=..." to stdout, which would corrupt --json output.
     with contextlib.redirect_stdout(io.StringIO()):
         _start(ti, arch, kwargs)
-    _current = RuntimeInfo(requested=arch, arch=_arch_name(ti), threads=threads, seed=int(seed), debug=bool(debug))
+    _current = RuntimeInfo(requested=arch, arch=_arch_name(ti), threads=threads, seed=int(seed), debug=bool(debug),
+                           fast_math=bool(fast_math))
     return _current
 
 

@@ -1,0 +1,221 @@
+"""``python -m ss_taichi.run maze``: evolve maze controllers with one of the divergent-search algorithms.
+
+Many runs (seeds) advance in lockstep; each round simulates the offspring of every active run in
+one kernel launch. The run directory holds ``config.json`` (root seed, every parameter, package
+version), a checkpoint written atomically every ``--checkpoint-every`` seconds (``--resume``
+continues a killed run from it), and, at the end, ``results.json``, ``runs.csv``, the champions as
+network files, per-generation statistics and every evaluation's final position.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import pickle
+import signal
+import sys
+import time
+from pathlib import Path
+
+from ss_taichi.cli.common import add_arch_flag, start_runtime
+from ss_taichi.errors import InputError
+
+__all__ = ["add_parser"]
+
+CHECKPOINT = "checkpoint.pkl"
+
+
+def add_parser(subparsers) -> None:
+    from ss_taichi.evo.algorithms import ALGORITHMS  # noqa: PLC0415
+    from ss_taichi.evo.novelty import METRICS  # noqa: PLC0415
+
+    p = subparsers.add_parser("maze", help="evolve maze controllers (os, rs, ns, ss, ss-r, ss-np, nss)",
+                              description=__doc__.splitlines()[0])
+    p.add_argument("--maze", default="medium", help="authored maze name or maze file (default medium)")
+    p.add_argument("--algo", "--algorithm", dest="algorithm", default="ss", choices=ALGORITHMS,
+                   help="search algorithm (default ss)")
+    p.add_argument("--runs", type=int, default=10, help="independent runs advanced together (default 10)")
+    p.add_argument("--seed", type=int, default=None, help="root seed (default: fresh entropy, recorded)")
+    p.add_argument("--out", type=Path, default=None, help="run directory (default runs/<maze>-<algo>-seed<S>)")
+    p.add_argument("--resume", action="store_true", help="continue the run whose checkpoint is in --out")
+    p.add_argument("--checkpoint-every", type=float, default=60.0, help="seconds between checkpoints (default 60)")
+    p.add_argument("--max-rounds", type=int, default=None,
+                   help="stop after this many lockstep rounds, leaving a checkpoint (continue with --resume)")
+    p.add_argument("--chapter", type=int, choices=(4, 5), default=None,
+                   help="parameter table: 4 = Table A.2, 5 = Table A.3 (default 5 for nss, else 4)")
+    g = p.add_argument_group("algorithm parameters (defaults: thesis Tables A.1-A.3 for the maze)")
+    g.add_argument("--population", dest="population_size", type=int, help="population size (250)")
+    g.add_argument("--generations", type=int, help="budget in generations of --population births")
+    g.add_argument("--steps", dest="episode_steps", type=int, help="simulation steps per evaluation")
+    g.add_argument("--n-ns", dest="n_ns", type=int, help="novelty: nearest neighbours n_NS")
+    g.add_argument("--k-ss", dest="k_ss", type=int, help="surprise: clusters k_SS")
+    g.add_argument("--n-ss", dest="n_ss", type=int, help="surprise: nearest predictions n_SS")
+    g.add_argument("--history", type=int, help="surprise: past generations h used by the prediction")
+    g.add_argument("--lam", "--lambda", dest="lam", type=float, help="novelty-surprise weight lambda in [0, 1]")
+    g.add_argument("--metric", choices=METRICS, help="behaviour distance (euclidean = thesis, mean_abs = original code)")
+    g.add_argument("--archive-threshold", dest="archive_threshold", type=float, help="initial archive threshold")
+    g.add_argument("--offspring-per-step", dest="offspring_per_step", type=int,
+                   help="offspring per run per kernel launch (1 = exact steady state)")
+    g.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE",
+                   help="any other parameter, e.g. --set mutate_add_node_prob=0.01 (repeatable)")
+    s = p.add_argument_group("simulation")
+    s.add_argument("--sensor-layout", choices=("lehman2011", "fixed"), default="lehman2011")
+    s.add_argument("--round-weights", action="store_true", help="round weights to 1/1000 like the original")
+    s.add_argument("--no-positions", action="store_true", help="do not record every evaluation's final position")
+    s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_arch_flag(p)
+    p.set_defaults(func=_run)
+
+
+def _parse_overrides(items: list[str]) -> dict:
+    out = {}
+    for item in items:
+        name, sep, raw = item.partition("=")
+        if not sep or not name:
+            raise InputError("--set", "", f"expected NAME=VALUE, got {item!r}")
+        try:
+            value = json.loads(raw)
+        except json.JSONDecodeError:
+            value = raw
+        out[name.strip()] = value
+    return out
+
+
+def _params(args: argparse.Namespace, maze):
+    from ss_taichi.evo.algorithms import MAZES, apply_overrides, defaults_for  # noqa: PLC0415
+
+    family = maze.name if maze.name in MAZES else "generated"
+    params = defaults_for(family, args.algorithm, chapter=args.chapter)
+    if family == "generated":
+        xmin, ymin, xmax, ymax = maze.bounds()
+        params = dataclasses.replace(params, behaviour_bounds=((xmin, xmax), (ymin, ymax)))
+    params = apply_overrides(params, args)
+    params = apply_overrides(params, _parse_overrides(args.overrides))
+    if args.no_positions:
+        params = dataclasses.replace(params, record_positions=False)
+    return params
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as handle:
+        handle.write(data)
+        handle.flush()
+        os.fsync(handle.fileno())
+    os.replace(tmp, path)
+
+
+def _run(args: argparse.Namespace) -> int:
+    import numpy as np  # noqa: PLC0415
+
+    from ss_taichi import __version__  # noqa: PLC0415
+    from ss_taichi.evo.lockstep import LockstepRuns  # noqa: PLC0415
+    from ss_taichi.maze.mazes import resolve_maze  # noqa: PLC0415
+    from ss_taichi.maze.search import KernelEvaluator, summarise, write_results  # noqa: PLC0415
+
+    if args.max_rounds is not None and args.max_rounds < 0:
+        raise InputError("--max-rounds", "", f"expected a non-negative integer, got {args.max_rounds}")
+    if args.runs < 1:
+        raise InputError("--runs", "", f"expected a positive integer, got {args.runs}")
+    if not args.checkpoint_every > 0:
+        raise InputError("--checkpoint-every", "", f"expected a positive number of seconds, got {args.checkpoint_every}")
+    maze = resolve_maze(args.maze)
+    params = _params(args, maze)
+    if args.resume:
+        if args.out is None:
+            raise InputError("--resume", "", "needs --out DIR of the run to continue")
+        config_path, checkpoint = args.out / "config.json", args.out / CHECKPOINT
+        if not checkpoint.exists() or not config_path.exists():
+            raise InputError(args.out, "", f"no {CHECKPOINT} and config.json to resume from")
+        config = json.loads(config_path.read_text())
+        seed = int(config["seed"])
+        if config["params"] != _jsonable(params) or config["runs"] != args.runs or config["maze"] != maze.name:
+            raise InputError(config_path, "params", "the resumed run was started with other parameters, maze "
+                             "or --runs; repeat the original command with --resume")
+    else:
+        seed = int(np.random.SeedSequence().entropy % 2**63) if args.seed is None else args.seed
+        if args.out is None:
+            args.out = Path("runs") / f"{maze.name}-{args.algorithm}-seed{seed}"
+        if (args.out / CHECKPOINT).exists() or (args.out / "results.json").exists():
+            raise InputError(args.out, "", "already holds a run: pass --resume to continue it, or another --out")
+        args.out.mkdir(parents=True, exist_ok=True)
+        config = {"command": "maze", "ss_taichi_version": __version__, "seed": seed, "runs": args.runs,
+                  "maze": maze.name, "maze_source": str(maze.source), "sensor_layout": args.sensor_layout,
+                  "round_weights": args.round_weights, "arch": args.arch, "params": _jsonable(params),
+                  "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+        (args.out / "config.json").write_text(json.dumps(config, indent=1) + "\n")
+    start_runtime(args)
+    evaluator = KernelEvaluator([maze], [params.episode_steps], sensor_layout=args.sensor_layout,
+                                round_weights=args.round_weights)
+    if args.resume:
+        driver = LockstepRuns.from_state_dict(pickle.loads((args.out / CHECKPOINT).read_bytes()), evaluator)
+    else:
+        driver = LockstepRuns(params, evaluator, root_seed=seed, n_runs=args.runs)
+    total = args.runs * params.max_evaluations
+    bar = _progress(total, driver.evaluations, disable=args.no_progress,
+                    desc=f"{args.algorithm} {maze.name}")
+    last_checkpoint = time.monotonic()
+    began = time.perf_counter()
+    done_before = driver.evaluations
+
+    def checkpoint() -> None:
+        _atomic_write(args.out / CHECKPOINT, pickle.dumps(driver.state_dict(), protocol=pickle.HIGHEST_PROTOCOL))
+
+    previous_term = signal.signal(signal.SIGTERM, _terminate)
+    rounds = 0
+    try:
+        while (args.max_rounds is None or rounds < args.max_rounds) and driver.step():
+            rounds += 1
+            bar.n = driver.evaluations
+            solved = sum(r.solved_at is not None for r in driver.runs)
+            bar.set_postfix_str(f"solved {solved}/{args.runs}", refresh=False)
+            bar.update(0)
+            if time.monotonic() - last_checkpoint >= args.checkpoint_every:
+                checkpoint()
+                last_checkpoint = time.monotonic()
+    except KeyboardInterrupt:
+        checkpoint()
+        bar.close()
+        print(f"interrupted: checkpoint saved; continue with --resume --out {args.out}", file=sys.stderr)
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous_term)
+    if driver.any_active or not driver.initialised:
+        checkpoint()
+        bar.close()
+        print(f"stopped after {rounds} rounds: checkpoint saved; continue with --resume --out {args.out}",
+              file=sys.stderr)
+        return 0
+    bar.n = total
+    bar.close()
+    checkpoint()
+    results = driver.results()
+    summary = summarise(results, params.max_evaluations)
+    summary.update(seconds=time.perf_counter() - began, evaluations=driver.evaluations,
+                   evaluations_per_second=(driver.evaluations - done_before) / max(time.perf_counter() - began, 1e-9))
+    write_results(args.out, results, summary)
+    mean, ci = summary["mean_evaluations_to_solve"], summary["ci95_evaluations_to_solve"]
+    efficiency = "no run solved the maze" if not math.isfinite(mean) else (
+        f"mean evaluations to solve {mean:,.0f}" + (f" ± {ci:,.0f} (95% CI)" if math.isfinite(ci) else ""))
+    print(f"{args.algorithm} on {maze.name}: {summary['successes']}/{summary['runs']} runs solved; {efficiency}; "
+          f"{summary['evaluations_per_second']:,.0f} evaluations/s")
+    print(f"results in {args.out}/ (results.json, runs.csv, runs/, positions.npz, config.json)")
+    return 0
+
+
+def _terminate(signum, frame):  # noqa: ARG001
+    raise KeyboardInterrupt  # SIGTERM (a scheduler's kill) saves a checkpoint like Ctrl-C
+
+
+def _jsonable(params) -> dict:
+    return json.loads(json.dumps(dataclasses.asdict(params)))
+
+
+def _progress(total: int, initial: int, *, disable: bool, desc: str):
+    from tqdm import tqdm  # noqa: PLC0415
+
+    return tqdm(total=total, initial=initial, disable=disable, desc=desc, unit="eval", unit_scale=True,
+                dynamic_ncols=True, mininterval=0.5, file=sys.stderr)
