@@ -82,11 +82,13 @@ class PackedMazes:
         steps: ``(M,)`` int32 episode length per maze.
         grid: ``(M, 5)`` float32 culling grid per maze: origin x, origin y, cell size, cells in x,
             cells in y.
-        ray_start, ray_count: ``(M, G + 1)`` int32 slice of ``ray_walls`` holding the walls a
-            rangefinder cast from inside each cell can reach; cell ``G`` (= ``nx * ny``) lists all walls
+        cull: ``(M, G, 4)`` int32 per cell ``(ray_first, ray_count, body_first, body_count)``: the
+            slices of ``cull_walls`` holding the walls a rangefinder cast from inside the cell can
+            reach and the walls a robot body in the cell can touch; the last cell lists all walls
             and serves positions outside the grid.
-        ray_walls: ``(M, K)`` int32 wall indices (ascending within a cell).
-        hit_start, hit_count, hit_walls: the same for walls a robot body in the cell can touch.
+        cull_walls: ``(M, 2, K)`` int32 wall indices (rangefinder lists, body lists; ascending
+            within a cell).
+        culled_for: ``(range, radius)`` the lists were built for.
     """
 
     walls: np.ndarray
@@ -95,12 +97,16 @@ class PackedMazes:
     goal: np.ndarray
     steps: np.ndarray
     grid: np.ndarray
-    ray_start: np.ndarray
-    ray_count: np.ndarray
-    ray_walls: np.ndarray
-    hit_start: np.ndarray
-    hit_count: np.ndarray
-    hit_walls: np.ndarray
+    cull: np.ndarray
+    cull_walls: np.ndarray
+    culled_for: tuple[float, float]
+
+    def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """``maze_f (M, 10)`` float32 (start x, y, heading, goal x, y, grid[5]) and ``maze_i (M, 2)`` int32
+        (steps, walls), the layout the kernel reads."""
+        maze_f = np.ascontiguousarray(np.concatenate([self.start, self.goal, self.grid], axis=1), np.float32)
+        maze_i = np.ascontiguousarray(np.stack([self.steps, self.n_walls], axis=1), np.int32)
+        return maze_f, maze_i
 
     @property
     def n_mazes(self) -> int:
@@ -184,8 +190,13 @@ def pack_mazes(mazes: Sequence, steps: Sequence[int], *, cell: float = 20.0,
     hit_masks = [np.vstack([m[:-1], np.zeros((n_cells - m.shape[0], m.shape[1]), bool), m[-1:]]) for m in hit_masks]
     ray_start, ray_count, ray_walls = _flatten(ray_masks)
     hit_start, hit_count, hit_walls = _flatten(hit_masks)
-    return PackedMazes(walls, n_walls, start, goal, steps_arr, grid, ray_start, ray_count, ray_walls,
-                       hit_start, hit_count, hit_walls)
+    cull = np.ascontiguousarray(np.stack([ray_start, ray_count, hit_start, hit_count], axis=2), np.int32)
+    width = max(ray_walls.shape[1], hit_walls.shape[1])
+    cull_walls = np.zeros((len(mazes), 2, width), np.int32)
+    cull_walls[:, 0, : ray_walls.shape[1]] = ray_walls
+    cull_walls[:, 1, : hit_walls.shape[1]] = hit_walls
+    return PackedMazes(walls, n_walls, start, goal, steps_arr, grid, cull, cull_walls,
+                       (float(constants.range), float(constants.radius)))
 
 
 @dataclass(frozen=True)
@@ -257,7 +268,7 @@ def _f32trig(deg: ti.f32):
 
 
 @ti.func
-def _radar_slice(rx: ti.f32, ry: ti.f32, radar_bounds: ti.template()) -> ti.i32:
+def _radar_slice(rx: ti.f32, ry: ti.f32, consts: ti.template()) -> ti.i32:
     """Index of the radar slice that holds the goal direction (rx, ry) in the robot frame.
 
     The original computes theta = atan(ry / rx) in degrees (+180 when rx < 0; 90 or 270 when
@@ -286,32 +297,36 @@ def _radar_slice(rx: ti.f32, ry: ti.f32, radar_bounds: ti.template()) -> ti.i32:
             angle = angle + 180.0
     found = 0
     for q in ti.static(range(4)):
-        lo, hi = radar_bounds[q, 0], radar_bounds[q, 1]
+        lo, hi = consts[2, q], consts[3, q]
         if (angle >= lo and angle < hi) or (angle + 360.0 >= lo and angle + 360.0 < hi):
             found = q
     return found
 
 
 @ti.func
-def _cell_of(grid: ti.template(), m: ti.i32, x: ti.f32, y: ti.f32, fallback: ti.i32) -> ti.i32:
-    """Culling-grid cell holding (x, y), or ``fallback`` (the all-walls list) outside the grid."""
-    fx = (x - grid[m, 0]) / grid[m, 2]
-    fy = (y - grid[m, 1]) / grid[m, 2]
+def _cell_of(maze_f: ti.template(), m: ti.i32, x: ti.f32, y: ti.f32, fallback: ti.i32) -> ti.i32:
+    """Culling-grid cell holding (x, y), or ``fallback`` (the all-walls list) outside the grid.
+
+    ``maze_f[m, 5:10]`` holds the grid: origin x, origin y, cell size, cells in x, cells in y.
+    """
+    fx = (x - maze_f[m, 5]) / maze_f[m, 7]
+    fy = (y - maze_f[m, 6]) / maze_f[m, 7]
     cell = fallback
-    if fx >= 0.0 and fy >= 0.0 and fx < grid[m, 3] and fy < grid[m, 4]:  # also false for NaN
-        cell = ti.cast(fy, ti.i32) * ti.cast(grid[m, 3], ti.i32) + ti.cast(fx, ti.i32)
+    if fx >= 0.0 and fy >= 0.0 and fx < maze_f[m, 8] and fy < maze_f[m, 9]:  # also false for NaN
+        cell = ti.cast(fy, ti.i32) * ti.cast(maze_f[m, 8], ti.i32) + ti.cast(fx, ti.i32)
     return cell
 
 
 @ti.func
 def _collides(walls: ti.template(), m: ti.i32, candidates: ti.template(), first: ti.i32, count: ti.i32,
               px: ti.f32, py: ti.f32, radius: ti.f32) -> ti.i32:
+    # candidates[m, 1, q]: the body-contact list of the culling grid
     """1 if any candidate wall of maze ``m`` is at distance < radius from (px, py) (maze-domain.md §2.5)."""
     hit = 0
     margin = radius + 1.0
     for q in range(first, first + count):
         if hit == 0:
-            w = candidates[m, q]
+            w = candidates[m, 1, q]
             ax, ay, bx, by = walls[m, w, 0], walls[m, w, 1], walls[m, w, 2], walls[m, w, 3]
             # Exact pre-filter: a point this far outside the wall's box is farther than the radius.
             if (px > ti.min(ax, bx) - margin and px < ti.max(ax, bx) + margin
@@ -350,7 +365,7 @@ def _cast_rays(walls: ti.template(), m: ti.i32, candidates: ti.template(), first
     """
     dist = ti.Vector([max_range] * 6, dt=ti.f32)
     for q in range(first, first + count):
-        w = candidates[m, q]
+        w = candidates[m, 0, q]  # the rangefinder list of the culling grid
         ax, ay, bx, by = walls[m, w, 0], walls[m, w, 1], walls[m, w, 2], walls[m, w, 3]
         ex, ey = bx - ax, by - ay
         acy, acx = ay - cy, ax - cx
@@ -375,10 +390,9 @@ def _cast_rays(walls: ti.template(), m: ti.i32, candidates: ti.template(), first
 
 
 @ti.func
-def _network_pass(b: ti.i32, n_compute: ti.i32, compute_order: ti.template(), in_start: ti.template(),
-                  in_count: ti.template(), link_src: ti.template(), link_weight: ti.template(),
-                  node_activation: ti.template(), act: ti.template(), act_sum: ti.template(),
-                  act_flag: ti.template(), flags_stable: ti.i32) -> ti.i32:
+def _network_pass(b: ti.i32, n_compute: ti.i32, node_i: ti.template(), link_src: ti.template(),
+                  link_weight: ti.template(), state: ti.template(), act_flag: ti.template(),
+                  flags_stable: ti.i32) -> ti.i32:
     """One synchronous pass (rtNEAT ``Network::activate`` loop body); returns 1 if flags changed.
 
     Sums read the previous pass's outputs (``act`` doubles as ``get_active_out()``: a node that was
@@ -389,65 +403,46 @@ def _network_pass(b: ti.i32, n_compute: ti.i32, compute_order: ti.template(), in
     """
     changed = 0
     for c in range(n_compute):
-        i = compute_order[b, c]
+        i = node_i[b, c, 4]
         total = ti.cast(0.0, ti.f64)
-        s0 = in_start[b, i]
+        s0 = node_i[b, i, 2]
         if flags_stable == 0:
             old = act_flag[b, i]
             act_flag[b, i] = 0
             flag = 0
-            for k in range(s0, s0 + in_count[b, i]):
+            for k in range(s0, s0 + node_i[b, i, 3]):
                 j = link_src[b, k]
                 flag = flag | act_flag[b, j]
-                total += link_weight[b, k] * act[b, j]
+                total += link_weight[b, k] * state[b, j, 0]
             act_flag[b, i] = flag
             if flag != old:
                 changed = 1
         else:
-            for k in range(s0, s0 + in_count[b, i]):
-                total += link_weight[b, k] * act[b, link_src[b, k]]
-        act_sum[b, i] = total
+            for k in range(s0, s0 + node_i[b, i, 3]):
+                total += link_weight[b, k] * state[b, link_src[b, k], 0]
+        state[b, i, 1] = total
     for c in range(n_compute):
-        i = compute_order[b, c]
+        i = node_i[b, c, 4]
         if act_flag[b, i] != 0:
-            act[b, i] = _activate(node_activation[b, i], act_sum[b, i])
+            state[b, i, 0] = _activate(node_i[b, i, 1], state[b, i, 1])
     return changed
 
 
 @ti.kernel
 def _simulate_kernel(
     walls: ti.types.ndarray(dtype=ti.f32, ndim=3),
-    maze_n_walls: ti.types.ndarray(dtype=ti.i32, ndim=1),
-    maze_start: ti.types.ndarray(dtype=ti.f32, ndim=2),
-    maze_goal: ti.types.ndarray(dtype=ti.f32, ndim=2),
-    maze_steps: ti.types.ndarray(dtype=ti.i32, ndim=1),
-    grid: ti.types.ndarray(dtype=ti.f32, ndim=2),
-    ray_start: ti.types.ndarray(dtype=ti.i32, ndim=2),
-    ray_count: ti.types.ndarray(dtype=ti.i32, ndim=2),
-    ray_walls: ti.types.ndarray(dtype=ti.i32, ndim=2),
-    hit_start: ti.types.ndarray(dtype=ti.i32, ndim=2),
-    hit_count: ti.types.ndarray(dtype=ti.i32, ndim=2),
-    hit_walls: ti.types.ndarray(dtype=ti.i32, ndim=2),
-    robot_maze: ti.types.ndarray(dtype=ti.i32, ndim=1),
-    n_nodes: ti.types.ndarray(dtype=ti.i32, ndim=1),
-    node_kind: ti.types.ndarray(dtype=ti.i32, ndim=2),
-    node_activation: ti.types.ndarray(dtype=ti.i32, ndim=2),
-    sensor_index: ti.types.ndarray(dtype=ti.i32, ndim=2),
-    compute_order: ti.types.ndarray(dtype=ti.i32, ndim=2),
-    n_compute: ti.types.ndarray(dtype=ti.i32, ndim=1),
-    in_start: ti.types.ndarray(dtype=ti.i32, ndim=2),
-    in_count: ti.types.ndarray(dtype=ti.i32, ndim=2),
+    maze_f: ti.types.ndarray(dtype=ti.f32, ndim=2),
+    maze_i: ti.types.ndarray(dtype=ti.i32, ndim=2),
+    cull: ti.types.ndarray(dtype=ti.i32, ndim=3),
+    cull_walls: ti.types.ndarray(dtype=ti.i32, ndim=3),
+    net_i: ti.types.ndarray(dtype=ti.i32, ndim=2),
+    node_i: ti.types.ndarray(dtype=ti.i32, ndim=3),
     link_src: ti.types.ndarray(dtype=ti.i32, ndim=2),
     link_weight: ti.types.ndarray(dtype=ti.f64, ndim=2),
-    output_index: ti.types.ndarray(dtype=ti.i32, ndim=2),
-    act: ti.types.ndarray(dtype=ti.f64, ndim=2),
-    act_sum: ti.types.ndarray(dtype=ti.f64, ndim=2),
+    state: ti.types.ndarray(dtype=ti.f64, ndim=3),
     act_flag: ti.types.ndarray(dtype=ti.i32, ndim=2),
-    rf_cos: ti.types.ndarray(dtype=ti.f32, ndim=1),
-    rf_sin: ti.types.ndarray(dtype=ti.f32, ndim=1),
-    radar_bounds: ti.types.ndarray(dtype=ti.f32, ndim=2),
-    out_state: ti.types.ndarray(dtype=ti.f32, ndim=2),
-    out_reached: ti.types.ndarray(dtype=ti.i32, ndim=2),
+    consts: ti.types.ndarray(dtype=ti.f32, ndim=2),
+    out: ti.types.ndarray(dtype=ti.f32, ndim=2),
     trajectory: ti.types.ndarray(dtype=ti.f32, ndim=3),
     record: ti.i32,
     layout: ti.i32,
@@ -459,36 +454,36 @@ def _simulate_kernel(
     warmup_calls: ti.i32,
     max_passes: ti.i32,
 ):
-    for b in range(robot_maze.shape[0]):
-        m = robot_maze[b]
-        fallback = ray_start.shape[1] - 1  # the all-walls row
+    for b in range(net_i.shape[0]):
+        m = net_i[b, 4]
+        fallback = cull.shape[1] - 1  # the all-walls row
         n_rays = 6
         if layout == 0:
             n_rays = 5  # lehman2011 overwrites the back rangefinder's slot: no need to cast it
-        gx, gy = maze_goal[m, 0], maze_goal[m, 1]
-        x, y, h = maze_start[m, 0], maze_start[m, 1], maze_start[m, 2]
+        gx, gy = maze_f[m, 3], maze_f[m, 4]
+        x, y, h = maze_f[m, 0], maze_f[m, 1], maze_f[m, 2]
         speed = ti.cast(0.0, ti.f32)
         ang_vel = ti.cast(0.0, ti.f32)
         reached = 0
         reached_step = -1
-        nn = n_nodes[b]
-        nc = n_compute[b]
-        out0 = output_index[b, 0]
-        out1 = output_index[b, 1]
+        nn = net_i[b, 0]
+        nc = net_i[b, 1]
+        out0 = net_i[b, 2]
+        out1 = net_i[b, 3]
         # Flush: activations and counts to 0. Sensors count as active sources for the gating
         # ("in_node->type == SENSOR"), so their flag is set once here.
         flags_stable = 0
         for i in range(nn):
-            act[b, i] = 0.0
-            act_sum[b, i] = 0.0
+            state[b, i, 0] = 0.0
+            state[b, i, 1] = 0.0
             act_flag[b, i] = 0
-            if node_kind[b, i] == 0:
+            if node_i[b, i, 0] == 0:
                 act_flag[b, i] = 1
         # cos/sin of the current heading in float64; reused by the next displacement.
         rad0 = ti.cast(h, ti.f64) / ti.f64(180.0) * ti.f64(PI)
         cos_h = ti.cos(rad0)
         sin_h = ti.sin(rad0)
-        t_total = maze_steps[m]
+        t_total = maze_i[m, 0]
         # step == -1 is the zero-velocity update that only refreshes the sensors.
         for step in range(-1, t_total):
             if step >= 0:
@@ -501,8 +496,7 @@ def _simulate_kernel(
                     # straight into act, which nothing reads between that update and this call.
                     passes = 0
                     while True:
-                        changed = _network_pass(b, nc, compute_order, in_start, in_count, link_src, link_weight,
-                                                node_activation, act, act_sum, act_flag, flags_stable)
+                        changed = _network_pass(b, nc, node_i, link_src, link_weight, state, act_flag, flags_stable)
                         if changed == 0:
                             flags_stable = 1
                         passes += 1
@@ -511,8 +505,8 @@ def _simulate_kernel(
                         if (act_flag[b, out0] != 0 and act_flag[b, out1] != 0) or passes >= max_passes:
                             break
                 # ---- apply outputs as accelerations (maze-domain.md §2.4)
-                ang_vel = ti.cast(ti.cast(ang_vel, ti.f64) + (act[b, out0] - ti.f64(0.5)), ti.f32)
-                speed = ti.cast(ti.cast(speed, ti.f64) + (act[b, out1] - ti.f64(0.5)), ti.f32)
+                ang_vel = ti.cast(ti.cast(ang_vel, ti.f64) + (state[b, out0, 0] - ti.f64(0.5)), ti.f32)
+                speed = ti.cast(ti.cast(speed, ti.f64) + (state[b, out1, 0] - ti.f64(0.5)), ti.f32)
                 speed = ti.min(ti.max(speed, -max_speed), max_speed)
                 ang_vel = ti.min(ti.max(ang_vel, -max_ang), max_ang)
             # ---- environment update (maze-domain.md §2.5); a robot at the goal is frozen
@@ -526,8 +520,8 @@ def _simulate_kernel(
                     h = h + 360.0
                 nx = vx + x
                 ny = vy + y
-                c = _cell_of(grid, m, nx, ny, fallback)
-                if _collides(walls, m, hit_walls, hit_start[m, c], hit_count[m, c], nx, ny, radius) == 0:
+                c = _cell_of(maze_f, m, nx, ny, fallback)
+                if _collides(walls, m, cull_walls, cull[m, c, 2], cull[m, c, 3], nx, ny, radius) == 0:
                     x, y = nx, ny
                 rad = ti.cast(h, ti.f64) / ti.f64(180.0) * ti.f64(PI)
                 cos_h = ti.cos(rad)
@@ -538,19 +532,19 @@ def _simulate_kernel(
                 rdx = ti.Vector([0.0] * 6, dt=ti.f32)
                 rdy = ti.Vector([0.0] * 6, dt=ti.f32)
                 for r in ti.static(range(6)):
-                    fx = x + rf_cos[r] * max_range
-                    fy = y + rf_sin[r] * max_range
+                    fx = x + consts[0, r] * max_range
+                    fy = y + consts[1, r] * max_range
                     ox, oy = fx - x, fy - y
                     dx = (ch * ox - sh * oy) + x
                     dy = (sh * ox + ch * oy) + y
                     rdx[r] = dx - x
                     rdy[r] = dy - y
-                c = _cell_of(grid, m, x, y, fallback)
-                readings = _cast_rays(walls, m, ray_walls, ray_start[m, c], ray_count[m, c], x, y, rdx, rdy,
+                c = _cell_of(maze_f, m, x, y, fallback)
+                readings = _cast_rays(walls, m, cull_walls, cull[m, c, 0], cull[m, c, 1], x, y, rdx, rdy,
                                       max_range, n_rays)
                 for r in ti.static(range(6)):
                     if r < 5 or layout == 1:  # lehman2011: the back rangefinder's slot is overwritten
-                        act[b, sensor_index[b, 1 + r]] = ti.cast(readings[r] / max_range, ti.f64)
+                        state[b, node_i[b, 1 + r, 5], 0] = ti.cast(readings[r] / max_range, ti.f64)
                 # radar: goal rotated about the robot by -heading, angle in (-90, 270]
                 ox, oy = gx - x, gy - y
                 tx = (ch * ox + sh * oy) + x
@@ -559,13 +553,13 @@ def _simulate_kernel(
                 first_radar = 7
                 if layout == 0:
                     first_radar = 6
-                slice_ = _radar_slice(rx, ry, radar_bounds)
+                slice_ = _radar_slice(rx, ry, consts)
                 for q in ti.static(range(4)):
-                    act[b, sensor_index[b, first_radar + q]] = 0.0
-                act[b, sensor_index[b, first_radar + slice_]] = 1.0
-                act[b, sensor_index[b, 0]] = 1.0
+                    state[b, node_i[b, first_radar + q, 5], 0] = 0.0
+                state[b, node_i[b, first_radar + slice_, 5], 0] = 1.0
+                state[b, node_i[b, 0, 5], 0] = 1.0
                 if layout == 0:
-                    act[b, sensor_index[b, 10]] = 0.0
+                    state[b, node_i[b, 10, 5], 0] = 0.0
             if step >= 0:
                 ddx, ddy = x - gx, y - gy
                 if reached == 0 and ti.sqrt(ddx * ddx + ddy * ddy) < goal_radius:
@@ -579,21 +573,24 @@ def _simulate_kernel(
                 trajectory[b, t, 0] = x
                 trajectory[b, t, 1] = y
         ddx, ddy = x - gx, y - gy
-        out_state[b, 0] = x
-        out_state[b, 1] = y
-        out_state[b, 2] = h
-        out_state[b, 3] = ti.sqrt(ddx * ddx + ddy * ddy)
-        out_reached[b, 0] = reached
-        out_reached[b, 1] = reached_step
+        out[b, 0] = x
+        out[b, 1] = y
+        out[b, 2] = h
+        out[b, 3] = ti.sqrt(ddx * ddx + ddy * ddy)
+        out[b, 4] = ti.cast(reached, ti.f32)
+        out[b, 5] = ti.cast(reached_step, ti.f32)
 
 
-def _sensor_constants(constants: RobotConstants) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _sensor_constants(constants: RobotConstants) -> np.ndarray:
+    """``(4, 6)`` float32: rangefinder cos and sin (rows 0-1), radar slice bounds (rows 2-3, first 4)."""
     # math.cos/sin (the C library, like the compiled kernel) rather than NumPy's own SIMD versions.
     rad = [float(np.float32(a)) / 180.0 * PI for a in constants.rangefinder_angles]
-    rf_cos = np.array([math.cos(r) for r in rad], np.float32)
-    rf_sin = np.array([math.sin(r) for r in rad], np.float32)
-    radar = np.asarray(constants.radar_slices, np.float32)
-    return rf_cos, rf_sin, radar
+    table = np.zeros((4, 6), np.float32)
+    table[0] = [math.cos(r) for r in rad]
+    table[1] = [math.sin(r) for r in rad]
+    table[2, :4] = [lo for lo, _ in constants.radar_slices]
+    table[3, :4] = [hi for _, hi in constants.radar_slices]
+    return table
 
 
 def simulate(
@@ -633,25 +630,32 @@ def simulate(
         raise ValueError("robot_maze indexes a maze that was not packed")
     if batch and (networks.n_sensors != N_SENSOR_SLOTS).any():
         raise ValueError(f"every maze controller needs {N_SENSOR_SLOTS} sensor nodes (bias + 10 inputs)")
+    if mazes.culled_for != (float(constants.range), float(constants.radius)):
+        raise ValueError("mazes were packed for another rangefinder range or robot radius: "
+                         "pack_mazes(..., constants=...) with the same constants")
     width = networks.max_nodes
-    act = np.zeros((batch, width), np.float64)
-    act_sum = np.zeros((batch, width), np.float64)
+    # The kernel reads few, wide arrays: every ndarray argument costs tens of microseconds per launch.
+    net_i = np.stack([networks.n_nodes, networks.n_compute, networks.output_index[:, 0],
+                      networks.output_index[:, 1], robot_maze], axis=1).astype(np.int32)
+    node_i = np.zeros((batch, width, 6), np.int32)
+    node_i[:, :, 0] = networks.node_kind
+    node_i[:, :, 1] = networks.node_activation
+    node_i[:, :, 2] = networks.in_start
+    node_i[:, :, 3] = networks.in_count
+    node_i[:, :, 4] = networks.compute_order
+    node_i[:, : networks.sensor_index.shape[1], 5] = networks.sensor_index
+    state = np.zeros((batch, width, 2), np.float64)  # activation, weighted input sum
     act_flag = np.zeros((batch, width), np.int32)
-    out_state = np.zeros((batch, 4), np.float32)
-    out_reached = np.zeros((batch, 2), np.int32)
+    out = np.zeros((batch, 6), np.float32)
     max_steps = int(mazes.steps[robot_maze].max()) if batch else 0
     trajectory = np.zeros((batch, max_steps + 1, 2) if record_trajectory else (1, 1, 2), np.float32)
-    rf_cos, rf_sin, radar = _sensor_constants(constants)
+    maze_f, maze_i = mazes.kernel_arrays()
     began = time.perf_counter()
     if batch:
         _simulate_kernel(
-            mazes.walls, mazes.n_walls, mazes.start, mazes.goal, mazes.steps, mazes.grid,
-            mazes.ray_start, mazes.ray_count, mazes.ray_walls, mazes.hit_start, mazes.hit_count, mazes.hit_walls,
-            robot_maze,
-            networks.n_nodes, networks.node_kind, networks.node_activation, networks.sensor_index,
-            networks.compute_order, networks.n_compute, networks.in_start, networks.in_count, networks.link_src, networks.link_weight, networks.output_index,
-            act, act_sum, act_flag, rf_cos, rf_sin, radar,
-            out_state, out_reached, trajectory,
+            mazes.walls, maze_f, maze_i, mazes.cull, mazes.cull_walls,
+            net_i, node_i, networks.link_src, networks.link_weight, state, act_flag,
+            _sensor_constants(constants), out, trajectory,
             int(record_trajectory), SENSOR_LAYOUTS[sensor_layout],
             constants.radius, constants.range, constants.max_speed, constants.max_angular_velocity,
             constants.goal_radius, constants.warmup_calls, constants.max_passes,
@@ -659,11 +663,11 @@ def simulate(
         ti.sync()
     wall = time.perf_counter() - began
     return Rollout(
-        position=out_state[:, :2].copy(),
-        heading=out_state[:, 2].copy(),
-        reached_goal=out_reached[:, 0].astype(bool),
-        reached_step=out_reached[:, 1].copy(),
-        distance_to_goal=out_state[:, 3].copy(),
+        position=out[:, :2].copy(),
+        heading=out[:, 2].copy(),
+        reached_goal=out[:, 4] != 0,
+        reached_step=out[:, 5].astype(np.int32),
+        distance_to_goal=out[:, 3].copy(),
         trajectory=trajectory if record_trajectory else None,
         steps=mazes.steps[robot_maze].astype(np.int32),
         wall_time=wall,
