@@ -7,12 +7,10 @@ BENCHMARKS.md together with the command that produced them.
 
 from __future__ import annotations
 
-import importlib
 import sys
 from collections.abc import Sequence
 
-from ss_taichi.cli.common import OneLineErrorParser
-from ss_taichi.errors import InputError
+from ss_taichi.cli.common import build_dispatcher, dispatch
 
 __all__ = ["main", "BENCHMARKS"]
 
@@ -22,16 +20,9 @@ BENCHMARKS: dict[str, str] = {
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = OneLineErrorParser(prog="python -m ss_taichi.bench", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="benchmark", metavar="BENCHMARK", required=True)
-    for module_name in BENCHMARKS.values():
-        importlib.import_module(module_name).add_parser(sub)
-    args = parser.parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except InputError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
+    """Run a benchmark; returns the process exit status (2 for bad input)."""
+    return dispatch(build_dispatcher("python -m ss_taichi.bench", __doc__.splitlines()[0], BENCHMARKS, "BENCHMARK"),
+                    argv)
 
 
 if __name__ == "__main__":

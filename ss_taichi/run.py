@@ -1,19 +1,17 @@
 """Command line: ``python -m ss_taichi.run <command> ...``.
 
 This module only parses arguments and dispatches; each command lives in ``ss_taichi.cli.<module>``
-and exposes ``add_parser(subparsers)`` (which sets ``func``). Commands are imported lazily so that
-``--help`` stays fast and a broken optional dependency only affects its own command.
+and exposes ``add_parser(subparsers)`` (which sets ``func``). Command modules import their heavy
+dependencies (Taichi, the simulators, the evolution loop) only when they run, so ``--help`` is fast.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 from collections.abc import Sequence
 
-from ss_taichi.cli.common import OneLineErrorParser
-from ss_taichi.errors import InputError
+from ss_taichi.cli.common import build_dispatcher, dispatch
 
 __all__ = ["main", "COMMANDS"]
 
@@ -26,28 +24,14 @@ COMMANDS: dict[str, str] = {
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = OneLineErrorParser(
-        prog="python -m ss_taichi.run",
-        description="Surprise search, novelty search and quality diversity on Taichi simulators.",
-    )
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for module_name in COMMANDS.values():
-        importlib.import_module(module_name).add_parser(sub)
-    return parser
+    return build_dispatcher("python -m ss_taichi.run",
+                            "Surprise search, novelty search and quality diversity on Taichi simulators.",
+                            COMMANDS, "COMMAND")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the process exit status (2 for bad input)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except InputError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+    return dispatch(build_parser(), argv)
 
 
 if __name__ == "__main__":

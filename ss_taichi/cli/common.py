@@ -8,7 +8,8 @@ import sys
 
 from ss_taichi.runtime import ARCHES
 
-__all__ = ["OneLineErrorParser", "add_arch_flag", "start_runtime", "print_json", "parse_int_range"]
+__all__ = ["OneLineErrorParser", "build_dispatcher", "dispatch", "add_arch_flag", "start_runtime", "print_json",
+           "parse_int_range"]
 
 
 class OneLineErrorParser(argparse.ArgumentParser):
@@ -17,6 +18,32 @@ class OneLineErrorParser(argparse.ArgumentParser):
     def error(self, message: str):  # noqa: D102
         sys.stderr.write(f"error: {self.prog}: {message} (see --help)\n")
         sys.exit(2)
+
+
+def build_dispatcher(prog: str, description: str, registry: dict[str, str], metavar: str) -> argparse.ArgumentParser:
+    """A parser with one subcommand per ``registry`` entry (name -> module exposing ``add_parser``)."""
+    import importlib  # noqa: PLC0415
+
+    parser = OneLineErrorParser(prog=prog, description=description)
+    sub = parser.add_subparsers(dest="command", metavar=metavar, required=True)
+    for module_name in registry.values():
+        importlib.import_module(module_name).add_parser(sub)
+    return parser
+
+
+def dispatch(parser: argparse.ArgumentParser, argv) -> int:
+    """Parse ``argv`` and run the chosen command: :class:`InputError` -> one line and exit status 2."""
+    from ss_taichi.errors import InputError  # noqa: PLC0415
+
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except InputError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
 
 
 def add_arch_flag(parser: argparse.ArgumentParser) -> None:
