@@ -1,4 +1,4 @@
-"""Throughput benchmarks: ``python -m ss_taichi.bench maze|physics ...``.
+"""Throughput benchmarks: ``python -m ss_taichi.bench maze|search|physics ...``.
 
 Each benchmark lives in ``ss_taichi.benchmarks.<name>`` and exposes ``add_parser(subparsers)``;
 speed goals live here, never in timed tests. Figures measured on the project machines are kept in
@@ -16,6 +16,7 @@ __all__ = ["main", "BENCHMARKS"]
 
 BENCHMARKS: dict[str, str] = {
     "maze": "ss_taichi.benchmarks.maze",
+    "search": "ss_taichi.benchmarks.search",
 }
 
 

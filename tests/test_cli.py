@@ -72,3 +72,10 @@ def test_usage_errors_are_one_line_with_exit_code_2():
     assert len(proc.stderr.strip().splitlines()) == 1 and "--subdivisions" in proc.stderr
     proc = run("ss_taichi.bench", "maze", "--batch", "0", check=False)
     assert proc.returncode == 2 and proc.stderr.strip() == "error: --batch: expected a positive integer, got 0"
+
+
+def test_bench_search_json():
+    proc = run("ss_taichi.bench", "search", "--runs", "3", "--generations", "1", "--json")
+    result = json.loads(proc.stdout)
+    assert result["runs"] == 3 and result["evaluations"] == 3 * 250
+    assert result["evaluations_per_second"] > 0 and result["simulation_seconds"] > 0
