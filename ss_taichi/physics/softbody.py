@@ -127,6 +127,27 @@ class SoftBodySimulator:
 
         return max(1, int(getattr(impl.current_cfg(), "default_cpu_block_dim", 32) or 32))
 
+    @staticmethod
+    def _to_device(arrays: list) -> list:
+        """On the CPU the kernels read the NumPy arrays in place (zero copy); on GPUs every array
+        is uploaded once into a ``ti.ndarray`` (CUDA and Vulkan alike)."""
+        info = runtime.current()
+        if info is None or not info.is_gpu:
+            return arrays
+        out = []
+        for arr in arrays:
+            dtype = ti.i32 if arr.dtype == np.int32 else ti.f32
+            nd = ti.ndarray(dtype=dtype, shape=arr.shape)
+            nd.from_numpy(np.ascontiguousarray(arr))
+            out.append(nd)
+        return out
+
+    @staticmethod
+    def _from_device(dev: list, arrays: list, outputs: tuple[int, ...]) -> None:
+        for k in outputs:
+            if dev[k] is not arrays[k]:
+                arrays[k][...] = dev[k].to_numpy()
+
     def _act(self, params: SoftBodyParams) -> np.ndarray:
         return np.array([[m.amplitude, m.frequency, m.phase] for m in params.materials], dtype=np.float32)
 
@@ -189,13 +210,15 @@ class SoftBodySimulator:
         fa = self._buffer("fa", (packed.n_nodes, 3))
         dt32 = packed.dt.astype(np.float32).reshape(-1, 1)
         t0 = time.perf_counter()
+        arrays = [packed.robot_i, dt32, self._act(params), packed.node_f, packed.x, packed.v, packed.f_ext, fa,
+                  packed.spr_i, packed.spr_f, packed.elem_n, packed.elem_f, self._G, com]
+        dev = self._to_device(arrays)
         kernels.episode(nb, self._stride(), n_samples, self.model == "fem", params.voxel_size, params.gravity,
-                        params.mu_static, params.mu_dynamic, params.min_scale,
-                        packed.robot_i, dt32, self._act(params),
-                        packed.node_f, packed.x, packed.v, packed.f_ext, fa,
-                        packed.spr_i, packed.spr_f, packed.elem_n, packed.elem_f, self._G, com)
+                        params.mu_static, params.mu_dynamic, params.min_scale, *dev)
         ti.sync()
         wall = time.perf_counter() - t0
+        # results back to the host: one transfer per output array (no-ops on the CPU)
+        self._from_device(dev, arrays, (4, 5, 13))
         # dt is used in float32 inside the kernel; report that value.
         dt_used = dt32[:, 0].astype(np.float64)
         splits = packed.robot_i[:, 1]
@@ -225,8 +248,10 @@ class SoftBodySimulator:
         if velocities is not None:
             packed.v[:] = np.concatenate([np.asarray(v, dtype=np.float32) for v in velocities])
         out = np.zeros((packed.n_nodes, 3), dtype=np.float32)
-        kernels.forces(len(robots), self.model == "fem", self.params.voxel_size, float(t), self.params.min_scale,
-                       packed.robot_i, self._act(self.params), packed.x, packed.v, out,
-                       packed.spr_i, packed.spr_f, packed.elem_n, packed.elem_f, self._G)
+        arrays = [packed.robot_i, self._act(self.params), packed.x, packed.v, out,
+                  packed.spr_i, packed.spr_f, packed.elem_n, packed.elem_f, self._G]
+        dev = self._to_device(arrays)
+        kernels.forces(len(robots), self.model == "fem", self.params.voxel_size, float(t), self.params.min_scale, *dev)
         ti.sync()
+        self._from_device(dev, arrays, (4,))
         return [a.astype(np.float64) for a in np.split(out, packed.robot_i[:-1, 1])]
