@@ -47,6 +47,7 @@ def main(argv=None) -> int:
     print(json.dumps(summary, indent=1))
     if args.out:
         import matplotlib  # noqa: PLC0415
+        import numpy as np  # noqa: PLC0415
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt  # noqa: PLC0415
@@ -54,12 +55,11 @@ def main(argv=None) -> int:
         fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
         for model, r in results.items():
             traj = 1e3 * (r.com_trajectory[0] - r.com_trajectory[0, 0])
-            axes[0].plot(traj[:, 0], traj[:, 1], marker=".", label=model)
+            axes[0].plot(r.sample_times, np.hypot(traj[:, 0], traj[:, 1]), marker=".", label=model)
             axes[1].plot(r.sample_times, traj[:, 2], label=model)
-        axes[0].set_xlabel("x (mm)")
-        axes[0].set_ylabel("y (mm)")
-        axes[0].set_title("COM on the ground plane, 100 Hz")
-        axes[0].axis("equal")
+        axes[0].set_xlabel("t (s)")
+        axes[0].set_ylabel("ground-plane COM displacement (mm)")
+        axes[0].set_title("COM displacement from start, 100 Hz")
         axes[1].set_xlabel("t (s)")
         axes[1].set_ylabel("COM height change (mm)")
         axes[1].set_title("COM height")
