@@ -54,10 +54,21 @@ def _add3(fa: ti.template(), i, f):
 @ti.func
 def _spring_pass(s0, s1, s, elastic: ti.template(), x: ti.template(), v: ti.template(),
                  spr_i: ti.template(), spr_f: ti.template(), fa: ti.template()):
-    """Accumulate spring + dashpot forces of springs s0..s1 into fa (serial, fixed order)."""
+    """Accumulate spring + dashpot forces of springs s0..s1 into fa (serial, fixed order).
+
+    Springs are sorted by their first node i, so the force on i is summed in registers and
+    stored once per node; only the second node's accumulator is updated per spring.
+    """
+    cur = -1
+    acc = ti.Vector([0.0, 0.0, 0.0], dt=ti.f32)
     for k in range(s0, s1):
         i = spr_i[k, 0]
         j = spr_i[k, 1]
+        if i != cur:
+            if cur >= 0:
+                _add3(fa, cur, acc)
+            cur = i
+            acc = ti.Vector([0.0, 0.0, 0.0], dt=ti.f32)
         d = _vec(x, j) - _vec(x, i)
         length = ti.sqrt(d.dot(d))
         n = d * (1.0 / ti.max(length, 1e-12))
@@ -66,8 +77,10 @@ def _spring_pass(s0, s1, s, elastic: ti.template(), x: ti.template(), v: ti.temp
             rest = spr_f[k, 2] * (spr_f[k, 3] * s[0] + spr_f[k, 4] * s[1] + spr_f[k, 5] * s[2] + spr_f[k, 6] * s[3])
             mag += spr_f[k, 0] * (length - rest)
         f = mag * n
-        _add3(fa, i, f)
+        acc += f
         _add3(fa, j, -f)
+    if cur >= 0:
+        _add3(fa, cur, acc)
 
 
 @ti.func
