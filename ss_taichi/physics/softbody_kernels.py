@@ -9,7 +9,7 @@ Array shapes (all ndarrays; the simulator passes NumPy arrays, zero-copy on the 
     robot_dt (B, 1) f32; act (4, 3) f32: amplitude, frequency (Hz), phase (rad) of materials 1..4.
     node_f (N, 5): mass, 1/mass, contact stiffness, contact damping, global damping.
     x, v, f_ext, fa (N, 3): positions, velocities, external forces, force accumulator (scratch).
-    spr_i (M, 2); spr_f (M, 7): K, c, rest length, stiffness shares of materials 1..4.
+    spr_i (M, 2); spr_f (M, 8): K, c, rest length, stiffness shares of materials 1..4, padding.
     elem_n (E, 8); elem_f (E, 4): mu, lambda, alpha, material.
     G (64, 3): shape-function gradients of the unit cube at the 8 Gauss points (row 8q + a).
     com (B, S, 3) output.
@@ -56,11 +56,13 @@ def _spring_pass(s0, s1, s, elastic: ti.template(), x: ti.template(), v: ti.temp
                  spr_i: ti.template(), spr_f: ti.template(), fa: ti.template()):
     """Accumulate spring + dashpot forces of springs s0..s1 into fa (serial, fixed order).
 
-    Springs are sorted by their first node i, so the force on i is summed in registers and
-    stored once per node; only the second node's accumulator is updated per spring.
+    Springs are sorted by their first node i, so the state of i is loaded and the force on i is
+    summed in registers once per node; only the second node's accumulator is updated per spring.
     """
     cur = -1
     acc = ti.Vector([0.0, 0.0, 0.0], dt=ti.f32)
+    xi = ti.Vector([0.0, 0.0, 0.0], dt=ti.f32)
+    vi = ti.Vector([0.0, 0.0, 0.0], dt=ti.f32)
     for k in range(s0, s1):
         i = spr_i[k, 0]
         j = spr_i[k, 1]
@@ -69,10 +71,12 @@ def _spring_pass(s0, s1, s, elastic: ti.template(), x: ti.template(), v: ti.temp
                 _add3(fa, cur, acc)
             cur = i
             acc = ti.Vector([0.0, 0.0, 0.0], dt=ti.f32)
-        d = _vec(x, j) - _vec(x, i)
+            xi = _vec(x, i)
+            vi = _vec(v, i)
+        d = _vec(x, j) - xi
         length = ti.sqrt(d.dot(d))
         n = d * (1.0 / ti.max(length, 1e-12))
-        mag = spr_f[k, 1] * (_vec(v, j) - _vec(v, i)).dot(n)
+        mag = spr_f[k, 1] * (_vec(v, j) - vi).dot(n)
         if ti.static(elastic):
             rest = spr_f[k, 2] * (spr_f[k, 3] * s[0] + spr_f[k, 4] * s[1] + spr_f[k, 5] * s[2] + spr_f[k, 6] * s[3])
             mag += spr_f[k, 0] * (length - rest)

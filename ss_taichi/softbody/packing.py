@@ -34,7 +34,7 @@ PAIR_KIND = np.array([bin(a ^ b).count("1") for a, b in PAIRS], dtype=np.int64)
 RI_N0, RI_N1, RI_S0, RI_S1, RI_E0, RI_E1, RI_STEPS, RI_SPS = range(8)
 # node_f columns
 NF_M, NF_INVM, NF_KC, NF_CC, NF_CG = range(5)
-# spr_f columns: K, c, l0, w1..w4
+# spr_f columns: K, c, l0, w1..w4, padding
 SF_K, SF_C, SF_L0, SF_W = 0, 1, 2, 3
 # elem_f columns: mu, lambda, alpha, material id
 EF_MU, EF_LAM, EF_ALPHA, EF_MAT = range(4)
@@ -154,8 +154,8 @@ class RobotLayout:
         materials: ``(V,)`` material id of each voxel.
         elem_nodes: ``(V, 8)`` node index of each corner.
         springs: ``(M, 2)`` node pair (i < j) of each merged spring.
-        spring_f: ``(M, 7)`` stiffness K (N/m), dashpot c (N·s/m), rest length (m), stiffness share
-            of materials 1..4.
+        spring_f: ``(M, 8)`` stiffness K (N/m), dashpot c (N·s/m), rest length (m), stiffness share
+            of materials 1..4, padding.
         elem_f: ``(V, 4)`` μ, λ, α of the stable neo-Hookean energy, material id.
     """
 
@@ -223,7 +223,9 @@ def layout_robot(materials: np.ndarray, params: SoftBodyParams) -> RobotLayout:
     l0 = L * np.sqrt(kind.astype(np.float64))
     mi, mj = mass[springs[:, 0]], mass[springs[:, 1]]
     c = 0.5 * params.bond_damping * 2.0 * np.sqrt(k_tot * mi * mj / (mi + mj))
-    spring_f = np.concatenate([k_tot[:, None], c[:, None], l0[:, None], k_mat / k_tot[:, None]], axis=1)
+    # 8 columns (the last is padding) so that rows are 32-byte aligned
+    spring_f = np.concatenate([k_tot[:, None], c[:, None], l0[:, None], k_mat / k_tot[:, None],
+                               np.zeros((n_springs, 1))], axis=1)
 
     elem_f = np.zeros((vox.shape[0], 4))
     for m in range(1, 5):
@@ -254,7 +256,7 @@ class PackedBatch:
         dt: ``(B,)`` time step of each robot in s.
         node_f, x, v, f_ext: ``(N, 5)``, ``(N, 3)``, ``(N, 3)``, ``(N, 3)``.
         adj_off, adj: CSR node → spring ends, code ``2·s + (0 for end i, 1 for end j)``.
-        spr_i, spr_f: ``(M, 2)``, ``(M, 7)``.
+        spr_i, spr_f: ``(M, 2)``, ``(M, 8)``.
         elem_n, elem_f: ``(E, 8)``, ``(E, 4)``.
         eadj_off, eadj: CSR node → element corners, code ``8·e + a``.
     """
