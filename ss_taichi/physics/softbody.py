@@ -36,7 +36,7 @@ import taichi as ti
 from ss_taichi.physics.softbody_kernels import Kernels
 
 from ss_taichi import runtime
-from ss_taichi.softbody.packing import PackedBatch, RobotLayout, gauss_gradients, layout_robot, pack_batch
+from ss_taichi.softbody.packing import RobotLayout, layout_robot, pack_batch
 from ss_taichi.softbody.params import MODELS, SoftBodyParams
 from ss_taichi.softbody.robot import check_robot
 
@@ -99,7 +99,6 @@ class SoftBodySimulator:
         self.max_batch = int(max_batch)
         self._kernels = None
         self._scratch: dict[str, np.ndarray] = {}
-        self._G = gauss_gradients().reshape(64, 3).astype(np.float32)
 
     # ----------------------------------------------------------------------------------------
     def _k(self) -> Kernels:
@@ -211,14 +210,14 @@ class SoftBodySimulator:
         dt32 = packed.dt.astype(np.float32).reshape(-1, 1)
         t0 = time.perf_counter()
         arrays = [packed.robot_i, dt32, self._act(params), packed.node_f, packed.x, packed.v, packed.f_ext, fa,
-                  packed.spr_i, packed.spr_f, packed.elem_n, packed.elem_f, self._G, com]
+                  packed.spr_i, packed.spr_f, packed.elem_n, packed.elem_f, com]
         dev = self._to_device(arrays)
         kernels.episode(nb, self._stride(), n_samples, self.model == "fem", params.voxel_size, params.gravity,
                         params.mu_static, params.mu_dynamic, params.min_scale, *dev)
         ti.sync()
         wall = time.perf_counter() - t0
         # results back to the host: one transfer per output array (no-ops on the CPU)
-        self._from_device(dev, arrays, (4, 5, 13))
+        self._from_device(dev, arrays, (4, 5, 12))
         # dt is used in float32 inside the kernel; report that value.
         dt_used = dt32[:, 0].astype(np.float64)
         splits = packed.robot_i[:, 1]
@@ -249,7 +248,7 @@ class SoftBodySimulator:
             packed.v[:] = np.concatenate([np.asarray(v, dtype=np.float32) for v in velocities])
         out = np.zeros((packed.n_nodes, 3), dtype=np.float32)
         arrays = [packed.robot_i, self._act(self.params), packed.x, packed.v, out,
-                  packed.spr_i, packed.spr_f, packed.elem_n, packed.elem_f, self._G]
+                  packed.spr_i, packed.spr_f, packed.elem_n, packed.elem_f]
         dev = self._to_device(arrays)
         kernels.forces(len(robots), self.model == "fem", self.params.voxel_size, float(t), self.params.min_scale, *dev)
         ti.sync()

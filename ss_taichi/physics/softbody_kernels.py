@@ -11,7 +11,6 @@ Array shapes (all ndarrays; the simulator passes NumPy arrays, zero-copy on the 
     x, v, f_ext, fa (N, 3): positions, velocities, external forces, force accumulator (scratch).
     spr_i (M, 2); spr_f (M, 8): K, c, rest length, stiffness shares of materials 1..4, padding.
     elem_n (E, 8); elem_f (E, 4): mu, lambda, alpha, material.
-    G (64, 3): shape-function gradients of the unit cube at the 8 Gauss points (row 8q + a).
     com (B, S, 3) output.
 """
 
@@ -87,11 +86,36 @@ def _spring_pass(s0, s1, s, elastic: ti.template(), x: ti.template(), v: ti.temp
         _add3(fa, cur, acc)
 
 
+def _edge_table():
+    """For each axis k the 4 voxel edges along k: (a0, a1, o1, b1, o2, b2) with corner a0 → a1 and
+    the bits b1, b2 of the edge on the two other axes o1, o2 (corner a has offset (a&1, a>>1&1, a>>2&1))."""
+    table = []
+    for k in range(3):
+        o1, o2 = [o for o in range(3) if o != k]
+        edges = []
+        for b2 in range(2):
+            for b1 in range(2):
+                a0 = (b1 << o1) | (b2 << o2)
+                edges.append((a0, a0 | (1 << k), o1, b1, o2, b2))
+        table.append(edges)
+    return table
+
+
+_EDGES = _edge_table()
+_GAUSS_LO = 0.5 - 0.5 / math.sqrt(3.0)
+
+
 @ti.func
 def _elem_pass(e0, e1, s, L, x: ti.template(), elem_n: ti.template(), elem_f: ti.template(),
-               G: ti.template(), fa: ti.template()):
+               fa: ti.template()):
     """Accumulate the elastic corner forces of elements e0..e1 into fa (stable neo-Hookean,
-    8 Gauss points; serial, fixed order)."""
+    2×2×2 Gauss points; serial, fixed order).
+
+    Trilinear-hex algebra in edge form: column k of ∂x/∂ξ at a Gauss point is the weighted sum of
+    the 4 edge vectors along axis k, with weights (1−g or g)·(1−g or g) of the other two axes;
+    the corner forces are the same weights applied to the columns of P and scattered back to the
+    two ends of each edge. This equals Σ_a x_a ⊗ ∇N_a and −⅛h²·P·∇N_a (reference.fem_forces).
+    """
     for e in range(e0, e1):
         mu = elem_f[e, 0]
         lam = elem_f[e, 1]
@@ -107,15 +131,31 @@ def _elem_pass(e0, e1, s, L, x: ti.template(), elem_n: ti.template(), elem_f: ti
             node = elem_n[e, a]
             for c in ti.static(range(3)):
                 xe[a, c] = x[node, c]
-        fe = ti.Matrix.zero(ti.f32, 8, 3)
+        edge = ti.Matrix.zero(ti.f32, 12, 3)      # edge vectors, row 4k + i
+        for k in ti.static(range(3)):
+            for i in ti.static(range(4)):
+                for c in ti.static(range(3)):
+                    edge[4 * k + i, c] = xe[_EDGES[k][i][1], c] - xe[_EDGES[k][i][0], c]
+        gacc = ti.Matrix.zero(ti.f32, 12, 3)      # Σ_q weight · P[:, k] per edge
+        inv_h = 1.0 / h
         for q in range(8):
+            qb = ti.Vector([q & 1, (q >> 1) & 1, (q >> 2) & 1])
+            wts = ti.Matrix.zero(ti.f32, 3, 4)
+            for k in ti.static(range(3)):
+                for i in ti.static(range(4)):
+                    o1 = ti.static(_EDGES[k][i][2])
+                    b1 = ti.static(_EDGES[k][i][3])
+                    o2 = ti.static(_EDGES[k][i][4])
+                    b2 = ti.static(_EDGES[k][i][5])
+                    w1 = ti.select(qb[o1] == b1, 1.0 - _GAUSS_LO, _GAUSS_LO)
+                    w2 = ti.select(qb[o2] == b2, 1.0 - _GAUSS_LO, _GAUSS_LO)
+                    wts[k, i] = w1 * w2
             F = ti.Matrix.zero(ti.f32, 3, 3)
-            for a in ti.static(range(8)):
-                g = ti.Vector([G[8 * q + a, 0], G[8 * q + a, 1], G[8 * q + a, 2]], dt=ti.f32)
-                for r in ti.static(range(3)):
-                    for c in ti.static(range(3)):
-                        F[r, c] += xe[a, r] * g[c]
-            F = F / h
+            for k in ti.static(range(3)):
+                for i in ti.static(range(4)):
+                    for r in ti.static(range(3)):
+                        F[r, k] += wts[k, i] * edge[4 * k + i, r]
+            F = F * inv_h
             f0 = ti.Vector([F[0, 0], F[1, 0], F[2, 0]])
             f1 = ti.Vector([F[0, 1], F[1, 1], F[2, 1]])
             f2 = ti.Vector([F[0, 2], F[1, 2], F[2, 2]])
@@ -126,17 +166,18 @@ def _elem_pass(e0, e1, s, L, x: ti.template(), elem_n: ti.template(), elem_f: ti
             ic = f0.dot(f0) + f1.dot(f1) + f2.dot(f2)
             k1 = mu * (1.0 - 1.0 / (ic + 1.0))
             k2 = lam * (J - alpha)
-            P = ti.Matrix.zero(ti.f32, 3, 3)
-            for r in ti.static(range(3)):
-                P[r, 0] = k1 * F[r, 0] + k2 * c0[r]
-                P[r, 1] = k1 * F[r, 1] + k2 * c1[r]
-                P[r, 2] = k1 * F[r, 2] + k2 * c2[r]
-            w = -0.125 * h * h
-            for a in ti.static(range(8)):
-                g = ti.Vector([G[8 * q + a, 0], G[8 * q + a, 1], G[8 * q + a, 2]], dt=ti.f32)
-                pg = P @ g
+            for i in ti.static(range(4)):
                 for r in ti.static(range(3)):
-                    fe[a, r] += w * pg[r]
+                    gacc[i, r] += wts[0, i] * (k1 * F[r, 0] + k2 * c0[r])
+                    gacc[4 + i, r] += wts[1, i] * (k1 * F[r, 1] + k2 * c1[r])
+                    gacc[8 + i, r] += wts[2, i] * (k1 * F[r, 2] + k2 * c2[r])
+        fe = ti.Matrix.zero(ti.f32, 8, 3)
+        w = 0.125 * h * h
+        for k in ti.static(range(3)):
+            for i in ti.static(range(4)):
+                for r in ti.static(range(3)):
+                    fe[_EDGES[k][i][1], r] -= w * gacc[4 * k + i, r]
+                    fe[_EDGES[k][i][0], r] += w * gacc[4 * k + i, r]
         for a in ti.static(range(8)):
             _add3(fa, elem_n[e, a], ti.Vector([fe[a, 0], fe[a, 1], fe[a, 2]], dt=ti.f32))
 
@@ -150,7 +191,7 @@ class Kernels:
                 gravity: ti.f32, mu_s: ti.f32, mu_d: ti.f32, min_scale: ti.f32,
                 robot_i: _ND_I2, robot_dt: _ND_F2, act: _ND_F2,
                 node_f: _ND_F2, x: _ND_F2, v: _ND_F2, f_ext: _ND_F2, fa: _ND_F2,
-                spr_i: _ND_I2, spr_f: _ND_F2, elem_n: _ND_I2, elem_f: _ND_F2, G: _ND_F2, com: _ND_F3):
+                spr_i: _ND_I2, spr_f: _ND_F2, elem_n: _ND_I2, elem_f: _ND_F2, com: _ND_F3):
         # Outermost (parallel) loop over robots; ``stride`` spaces the robots by the CPU block size
         # so that each robot is its own task (on GPUs stride = 1: one thread per robot).
         for idx in range(nb * stride):
@@ -180,7 +221,7 @@ class Kernels:
                     s = _scales(t, act, min_scale)
                     _spring_pass(s0, s1, s, not use_fem, x, v, spr_i, spr_f, fa)
                     if ti.static(use_fem):
-                        _elem_pass(e0, e1, s, L, x, elem_n, elem_f, G, fa)
+                        _elem_pass(e0, e1, s, L, x, elem_n, elem_f, fa)
                     record = (step + 1) % sps == 0 and sample < n_samples
                     acc = ti.Vector([0.0, 0.0, 0.0], dt=ti.f32)
                     for i in range(n0, n1):
@@ -237,9 +278,9 @@ class Kernels:
     @ti.kernel
     def forces(self, nb: ti.i32, use_fem: ti.template(), L: ti.f32, t: ti.f32, min_scale: ti.f32,
                robot_i: _ND_I2, act: _ND_F2, x: _ND_F2, v: _ND_F2, fa: _ND_F2,
-               spr_i: _ND_I2, spr_f: _ND_F2, elem_n: _ND_I2, elem_f: _ND_F2, G: _ND_F2):
+               spr_i: _ND_I2, spr_f: _ND_F2, elem_n: _ND_I2, elem_f: _ND_F2):
         for b in range(nb):
             s = _scales(t, act, min_scale)
             _spring_pass(robot_i[b, 2], robot_i[b, 3], s, not use_fem, x, v, spr_i, spr_f, fa)
             if ti.static(use_fem):
-                _elem_pass(robot_i[b, 4], robot_i[b, 5], s, L, x, elem_n, elem_f, G, fa)
+                _elem_pass(robot_i[b, 4], robot_i[b, 5], s, L, x, elem_n, elem_f, fa)
