@@ -165,3 +165,14 @@ def test_physics_benchmark_json(taichi_cpu, monkeypatch, capsys):
     assert out["voxel_steps_per_s"] > 0 and out["compile_excluded"] and out["finite"]
     assert out["voxel_steps"] == pytest.approx(out["voxel_steps_per_s"] * out["wall_s"])
     assert bench.main(["physics", "--res", "0", "--json"]) == 2
+
+
+def test_commands_reuse_the_running_runtime(taichi_cpu, monkeypatch, capsys):
+    """The CLI entry points must not reset a runtime started the same way (it would drop every
+    field other modules of the process hold)."""
+    from ss_taichi import runtime
+
+    before = runtime.current()
+    assert _main(monkeypatch, ["simulate", "--robot", str(WALKER), "--time", "0.01", "--json"]) == 0
+    assert runtime.current() is before
+    capsys.readouterr()
