@@ -18,29 +18,29 @@ its whole episode inside a single kernel launch, as voxcraft-sim runs one CUDA t
 simulation (reference §8.1). A step needs a barrier between the force passes and the integration
 pass; Taichi has no portable grid-wide barrier inside a kernel, so the only way to keep the time
 loop inside the kernel is to keep each robot's steps in one thread. The batch index is the
-outermost (parallel) loop; within a robot the springs / elements / nodes are visited serially,
-forces are written per spring / element and then *gathered* per node through CSR lists, so there
-are no atomics and results are bit-identical for any thread count and any batch composition.
+outermost (parallel) loop; within a robot the springs / elements / nodes are visited serially in a
+fixed order and forces are summed into a per-node accumulator with plain loads and stores (no
+atomics: a robot's nodes belong to one thread), so results are bit-identical for any thread count
+and any batch composition.
 The price is that a GPU is only filled by large batches (populations of many runs).
 """
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 
 import numpy as np
 import taichi as ti
 
-from ss_taichi.physics.softbody_kernels import Kernels
-
 from ss_taichi import runtime
+from ss_taichi.physics.softbody_kernels import Kernels
 from ss_taichi.softbody.packing import RobotLayout, layout_robot, pack_batch
 from ss_taichi.softbody.params import MODELS, SoftBodyParams
 from ss_taichi.softbody.robot import check_robot
 
 __all__ = ["SoftBodySimulator", "SoftBodyResult"]
+
 
 @dataclass(frozen=True)
 class SoftBodyResult:

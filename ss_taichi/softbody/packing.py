@@ -5,8 +5,8 @@ Layout (reference §8.5: "the whole population is simulated in one particle syst
 corner shared by all filled voxels that touch it; nodes of one robot are ordered by lattice
 index (x fastest, then y, then z). Springs are the merged node pairs of the 28 corner pairs of
 each voxel (12 edges, 12 face diagonals, 4 body diagonals); elements are the voxels (x fastest,
-then y, then z). Forces are gathered per node through CSR adjacency lists, never scattered, so
-kernels need no atomics and are bit-deterministic on every thread count.
+then y, then z). Springs are sorted by (first node, second node). One kernel thread owns one
+robot's slices, so the kernels need no atomics and are bit-deterministic on every thread count.
 """
 
 from __future__ import annotations
@@ -238,14 +238,6 @@ def layout_robot(materials: np.ndarray, params: SoftBodyParams) -> RobotLayout:
                        elem_nodes=elem_nodes, springs=springs, spring_f=spring_f, elem_f=elem_f)
 
 
-def _csr(n: int, owners: np.ndarray, codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    order = np.lexsort((codes, owners))
-    counts = np.bincount(owners, minlength=n)
-    off = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(counts, out=off[1:])
-    return off, codes[order]
-
-
 @dataclass
 class PackedBatch:
     """Flat arrays of a batch, global indices (int32 / float32, ready for the kernels).
@@ -255,10 +247,8 @@ class PackedBatch:
         robot_i: ``(B, 8)`` node, spring and element ranges, steps, steps per sample.
         dt: ``(B,)`` time step of each robot in s.
         node_f, x, v, f_ext: ``(N, 5)``, ``(N, 3)``, ``(N, 3)``, ``(N, 3)``.
-        adj_off, adj: CSR node → spring ends, code ``2·s + (0 for end i, 1 for end j)``.
         spr_i, spr_f: ``(M, 2)``, ``(M, 8)``.
         elem_n, elem_f: ``(E, 8)``, ``(E, 4)``.
-        eadj_off, eadj: CSR node → element corners, code ``8·e + a``.
     """
 
     layouts: list
@@ -268,14 +258,10 @@ class PackedBatch:
     x: np.ndarray
     v: np.ndarray
     f_ext: np.ndarray
-    adj_off: np.ndarray
-    adj: np.ndarray
     spr_i: np.ndarray
     spr_f: np.ndarray
     elem_n: np.ndarray
     elem_f: np.ndarray
-    eadj_off: np.ndarray
-    eadj: np.ndarray
 
     @property
     def n_nodes(self) -> int:
@@ -299,7 +285,7 @@ def pack_batch(robots, params: SoftBodyParams, model: str, *, initial_velocity=N
     robot_i = np.zeros((nb, 8), dtype=np.int64)
     dts = np.zeros(nb)
     n_off = s_off = e_off = 0
-    parts = {k: [] for k in ("node_f", "x", "v", "f", "spr_i", "spr_f", "elem_n", "elem_f", "own", "code", "eown", "ecode")}
+    parts = {k: [] for k in ("node_f", "x", "v", "f", "spr_i", "spr_f", "elem_n", "elem_f")}
     for b, lay in enumerate(layouts):
         n, m, e = lay.rest.shape[0], lay.springs.shape[0], lay.elem_nodes.shape[0]
         dt, sps, steps = time_step(model, params, lay.materials)
@@ -320,22 +306,13 @@ def pack_batch(robots, params: SoftBodyParams, model: str, *, initial_velocity=N
         parts["spr_f"].append(lay.spring_f)
         parts["elem_n"].append(lay.elem_nodes + n_off)
         parts["elem_f"].append(lay.elem_f)
-        sid = np.arange(m) + s_off
-        parts["own"] += [lay.springs[:, 0] + n_off, lay.springs[:, 1] + n_off]
-        parts["code"] += [2 * sid, 2 * sid + 1]
-        eid = np.arange(e) + e_off
-        parts["eown"].append((lay.elem_nodes + n_off).ravel())
-        parts["ecode"].append((8 * eid[:, None] + np.arange(8)[None, :]).ravel())
         n_off, s_off, e_off = n_off + n, s_off + m, e_off + e
     cat = {k: np.concatenate(v) for k, v in parts.items()}
-    adj_off, adj = _csr(n_off, cat["own"], cat["code"])
-    eadj_off, eadj = _csr(n_off, cat["eown"], cat["ecode"])
     f32, i32 = np.float32, np.int32
     return PackedBatch(
         layouts=layouts, robot_i=robot_i.astype(i32), dt=dts,
         node_f=cat["node_f"].astype(f32), x=cat["x"].astype(f32), v=cat["v"].astype(f32),
-        f_ext=cat["f"].astype(f32), adj_off=adj_off.astype(i32), adj=adj.astype(i32),
+        f_ext=cat["f"].astype(f32),
         spr_i=cat["spr_i"].astype(i32), spr_f=cat["spr_f"].astype(f32),
         elem_n=cat["elem_n"].astype(i32), elem_f=cat["elem_f"].astype(f32),
-        eadj_off=eadj_off.astype(i32), eadj=eadj.astype(i32),
     )
