@@ -17,7 +17,8 @@ from ss_taichi.softbody.packing import (
 from ss_taichi.softbody.params import SoftBodyParams
 
 __all__ = ["actuation_scales", "spring_forces", "fem_forces", "internal_forces", "spring_energy",
-           "fem_energy", "voxel_spring_stiffness", "hex_stiffness", "stable_neo_hookean_pk1"]
+           "fem_energy", "voxel_spring_stiffness", "hex_stiffness", "stable_neo_hookean_pk1",
+           "lame_stable_neo_hookean"]
 
 
 def actuation_scales(params: SoftBodyParams, t: float) -> np.ndarray:
@@ -127,7 +128,3 @@ def hex_stiffness(youngs: float, poisson: float) -> np.ndarray:
     G = gauss_gradients()
     K = 0.125 * np.einsum("qak,ikjl,qbl->aibj", G, C, G).reshape(24, 24)
     return K
-
-
-# Keep the mapping importable for tests that check the linearisation.
-lame_stable_neo_hookean = lame_stable_neo_hookean
