@@ -347,3 +347,16 @@ def test_random_robots_stay_finite_and_bounded(taichi_cpu, model):
             assert np.abs(v).max() < 2.0
         travel = np.linalg.norm(out.com_trajectory[:, -1] - out.com_trajectory[:, 0], axis=1)
         assert travel.max() < 20 * res * L
+        assert not out.diverged.any()
+
+
+def test_divergence_is_flagged(taichi_cpu):
+    robot = _block((2, 2, 2), 1)
+    sim = _sim("mass-spring", duration=1e-4, sample_rate=1e4)   # a few steps: no time to recover
+    rest = sim.layout(robot).rest
+    torn = rest.copy()
+    torn[0, 0] += 1.0          # one node a metre away: a blown-up state
+    nan = rest.copy()
+    nan[3, 2] = np.nan
+    res = sim.simulate([robot, robot, robot], positions=[None, torn, nan])
+    assert res.diverged.tolist() == [False, True, True]

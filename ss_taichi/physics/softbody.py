@@ -69,6 +69,18 @@ class SoftBodyResult:
     layouts: list
 
     @property
+    def diverged(self) -> np.ndarray:
+        """``(B,)`` bool: a non-finite value, or a robot whose bounding box grew beyond 10× its
+        rest size (reference §4 pitfall 5: log divergences separately, never hide them)."""
+        out = ~np.isfinite(self.com_trajectory).all(axis=(1, 2))
+        for b, (x, v, lay) in enumerate(zip(self.final_positions, self.final_velocities, self.layouts)):
+            if not (np.isfinite(x).all() and np.isfinite(v).all()):
+                out[b] = True
+            elif np.ptp(x, axis=0).max() > 10.0 * np.ptp(lay.rest, axis=0).max():
+                out[b] = True
+        return out
+
+    @property
     def voxel_steps(self) -> int:
         """Σ_b voxels_b × steps_b (the benchmark's work unit)."""
         return int(sum(lay.materials.size * int(n) for lay, n in zip(self.layouts, self.n_steps)))
