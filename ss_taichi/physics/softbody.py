@@ -19,7 +19,7 @@ simulation (reference §8.1). A step needs a barrier between the force passes an
 pass; Taichi has no portable grid-wide barrier inside a kernel, so the only way to keep the time
 loop inside the kernel is to keep each robot's steps in one thread. The batch index is the
 outermost (parallel) loop; within a robot the springs / elements / nodes are visited serially in a
-fixed order and forces are summed into a per-node accumulator with plain loads and stores (no
+fixed order (mass-spring: one fused node-order sweep, see docs/softbody.md §5) and forces are summed into a per-node accumulator with plain loads and stores (no
 atomics: a robot's nodes belong to one thread), so results are bit-identical for any thread count
 and any batch composition.
 The price is that a GPU is only filled by large batches (populations of many runs).
@@ -222,14 +222,14 @@ class SoftBodySimulator:
         dt32 = packed.dt.astype(np.float32).reshape(-1, 1)
         t0 = time.perf_counter()
         arrays = [packed.robot_i, dt32, self._act(params), packed.node_f, packed.x, packed.v, packed.f_ext, fa,
-                  packed.spr_i, packed.spr_f, packed.elem_n, packed.elem_f, com]
+                  packed.spr_i, packed.spr_f, packed.spr_start, packed.elem_n, packed.elem_f, com]
         dev = self._to_device(arrays)
         kernels.episode(nb, self._stride(), n_samples, self.model == "fem", params.voxel_size, params.gravity,
                         params.mu_static, params.mu_dynamic, params.min_scale, *dev)
         ti.sync()
         wall = time.perf_counter() - t0
         # results back to the host: one transfer per output array (no-ops on the CPU)
-        self._from_device(dev, arrays, (4, 5, 12))
+        self._from_device(dev, arrays, (4, 5, 13))
         # dt is used in float32 inside the kernel; report that value.
         dt_used = dt32[:, 0].astype(np.float64)
         splits = packed.robot_i[:, 1]

@@ -10,6 +10,7 @@ Array shapes (all ndarrays; the simulator passes NumPy arrays, zero-copy on the 
     node_f (N, 5): mass, 1/mass, contact stiffness, contact damping, global damping.
     x, v, f_ext, fa (N, 3): positions, velocities, external forces, force accumulator (scratch).
     spr_i (M, 2); spr_f (M, 8): K, c, rest length, stiffness shares of materials 1..4, padding.
+    spr_start (N+1,): springs whose first node is n are spr_start[n] .. spr_start[n+1]-1.
     elem_n (E, 8); elem_f (E, 4): mu, lambda, alpha, material.
     com (B, S, 3) output.
 """
@@ -51,6 +52,20 @@ def _add3(fa: ti.template(), i, f):
 
 
 @ti.func
+def _spring_force(k, j, xi, vi, s, elastic: ti.template(), x: ti.template(), v: ti.template(),
+                  spr_f: ti.template()):
+    """Force on the first node (state xi, vi) of spring k whose second node is j."""
+    d = _vec(x, j) - xi
+    length = ti.sqrt(d.dot(d))
+    n = d * (1.0 / ti.max(length, 1e-12))
+    mag = spr_f[k, 1] * (_vec(v, j) - vi).dot(n)
+    if ti.static(elastic):
+        rest = spr_f[k, 2] * (spr_f[k, 3] * s[0] + spr_f[k, 4] * s[1] + spr_f[k, 5] * s[2] + spr_f[k, 6] * s[3])
+        mag += spr_f[k, 0] * (length - rest)
+    return mag * n
+
+
+@ti.func
 def _spring_pass(s0, s1, s, elastic: ti.template(), x: ti.template(), v: ti.template(),
                  spr_i: ti.template(), spr_f: ti.template(), fa: ti.template()):
     """Accumulate spring + dashpot forces of springs s0..s1 into fa (serial, fixed order).
@@ -72,18 +87,61 @@ def _spring_pass(s0, s1, s, elastic: ti.template(), x: ti.template(), v: ti.temp
             acc = ti.Vector([0.0, 0.0, 0.0], dt=ti.f32)
             xi = _vec(x, i)
             vi = _vec(v, i)
-        d = _vec(x, j) - xi
-        length = ti.sqrt(d.dot(d))
-        n = d * (1.0 / ti.max(length, 1e-12))
-        mag = spr_f[k, 1] * (_vec(v, j) - vi).dot(n)
-        if ti.static(elastic):
-            rest = spr_f[k, 2] * (spr_f[k, 3] * s[0] + spr_f[k, 4] * s[1] + spr_f[k, 5] * s[2] + spr_f[k, 6] * s[3])
-            mag += spr_f[k, 0] * (length - rest)
-        f = mag * n
+        f = _spring_force(k, j, xi, vi, s, elastic, x, v, spr_f)
         acc += f
         _add3(fa, j, -f)
     if cur >= 0:
         _add3(fa, cur, acc)
+
+
+@ti.func
+def _integrate(i, f_int, dt, gravity, mu_s, mu_d, node_f: ti.template(), x: ti.template(),
+               v: ti.template(), f_ext: ti.template()):
+    """Symplectic Euler for node i with internal force f_int, plus gravity, external force,
+    global damping, floor penalty contact and Coulomb friction (VoxCad rule, reference §1.5).
+    Returns the new position."""
+    m = node_f[i, 0]
+    inv_m = node_f[i, 1]
+    vi = _vec(v, i)
+    xi = _vec(x, i)
+    f = f_int + _vec(f_ext, i) - node_f[i, 4] * vi
+    f[2] += m * gravity
+    if xi[2] < 0.0:
+        normal = ti.max(node_f[i, 2] * (-xi[2]) - node_f[i, 3] * vi[2], 0.0)
+        f[2] += normal
+        vz = vi[2] + dt * inv_m * f[2]
+        vx = vi[0]
+        vy = vi[1]
+        fx = f[0]
+        fy = f[1]
+        ft = ti.sqrt(fx * fx + fy * fy)
+        if vx == 0.0 and vy == 0.0:
+            # stuck (VoxCad static friction): stays while |F_t| <= mu_s N
+            if ft > mu_s * normal:
+                k = 1.0 - mu_d * normal / ft
+                vx = dt * inv_m * fx * k
+                vy = dt * inv_m * fy * k
+        else:
+            vx += dt * inv_m * fx
+            vy += dt * inv_m * fy
+            speed = ti.sqrt(vx * vx + vy * vy)
+            dv = dt * inv_m * mu_d * normal
+            if speed <= dv:
+                # friction stops the node within the step: lock it
+                vx = 0.0
+                vy = 0.0
+            else:
+                k = 1.0 - dv / speed
+                vx *= k
+                vy *= k
+        vi = ti.Vector([vx, vy, vz], dt=ti.f32)
+    else:
+        vi += dt * inv_m * f
+    xi += dt * vi
+    for c in ti.static(range(3)):
+        v[i, c] = vi[c]
+        x[i, c] = xi[c]
+    return xi
 
 
 def _edge_table():
@@ -191,7 +249,8 @@ class Kernels:
                 gravity: ti.f32, mu_s: ti.f32, mu_d: ti.f32, min_scale: ti.f32,
                 robot_i: _ND_I2, robot_dt: _ND_F2, act: _ND_F2,
                 node_f: _ND_F2, x: _ND_F2, v: _ND_F2, f_ext: _ND_F2, fa: _ND_F2,
-                spr_i: _ND_I2, spr_f: _ND_F2, elem_n: _ND_I2, elem_f: _ND_F2, com: _ND_F3):
+                spr_i: _ND_I2, spr_f: _ND_F2, spr_start: _ND_I1, elem_n: _ND_I2, elem_f: _ND_F2,
+                com: _ND_F3):
         # Outermost (parallel) loop over robots; ``stride`` spaces the robots by the CPU block size
         # so that each robot is its own task (on GPUs stride = 1: one thread per robot).
         for idx in range(nb * stride):
@@ -219,57 +278,38 @@ class Kernels:
                 for step in range(n_steps):
                     t = ti.cast(step, ti.f32) * dt
                     s = _scales(t, act, min_scale)
-                    _spring_pass(s0, s1, s, not use_fem, x, v, spr_i, spr_f, fa)
-                    if ti.static(use_fem):
-                        _elem_pass(e0, e1, s, L, x, elem_n, elem_f, fa)
                     record = (step + 1) % sps == 0 and sample < n_samples
                     acc = ti.Vector([0.0, 0.0, 0.0], dt=ti.f32)
-                    for i in range(n0, n1):
-                        m = node_f[i, 0]
-                        inv_m = node_f[i, 1]
-                        vi = _vec(v, i)
-                        xi = _vec(x, i)
-                        f = _vec(fa, i) + _vec(f_ext, i) - node_f[i, 4] * vi
-                        for c in ti.static(range(3)):
-                            fa[i, c] = 0.0
-                        f[2] += m * gravity
-                        if xi[2] < 0.0:
-                            normal = ti.max(node_f[i, 2] * (-xi[2]) - node_f[i, 3] * vi[2], 0.0)
-                            f[2] += normal
-                            vz = vi[2] + dt * inv_m * f[2]
-                            vx = vi[0]
-                            vy = vi[1]
-                            fx = f[0]
-                            fy = f[1]
-                            ft = ti.sqrt(fx * fx + fy * fy)
-                            if vx == 0.0 and vy == 0.0:
-                                # stuck (VoxCad static friction): stays while |F_t| <= mu_s N
-                                if ft > mu_s * normal:
-                                    k = 1.0 - mu_d * normal / ft
-                                    vx = dt * inv_m * fx * k
-                                    vy = dt * inv_m * fy * k
-                            else:
-                                vx += dt * inv_m * fx
-                                vy += dt * inv_m * fy
-                                speed = ti.sqrt(vx * vx + vy * vy)
-                                dv = dt * inv_m * mu_d * normal
-                                if speed <= dv:
-                                    # friction stops the node within the step: lock it
-                                    vx = 0.0
-                                    vy = 0.0
-                                else:
-                                    k = 1.0 - dv / speed
-                                    vx *= k
-                                    vy *= k
-                            vi = ti.Vector([vx, vy, vz], dt=ti.f32)
-                        else:
-                            vi += dt * inv_m * f
-                        xi += dt * vi
-                        for c in ti.static(range(3)):
-                            v[i, c] = vi[c]
-                            x[i, c] = xi[c]
-                        if record:
-                            acc += m * xi
+                    if ti.static(use_fem):
+                        # dashpots, then elements, then integrate every node
+                        _spring_pass(s0, s1, s, False, x, v, spr_i, spr_f, fa)
+                        _elem_pass(e0, e1, s, L, x, elem_n, elem_f, fa)
+                        for i in range(n0, n1):
+                            f_int = _vec(fa, i)
+                            for c in ti.static(range(3)):
+                                fa[i, c] = 0.0
+                            xi = _integrate(i, f_int, dt, gravity, mu_s, mu_d, node_f, x, v, f_ext)
+                            if record:
+                                acc += node_f[i, 0] * xi
+                    else:
+                        # One fused sweep in node order. Springs (i, j) have i < j and are sorted by
+                        # i: when node i comes up, every spring (k, i) with k < i has already added
+                        # its force to fa[i], and node i's own springs still see the start-of-step
+                        # state of all j > i. Integrating i right away is exactly symplectic Euler.
+                        for i in range(n0, n1):
+                            xi0 = _vec(x, i)
+                            vi0 = _vec(v, i)
+                            f_int = _vec(fa, i)
+                            for k in range(spr_start[i], spr_start[i + 1]):
+                                j = spr_i[k, 1]
+                                f = _spring_force(k, j, xi0, vi0, s, True, x, v, spr_f)
+                                f_int += f
+                                _add3(fa, j, -f)
+                            for c in ti.static(range(3)):
+                                fa[i, c] = 0.0
+                            xi = _integrate(i, f_int, dt, gravity, mu_s, mu_d, node_f, x, v, f_ext)
+                            if record:
+                                acc += node_f[i, 0] * xi
                     if record:
                         for c in ti.static(range(3)):
                             com[b, sample, c] = acc[c] / mtot

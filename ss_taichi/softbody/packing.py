@@ -248,6 +248,7 @@ class PackedBatch:
         dt: ``(B,)`` time step of each robot in s.
         node_f, x, v, f_ext: ``(N, 5)``, ``(N, 3)``, ``(N, 3)``, ``(N, 3)``.
         spr_i, spr_f: ``(M, 2)``, ``(M, 8)``.
+        spr_start: ``(N+1,)`` first spring of each node (springs are sorted by first node).
         elem_n, elem_f: ``(E, 8)``, ``(E, 4)``.
     """
 
@@ -260,6 +261,7 @@ class PackedBatch:
     f_ext: np.ndarray
     spr_i: np.ndarray
     spr_f: np.ndarray
+    spr_start: np.ndarray
     elem_n: np.ndarray
     elem_f: np.ndarray
 
@@ -308,11 +310,12 @@ def pack_batch(robots, params: SoftBodyParams, model: str, *, initial_velocity=N
         parts["elem_f"].append(lay.elem_f)
         n_off, s_off, e_off = n_off + n, s_off + m, e_off + e
     cat = {k: np.concatenate(v) for k, v in parts.items()}
+    spr_start = np.searchsorted(cat["spr_i"][:, 0], np.arange(n_off + 1), side="left")
     f32, i32 = np.float32, np.int32
     return PackedBatch(
         layouts=layouts, robot_i=robot_i.astype(i32), dt=dts,
         node_f=cat["node_f"].astype(f32), x=cat["x"].astype(f32), v=cat["v"].astype(f32),
         f_ext=cat["f"].astype(f32),
-        spr_i=cat["spr_i"].astype(i32), spr_f=cat["spr_f"].astype(f32),
+        spr_i=cat["spr_i"].astype(i32), spr_f=cat["spr_f"].astype(f32), spr_start=spr_start.astype(i32),
         elem_n=cat["elem_n"].astype(i32), elem_f=cat["elem_f"].astype(f32),
     )
