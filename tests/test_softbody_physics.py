@@ -360,3 +360,27 @@ def test_divergence_is_flagged(taichi_cpu):
     nan[3, 2] = np.nan
     res = sim.simulate([robot, robot, robot], positions=[None, torn, nan])
     assert res.diverged.tolist() == [False, True, True]
+
+
+def test_gpu_code_path_on_the_cpu_backend(taichi_cpu, monkeypatch, rng):
+    """The GPU path (explicit ti.ndarray upload / download, stride 1) run on the CPU backend gives
+    the same bits as the zero-copy CPU path."""
+    import dataclasses
+
+    from ss_taichi import runtime
+    from ss_taichi.physics.softbody import SoftBodySimulator
+
+    robots = [random_robot(rng, (3, 4, 3)) for _ in range(3)]
+    params = SoftBodyParams(duration=0.03)
+    for model in MODELS:
+        cpu = SoftBodySimulator(model, params).simulate(robots)
+        fake = dataclasses.replace(runtime.current(), arch="cuda")
+        with monkeypatch.context() as patch:
+            patch.setattr(runtime, "current", lambda: fake)
+            assert SoftBodySimulator._stride() == 1
+            gpu = SoftBodySimulator(model, params).simulate(robots)
+            forces = SoftBodySimulator(model, params).internal_forces(robots[:1], [gpu.layouts[0].rest * 1.01])
+        np.testing.assert_array_equal(gpu.com_trajectory, cpu.com_trajectory)
+        for a, b in zip(gpu.final_positions, cpu.final_positions):
+            np.testing.assert_array_equal(a, b)
+        assert np.abs(forces[0]).max() > 0
