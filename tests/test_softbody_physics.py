@@ -318,8 +318,8 @@ def test_batches_longer_than_max_batch_are_split(taichi_cpu, rng):
 # ------------------------------------------------------------------------------------------------
 # random robots: no NaN, no blow-up over the whole episode
 _COUNTS = {  # reduced form by default; SS_TAICHI_FULL=1 runs 1,000 per resolution and model
-    "mass-spring": {3: 10, 4: 10, 5: 10, 6: 6, 7: 3, 8: 2, 9: 2, 10: 2},
-    "fem": {3: 3, 4: 3, 5: 2, 6: 1, 7: 1, 8: 1, 9: 1, 10: 1},
+    "mass-spring": {3: 10, 4: 10, 5: 10, 6: 10, 7: 6, 8: 4, 9: 3, 10: 3},
+    "fem": {3: 4, 4: 3, 5: 3, 6: 2, 7: 2, 8: 1, 9: 1, 10: 1},
 }
 
 
