@@ -17,6 +17,7 @@ __all__ = ["main", "BENCHMARKS"]
 BENCHMARKS: dict[str, str] = {
     "maze": "ss_taichi.benchmarks.maze",
     "search": "ss_taichi.benchmarks.search",
+    "physics": "ss_taichi.benchmarks.physics",
 }
 
 

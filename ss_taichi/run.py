@@ -20,6 +20,7 @@ COMMANDS: dict[str, str] = {
     "maze": "ss_taichi.cli.maze",
     "mazes": "ss_taichi.cli.mazes",
     "replay": "ss_taichi.cli.replay",
+    "simulate": "ss_taichi.cli.simulate",
 }
 
 

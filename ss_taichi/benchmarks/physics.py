@@ -10,8 +10,6 @@ or full R³ blocks of the four materials with ``--robots full``.
 from __future__ import annotations
 
 import argparse
-import contextlib
-import sys
 
 import numpy as np
 
@@ -59,11 +57,7 @@ def run(args: argparse.Namespace) -> int:
     from ss_taichi import runtime  # noqa: PLC0415
     from ss_taichi.softbody.params import SoftBodyParams  # noqa: PLC0415
 
-    info = runtime.current()
-    if not (info is not None and info.requested == args.arch and info.threads == args.threads and not args.fast_math):
-        # ti.init prints a start-up line to stdout; keep stdout for the report (--json) only.
-        with contextlib.redirect_stdout(sys.stderr):
-            info = runtime.init(args.arch, threads=args.threads, fast_math=args.fast_math)
+    info = runtime.init(args.arch, threads=args.threads, fast_math=args.fast_math)  # no-op if already running so
     from ss_taichi.physics.softbody import SoftBodySimulator  # noqa: PLC0415
 
     robots = _robots(args)

@@ -8,8 +8,6 @@ the number of steps, dt and the wall time. Bad robot files exit with status 2 an
 from __future__ import annotations
 
 import argparse
-import contextlib
-import sys
 import math
 import time
 
@@ -32,19 +30,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return parser
 
 
-def _runtime(args: argparse.Namespace):
-    """Start Taichi for ``--arch`` / ``--threads``, reusing a runtime already started the same way
-    (re-initialising would reset every field of the process, e.g. when called from tests)."""
-    from ss_taichi import runtime  # noqa: PLC0415
-
-    info = runtime.current()
-    if info is not None and info.requested == args.arch and info.threads == getattr(args, "threads", None):
-        return info
-    # ti.init prints a start-up line to stdout; keep stdout for the report (--json) only.
-    with contextlib.redirect_stdout(sys.stderr):
-        return start_runtime(args)
-
-
 def run(args: argparse.Namespace) -> int:
     from ss_taichi.softbody.analysis import displacement_body_lengths, ground_displacement  # noqa: PLC0415
     from ss_taichi.softbody.params import SoftBodyParams  # noqa: PLC0415
@@ -61,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
             raise InputError("--sample-rate", "", f"expected a rate in Hz > 0, got {args.sample_rate}")
         changes["sample_rate"] = float(args.sample_rate)
     params = SoftBodyParams(**changes)
-    info = _runtime(args)
+    info = start_runtime(args)
     from ss_taichi.physics.softbody import SoftBodySimulator  # noqa: PLC0415
 
     sim = SoftBodySimulator(args.model, params, max_batch=1)
