@@ -154,8 +154,7 @@ def _run(args: argparse.Namespace) -> int:
         driver = LockstepRuns.from_state_dict(pickle.loads((args.out / CHECKPOINT).read_bytes()), evaluator)
     else:
         driver = LockstepRuns(params, evaluator, root_seed=seed, n_runs=args.runs)
-    total = args.runs * params.max_evaluations
-    bar = _progress(total, driver.evaluations, disable=args.no_progress,
+    bar = _progress(args.runs * params.max_evaluations, driver.evaluations, disable=args.no_progress,
                     desc=f"{args.algorithm} {maze.name}")
     last_checkpoint = time.monotonic()
     began = time.perf_counter()
@@ -169,10 +168,7 @@ def _run(args: argparse.Namespace) -> int:
     try:
         while (args.max_rounds is None or rounds < args.max_rounds) and driver.step():
             rounds += 1
-            bar.n = driver.evaluations
-            solved = sum(r.solved_at is not None for r in driver.runs)
-            bar.set_postfix_str(f"solved {solved}/{args.runs}", refresh=False)
-            bar.update(0)
+            _show(bar, driver, params.max_evaluations)
             if time.monotonic() - last_checkpoint >= args.checkpoint_every:
                 checkpoint()
                 last_checkpoint = time.monotonic()
@@ -189,7 +185,7 @@ def _run(args: argparse.Namespace) -> int:
         print(f"stopped after {rounds} rounds: checkpoint saved; continue with --resume --out {args.out}",
               file=sys.stderr)
         return 0
-    bar.n = total
+    _show(bar, driver, params.max_evaluations)
     bar.close()
     checkpoint()
     results = driver.results()
@@ -204,6 +200,15 @@ def _run(args: argparse.Namespace) -> int:
           f"{summary['evaluations_per_second']:,.0f} evaluations/s")
     print(f"results in {args.out}/ (results.json, runs.csv, runs/, positions.npz, config.json)")
     return 0
+
+
+def _show(bar, driver, max_evaluations: int) -> None:
+    """Progress: evaluations done of what is left to do (a run that stopped early needs no more)."""
+    bar.total = sum(r.evaluations if not r.active else max_evaluations for r in driver.runs)
+    bar.n = driver.evaluations
+    solved = sum(r.solved_at is not None for r in driver.runs)
+    bar.set_postfix_str(f"solved {solved}/{len(driver.runs)}", refresh=False)
+    bar.update(0)
 
 
 def _terminate(signum, frame):  # noqa: ARG001
