@@ -125,6 +125,9 @@ class SteadyStateRun:
         self.fitness = np.zeros(cap)
         self.spid = np.full(cap, -1, np.int64)
         self.order: list[int] = []
+        self.alive = np.zeros(cap, bool)  # slot is in ``order``
+        self.stamp = np.zeros(cap, np.int64)  # insertion counter: ``order`` is sorted by it
+        self._next_stamp = 0
         self.free: list[int] = list(range(cap - 1, -1, -1))
         self.species: list[Species] = []
         self.sp_by_id: dict[int, Species] = {}
@@ -149,8 +152,13 @@ class SteadyStateRun:
 
     # ------------------------------------------------------------------------------- population basics
     def _take_slot(self, genome: Genome) -> int:
+        """Put ``genome`` in a free slot and append it to ``order``; returns the slot."""
         s = self.free.pop()
         self.genomes[s] = genome
+        self.order.append(s)
+        self.alive[s] = True
+        self.stamp[s] = self._next_stamp
+        self._next_stamp += 1
         self.compat[s, :] = np.nan
         self.compat[:, s] = np.nan
         self.compat[s, s] = 0.0
@@ -231,7 +239,8 @@ class SteadyStateRun:
         """``(len(rows), len(cols))`` compatibilities, filling the cache where unknown."""
         ri = np.asarray(rows, np.int64)
         ci = np.asarray(cols, np.int64)
-        block = self.compat[np.ix_(ri, ci)]
+        cap = self.capacity
+        block = self.compat.reshape(-1).take((ri * cap)[:, None] + ci)  # = compat[np.ix_(ri, ci)], faster
         missing = np.isnan(block)
         if missing.any():
             miss_cols = np.flatnonzero(missing.any(axis=0))
@@ -269,7 +278,7 @@ class SteadyStateRun:
 
     def _estimate(self, sp: Species) -> None:
         m = sp.members
-        sp.average = float(self.fitness[m].sum()) / len(m) if m else 0.0
+        sp.average = float(np.add.reduce(self.fitness[m])) / len(m) if m else 0.0
 
     def _new_species(self) -> Species:
         self.last_species_id += 1
@@ -283,20 +292,20 @@ class SteadyStateRun:
         del self.sp_by_id[sp.id]
 
     def _first_match(self, slot: int) -> Species | None:
-        """First species (list order) whose representative is within the threshold (maze-domain.md §7.4)."""
-        if not self.species:
+        """First species (list order) whose representative is within the threshold (maze-domain.md §7.4).
+
+        Called for newborns, whose cache row is empty: the distances to all representatives are computed in one
+        call (and cached for the next re-speciation).
+        """
+        species = self.species
+        if not species:
             return None
-        reps = np.array([sp.members[0] for sp in self.species], np.int64)
-        vals = self.compat[slot, reps]
-        unknown = vals != vals
-        if unknown.any():
-            vals[unknown] = self._compat_one_many(slot, reps[unknown])
-            self.compat[slot, reps] = vals
-            self.compat[reps, slot] = vals
-        ok = vals < self.compat_threshold
-        if not ok.any():
-            return None
-        return self.species[int(ok.argmax())]
+        reps = np.array([sp.members[0] for sp in species], np.int64)
+        vals = self._compat_one_many(slot, reps)
+        self.compat[slot, reps] = vals
+        self.compat[reps, slot] = vals
+        first = int((vals < self.compat_threshold).argmax())
+        return species[first] if vals[first] < self.compat_threshold else None
 
     def _join(self, slot: int, sp: Species) -> None:
         sp.members.append(slot)
@@ -320,7 +329,6 @@ class SteadyStateRun:
         for _ in range(self.params.population_size):
             g = spawn_genome(self.seed, self.rng, self.neat.spawn_weight_range)
             s = self._take_slot(g)
-            self.order.append(s)
             sp = self._first_match(s) or self._new_species()
             self._join(s, sp)
             nets.append(g)
@@ -399,16 +407,18 @@ class SteadyStateRun:
         pos_of[[sp.id for sp in species]] = np.arange(len(species))
         cur = pos_of[self.spid[order]]  # current species index of each organism
         touched: dict[int, Species] = {}  # averages are re-estimated once at the end (fitness is fixed here)
-        i = 0
-        while True:
-            diff = np.flatnonzero(first[i:] != cur[i:])
-            if diff.size == 0:
-                break
-            j = i + int(diff[0])
+        # Positions still to switch, in order. Moving organism j only changes cur[j]; the list is recomputed from
+        # j + 1 only when ``first`` / ``cur`` change elsewhere (new species, representative left, species emptied).
+        pending = np.flatnonzero(first != cur).tolist()
+        k = 0
+        while k < len(pending):
+            j = pending[k]
+            k += 1
             slot = int(order[j])
             old_col = int(cur[j])
             old = species[old_col]
             was_rep = old.members[0] == slot
+            stale = False
             if first[j] >= 0:
                 new_col = int(first[j])
                 new = species[new_col]
@@ -419,10 +429,12 @@ class SteadyStateRun:
                 ok = np.concatenate([ok, col[:, None]], axis=1)
                 upd = (first == -1) & col
                 first[upd] = new_col
+                stale = True
             self._leave(slot, old)
             self._join(slot, new)
             cur[j] = new_col
             if not old.members:
+                stale = True
                 self._drop_species(old)
                 ok = np.delete(ok, old_col, axis=1)
                 redo = first == old_col
@@ -434,12 +446,15 @@ class SteadyStateRun:
             else:
                 touched[old.id] = old
                 if was_rep:
+                    stale = True
                     ok[:, old_col] = self._compat_column(order, old.members[0]) < thr
                     redo = (first == -1) | (first >= old_col)
                     sub = ok[redo]
                     first[redo] = np.where(sub.any(axis=1), sub.argmax(axis=1), -1)
             touched[new.id] = new
-            i = j + 1
+            if stale:
+                pending = (j + 1 + np.flatnonzero(first[j + 1:] != cur[j + 1:])).tolist()
+                k = 0
         for sp in touched.values():
             if sp.members:
                 self._estimate(sp)
@@ -513,7 +528,6 @@ class SteadyStateRun:
     def place(self, child: Child) -> int:
         """Add the offspring to the population and to the first compatible species (or a new one)."""
         s = self._take_slot(child.genome)
-        self.order.append(s)
         sp = self._first_match(s) or self._new_species()
         self._join(s, sp)
         return s
@@ -528,10 +542,23 @@ class SteadyStateRun:
         self.remove_worst()
 
     def remove_worst(self) -> None:
-        """Remove the organism with the lowest fitness ÷ species size; ties go to the earliest (§7.3 step 7)."""
-        order = np.asarray(self.order, np.int64)
-        sizes = self.sp_size[self.spid[order]]
-        victim = int(order[int(np.argmin(self.fitness[order] / sizes))])
+        """Remove the organism with the lowest fitness ÷ species size; ties go to the earliest (§7.3 step 7).
+
+        Computed over all slots (free ones masked to +inf); the earliest in ``order`` is the smallest stamp.
+        """
+        key = np.divide(self.fitness, self.sp_size[self.spid], out=np.full(self.capacity, np.inf),
+                        where=self.alive)
+        low = key.min()
+        ties = np.flatnonzero(key == low)
+        if low == np.inf:  # every organism at +inf: free slots tie too
+            ties = ties[self.alive[ties]]
+        if ties.size == 1:
+            victim = int(ties[0])
+        elif ties.size:
+            victim = int(ties[np.argmin(self.stamp[ties])])
+        else:  # NaN keys: the first NaN in population order, as argmin over ``order`` would pick
+            order = np.asarray(self.order, np.int64)
+            victim = int(order[int(np.argmin(key[order]))])
         sp = self.sp_by_id[int(self.spid[victim])]
         self._leave(victim, sp)
         if sp.members:
@@ -539,6 +566,7 @@ class SteadyStateRun:
         else:
             self._drop_species(sp)
         self.order.remove(victim)
+        self.alive[victim] = False
         self.spid[victim] = -1
         self.genomes[victim] = None
         self.behaviour[victim] = np.inf
