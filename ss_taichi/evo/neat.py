@@ -135,8 +135,12 @@ class Genome:
         return int(self.innov.shape[0])
 
     def copy(self) -> Genome:
-        return Genome(self.innov.copy(), self.src.copy(), self.dst.copy(), self.weight.copy(),
-                      self.mutnum.copy(), self.enabled.copy(), self.recurrent.copy(), self.hidden, self.layout)
+        g = Genome.__new__(Genome)  # the arrays are already typed and ``hidden`` sorted: skip __init__
+        g.innov, g.src, g.dst = self.innov.copy(), self.src.copy(), self.dst.copy()
+        g.weight, g.mutnum = self.weight.copy(), self.mutnum.copy()
+        g.enabled, g.recurrent = self.enabled.copy(), self.recurrent.copy()
+        g.hidden, g.layout = self.hidden, self.layout
+        return g
 
     def __getstate__(self):
         return {k: getattr(self, k) for k in self.__slots__}

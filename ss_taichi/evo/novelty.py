@@ -12,19 +12,39 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["METRICS", "pairwise_distance", "knn_mean", "ArchiveParams", "NoveltyArchive"]
+__all__ = ["METRICS", "squared_distances", "pairwise_distance", "knn_mean", "ArchiveParams", "NoveltyArchive"]
 
 #: ``euclidean`` (thesis §4.1.2) or ``mean_abs`` = (|dx| + |dy|) / 2, the original code's metric (§5).
 METRICS = ("euclidean", "mean_abs")
+
+
+def squared_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Squared Euclidean distances between ``(n, d)`` and ``(m, d)`` float64 points; returns ``(n, m)``.
+
+    Equal, bit for bit, to ``einsum("nmd,nmd->nm", diff, diff)`` of ``diff = a[:, None] - b[None]``; for ``d <= 2``
+    it is computed per dimension (``dx*dx + dy*dy``, the same operations in the same order) without the
+    ``(n, m, d)`` temporary, which is about ten times faster.
+    """
+    d = a.shape[1]
+    if not 1 <= d <= 2 or d != b.shape[1]:
+        diff = a[:, None, :] - b[None, :, :]
+        return np.einsum("nmd,nmd->nm", diff, diff)
+    out = a[:, 0:1] - b[:, 0]
+    out *= out
+    if d == 2:
+        dy = a[:, 1:2] - b[:, 1]
+        dy *= dy
+        out += dy
+    return out
 
 
 def pairwise_distance(a: np.ndarray, b: np.ndarray, metric: str = "euclidean") -> np.ndarray:
     """Distances between ``(n, d)`` and ``(m, d)`` behaviours; returns ``(n, m)`` float64."""
     a = np.asarray(a, np.float64)
     b = np.asarray(b, np.float64)
-    diff = a[:, None, :] - b[None, :, :]
     if metric == "euclidean":
-        return np.sqrt(np.einsum("nmd,nmd->nm", diff, diff))
+        return np.sqrt(squared_distances(a, b))
+    diff = a[:, None, :] - b[None, :, :]
     if metric == "mean_abs":
         return np.abs(diff).mean(axis=2)
     raise ValueError(f"unknown metric {metric!r}")

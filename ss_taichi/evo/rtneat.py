@@ -173,7 +173,7 @@ class SteadyStateRun:
             self._present = np.zeros((self.capacity, width), bool)
             self._mut = np.zeros((self.capacity, width))
             self._glen = np.zeros(self.capacity, np.int64)
-            self._gmax = np.zeros(self.capacity, np.int64)
+            self._empty_writes = 0  # gene-less genomes written (never, in practice): enables the general path
             for s, g in enumerate(self.genomes):
                 if g is not None:
                     self._write_dense(s, g)
@@ -192,11 +192,12 @@ class SteadyStateRun:
         self._present[slot, g.innov] = True
         self._mut[slot, g.innov] = g.mutnum
         self._glen[slot] = len(g)
-        self._gmax[slot] = int(g.innov[-1]) if len(g) else -1
+        if not len(g):
+            self._empty_writes += 1
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
-        for k in ("_present", "_mut", "_glen", "_gmax"):
+        for k in ("_present", "_mut", "_glen", "_empty_writes"):
             state.pop(k, None)
         return state
 
@@ -209,18 +210,20 @@ class SteadyStateRun:
         """Compatibility (maze-domain.md §7.6) of the genome in slot ``a`` with those in ``slots``: ``(n,)``."""
         g = self.genomes[a]
         p = self.neat
-        if len(g) == 0 or (self._glen[slots] == 0).any() or p.disjoint_coeff != p.excess_coeff:
+        n_genes = len(g)
+        if (n_genes == 0 or p.disjoint_coeff != p.excess_coeff
+                or (self._empty_writes and (self._glen[slots] == 0).any())):
             return compatibility_many(g, [self.genomes[s] for s in slots], p)
-        # flat take() on the (C, W) tables is cheaper than 2-D fancy indexing
+        # flat take() on the (C, W) tables is cheaper than 2-D fancy indexing; ufunc.reduce skips the wrappers
         flat = (slots * self._present.shape[1])[:, None] + g.innov
-        pres = self._present.ravel().take(flat)
-        diff = self._mut.ravel().take(flat)
+        pres = self._present.reshape(-1).take(flat)
+        diff = self._mut.reshape(-1).take(flat)
         diff -= g.mutnum
         np.abs(diff, out=diff)
         diff *= pres
-        n_match = np.count_nonzero(pres, axis=1)
-        sum_diff = diff.sum(axis=1)
-        unmatched = len(g) + self._glen[slots] - 2 * n_match  # D + E (equal coefficients)
+        n_match = np.add.reduce(pres, axis=1)  # int64 counts
+        sum_diff = np.add.reduce(diff, axis=1)
+        unmatched = n_genes + self._glen[slots] - 2 * n_match  # D + E (equal coefficients)
         wbar = sum_diff / np.maximum(n_match, 1)  # 0 when nothing matches
         return p.disjoint_coeff * unmatched + p.mutdiff_coeff * wbar
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ss_taichi.evo.novelty import knn_mean, pairwise_distance
+from ss_taichi.evo.novelty import knn_mean, pairwise_distance, squared_distances
 
 __all__ = ["kmeans", "linear_prediction", "surprise_scores", "SurpriseModel"]
 
@@ -40,8 +40,7 @@ def kmeans(points: np.ndarray, k: int, rng: np.random.Generator, init: np.ndarra
         centroids = np.array(init, np.float64, copy=True)
     labels = np.full(n, -1)
     for _ in range(max_iter):
-        diff = points[:, None, :] - centroids[None, :, :]
-        new = np.einsum("nkd,nkd->nk", diff, diff).argmin(axis=1)
+        new = squared_distances(points, centroids).argmin(axis=1)
         if np.array_equal(new, labels):
             break
         labels = new
