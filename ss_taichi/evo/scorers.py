@@ -223,9 +223,24 @@ class SurpriseScorer(Scorer):
                 out.append(surprise_scores(b.behaviour, model.predictions, self.n, self.metric))
         return out
 
+    def _stacked_predictions(self, states) -> np.ndarray:
+        """``(R, k, d)`` predictions of ``states``; cached while the runs and their prediction arrays stay the same
+        (models replace, never modify, their ``predictions``)."""
+        current = [m.predictions for m in states]
+        cached = getattr(self, "_stack_cache", None)
+        if (cached is None or len(cached[0]) != len(current)
+                or any(a is not b for a, b in zip(cached[0], current))):
+            cached = self._stack_cache = (current, np.stack(current))  # same k for every run
+        return cached[1]
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state.pop("_stack_cache", None)
+        return state
+
     def _score_singles(self, states, batches):
         """One query per run: all runs' predictions as one padded ``(R, k, d)`` array, one partition."""
-        preds = np.stack([m.predictions for m in states])  # same k for every run
+        preds = self._stacked_predictions(states)
         q = np.concatenate([b.behaviour for b in batches])[:, None, :]
         diff = preds - q
         d = np.sqrt((diff * diff).sum(axis=2)) if self.metric == "euclidean" else np.abs(diff).mean(axis=2)
