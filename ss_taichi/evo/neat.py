@@ -197,8 +197,13 @@ class Genome:
 def network_from_spec(layout: Layout, spec: tuple) -> Network:
     """Build the :class:`Network` of a :meth:`Genome.spec` ``(hidden, src, dst, weight, enabled)``."""
     hidden, src, dst, weight, enabled = spec
-    nodes = tuple(sorted(_static_nodes(layout) + tuple(_hidden_node(h) for h in hidden), key=lambda n: n.id))
-    return Network(nodes, tuple(map(Connection, src, dst, weight, enabled)))
+    return Network(_nodes(layout, tuple(hidden)), tuple(map(Connection, src, dst, weight, enabled)))
+
+
+@lru_cache(maxsize=4096)
+def _nodes(layout: Layout, hidden: tuple[int, ...]) -> tuple[Node, ...]:
+    """Nodes sorted by id for a hidden-id set (few distinct sets per run: cached)."""
+    return tuple(sorted(_static_nodes(layout) + tuple(_hidden_node(h) for h in hidden), key=lambda n: n.id))
 
 
 @lru_cache(maxsize=8)
@@ -271,19 +276,18 @@ def mutate_weights(genome: Genome, rng: np.random.Generator, power: float = 0.8)
     severe = rng.random() < 0.5
     step = rng.uniform(-power, power, n)
     u = rng.random(n)
+    # thresholds g, c: scalars where they are uniform (compares the same as full arrays)
     if severe:
-        g = np.full(n, 0.3)
-        c = np.full(n, 0.1)
+        g, c = 0.3, 0.1
+    elif n >= 10:
+        tail = np.arange(n) > 0.8 * n
+        g = np.where(tail, 0.5, 0.0)
+        c = np.where(tail, 0.3, 0.0)
     else:
-        g = np.zeros(n)
-        c = np.zeros(n)
-        if n >= 10:
-            tail = np.arange(n) > 0.8 * n
-            g[tail] = 0.5
-            c[tail] = 0.3
+        g = c = 0.0
     w = genome.weight
     w = np.where(u > g, w + step, np.where(u > c, step, w))
-    np.clip(w, -WEIGHT_CAP, WEIGHT_CAP, out=w)
+    np.minimum(np.maximum(w, -WEIGHT_CAP, out=w), WEIGHT_CAP, out=w)  # = clip (finite weights), cheaper
     genome.weight = w
     genome.mutnum = w.copy()
 

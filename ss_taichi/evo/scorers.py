@@ -166,10 +166,17 @@ class NoveltyScorer(Scorer):
             a = st.archive.size
             refs[j, :a] = st.archive.points
             refs[j, a: a + len(b.population)] = b.population
-        q = np.concatenate([b.behaviour for b in batches])[:, None, :]
+        q = np.concatenate([b.behaviour for b in batches])
         with np.errstate(invalid="ignore"):
-            diff = np.abs(refs - q)
-        d = np.sqrt((diff * diff).sum(axis=2)) if metric == "euclidean" else diff.mean(axis=2)
+            if metric == "euclidean":  # dx*dx + dy*dy: the same operations as (|diff|**2).sum(axis=2), faster
+                d = refs[:, :, 0] - q[:, 0:1]
+                d *= d
+                dy = refs[:, :, 1] - q[:, 1:2]
+                dy *= dy
+                d += dy
+                np.sqrt(d, out=d)
+            else:
+                d = np.abs(refs - q[:, None, :]).mean(axis=2)
         d[np.isnan(d)] = np.inf
         finite = np.isfinite(d).sum(axis=1)
         k = min(self.k, width)
