@@ -281,7 +281,7 @@ class SteadyStateRun:
 
     def _estimate(self, sp: Species) -> None:
         m = sp.members
-        sp.average = float(np.add.reduce(self.fitness[m])) / len(m) if m else 0.0
+        sp.average = float(np.add.reduce(self.fitness.take(m))) / len(m) if m else 0.0
 
     def _new_species(self) -> Species:
         self.last_species_id += 1
@@ -536,23 +536,30 @@ class SteadyStateRun:
         return s
 
     def insert(self, slot: int) -> None:
-        """After the offspring was evaluated and scored: re-estimate its species, stop or remove the worst."""
-        self._estimate(self.sp_by_id[int(self.spid[slot])])
+        """After the offspring was evaluated and scored: re-estimate its species, stop or remove the worst.
+
+        The average only depends on the species' own members, so when the worst is removed it is computed after
+        the removal, once, and skipped when ``remove_worst`` already re-estimated that same species.
+        """
+        sp = self.sp_by_id[int(self.spid[slot])]
         self.births += 1
         if self.solved_at is not None and self.params.stops_at_solution:
             self.stopped = True
+            self._estimate(sp)
             return
-        self.remove_worst()
+        if self.remove_worst() is not sp:
+            self._estimate(sp)
 
-    def remove_worst(self) -> None:
+    def remove_worst(self) -> Species:
         """Remove the organism with the lowest fitness ÷ species size; ties go to the earliest (§7.3 step 7).
 
         Computed over all slots (free ones masked to +inf); the earliest in ``order`` is the smallest stamp.
+        Returns the victim's species (re-estimated, or dropped if it became empty).
         """
         key = np.divide(self.fitness, self.sp_size[self.spid], out=np.full(self.capacity, np.inf),
                         where=self.alive)
         low = key.min()
-        ties = np.flatnonzero(key == low)
+        ties = (key == low).nonzero()[0]
         if low == np.inf:  # every organism at +inf: free slots tie too
             ties = ties[self.alive[ties]]
         if ties.size == 1:
@@ -574,6 +581,7 @@ class SteadyStateRun:
         self.genomes[victim] = None
         self.behaviour[victim] = np.inf
         self.free.append(victim)
+        return sp
 
     # -------------------------------------------------------------------------------------- logging
     def log_generation(self) -> None:
