@@ -460,40 +460,51 @@ def crossover(mom: Genome, dad: Genome, rng: np.random.Generator, *, average: bo
                       mom.enabled.tolist(), mom.recurrent.tolist()))
     d_rows = list(zip(d_in, dad.src.tolist(), dad.dst.tolist(), dad.weight.tolist(), dad.mutnum.tolist(),
                       dad.enabled.tolist(), dad.recurrent.tolist()))
-    d_index = {g: k for k, g in enumerate(d_in)}
-    n_match = sum(1 for g in m_in if g in d_index)
+    same = m_in == d_in  # most matings: the same innovations, every gene matches, in order
+    n_match = len(m_in) if same else len(set(m_in).intersection(d_in))
+    pick_mom = disable_draw = []
     if n_match:
         pick_mom = (rng.random(n_match) < 0.5).tolist()
         disable_draw = (rng.random(n_match) < 0.75).tolist()
+    if same:
+        if average:
+            merged = [(a[0], a[1], a[2], (a[3] + b[3]) / 2.0, (a[4] + b[4]) / 2.0, not (dd and not (a[5] and b[5])),
+                       a[6]) for a, b, dd in zip(m_rows, d_rows, disable_draw)]
+        else:
+            merged = [_pick(a if pm else b, dd and not (a[5] and b[5]))
+                      for a, b, pm, dd in zip(m_rows, d_rows, pick_mom, disable_draw)]
+    else:
+        merged = []
+        i = j = k = 0
+        nm, nd = len(m_rows), len(d_rows)
+        while i < nm or j < nd:
+            if j >= nd or (i < nm and m_rows[i][0] < d_rows[j][0]):
+                merged.append(m_rows[i])
+                i += 1
+            elif i >= nm or d_rows[j][0] < m_rows[i][0]:
+                merged.append(d_rows[j])
+                j += 1
+            else:
+                a, b = m_rows[i], d_rows[j]
+                i += 1
+                j += 1
+                off = disable_draw[k] and not (a[5] and b[5])
+                if average:
+                    merged.append((a[0], a[1], a[2], (a[3] + b[3]) / 2.0, (a[4] + b[4]) / 2.0, not off, a[6]))
+                else:
+                    merged.append(_pick(a if pick_mom[k] else b, off))
+                k += 1
     out = []
     seen: set[tuple[int, int, bool]] = set()
     seen_ff: set[tuple[int, int]] = set()
-    i = j = k = 0
-    nm, nd = len(m_rows), len(d_rows)
-    while i < nm or j < nd:
-        if j >= nd or (i < nm and m_rows[i][0] < d_rows[j][0]):
-            gene = m_rows[i]
-            i += 1
-        elif i >= nm or d_rows[j][0] < m_rows[i][0]:
-            gene = d_rows[j]
-            j += 1
-        else:
-            a, b = m_rows[i], d_rows[j]
-            i += 1
-            j += 1
-            off = disable_draw[k] and not (a[5] and b[5])
-            if average:
-                gene = (a[0], a[1], a[2], (a[3] + b[3]) / 2.0, (a[4] + b[4]) / 2.0, not off, a[6])
-            else:
-                c = a if pick_mom[k] else b
-                gene = (c[0], c[1], c[2], c[3], c[4], c[5] and not off, c[6])
-            k += 1
-        key = (gene[1], gene[2], gene[6])
-        if key in seen or (not gene[6] and (gene[2], gene[1]) in seen_ff):
+    for gene in merged:
+        src, dst, rec = gene[1], gene[2], gene[6]
+        key = (src, dst, rec)
+        if key in seen or (not rec and (dst, src) in seen_ff):
             continue
         seen.add(key)
-        if not gene[6]:
-            seen_ff.add((gene[1], gene[2]))
+        if not rec:
+            seen_ff.add((src, dst))
         out.append(gene)
     lay = mom.layout
     fixed = lay.n_sensors
@@ -501,6 +512,11 @@ def crossover(mom: Genome, dad: Genome, rng: np.random.Generator, *, average: bo
     cols = list(zip(*out)) if out else [[]] * 7
     hidden = {x for x in (*cols[1], *cols[2]) if x > fixed and x not in outs}
     return Genome(cols[0], cols[1], cols[2], cols[3], cols[4], cols[5], cols[6], hidden, lay)
+
+
+def _pick(c: tuple, off: bool) -> tuple:
+    """A matching gene row copied from one parent, disabled if ``off``."""
+    return (c[0], c[1], c[2], c[3], c[4], c[5] and not off, c[6])
 
 
 # ------------------------------------------------------------------------------------ compatibility
