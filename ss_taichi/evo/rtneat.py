@@ -170,9 +170,8 @@ class SteadyStateRun:
     def _ensure_dense(self) -> None:
         if getattr(self, "_present", None) is None:
             width = max(256, 2 * self.tracker.next_innov)
-            self._present = np.zeros((self.capacity, width))  # 1.0 where the slot has the innovation
+            self._present = np.zeros((self.capacity, width), bool)
             self._mut = np.zeros((self.capacity, width))
-            self._presf, self._mutf = self._present.reshape(-1), self._mut.reshape(-1)
             self._glen = np.zeros(self.capacity, np.int64)
             self._empty_writes = 0  # gene-less genomes written (never, in practice): enables the general path
             for s, g in enumerate(self.genomes):
@@ -184,15 +183,13 @@ class SteadyStateRun:
         need = int(g.innov[-1]) + 1 if len(g) else 1
         if need > self._present.shape[1]:
             width = max(need, 2 * self._present.shape[1])
-            pres = np.zeros((self.capacity, width))
+            pres = np.zeros((self.capacity, width), bool)
             pres[:, : self._present.shape[1]] = self._present
             mut = np.zeros((self.capacity, width))
             mut[:, : self._mut.shape[1]] = self._mut
             self._present, self._mut = pres, mut
-            self._presf, self._mutf = pres.reshape(-1), mut.reshape(-1)
-        row = self._present[slot]
-        row.fill(0.0)
-        row[g.innov] = 1.0
+        self._present[slot] = False
+        self._present[slot, g.innov] = True
         self._mut[slot, g.innov] = g.mutnum
         self._glen[slot] = len(g)
         if not len(g):
@@ -200,7 +197,7 @@ class SteadyStateRun:
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
-        for k in ("_present", "_mut", "_presf", "_mutf", "_glen", "_empty_writes"):
+        for k in ("_present", "_mut", "_glen", "_empty_writes"):
             state.pop(k, None)
         return state
 
@@ -219,15 +216,15 @@ class SteadyStateRun:
             return compatibility_many(g, [self.genomes[s] for s in slots], p)
         # flat take() on the (C, W) tables is cheaper than 2-D fancy indexing; ufunc.reduce skips the wrappers
         flat = (slots * self._present.shape[1])[:, None] + g.innov
-        pres = self._presf.take(flat)  # 1.0 / 0.0
-        diff = self._mutf.take(flat)
+        pres = self._present.reshape(-1).take(flat)
+        diff = self._mut.reshape(-1).take(flat)
         diff -= g.mutnum
         np.abs(diff, out=diff)
         diff *= pres
-        n_match = np.add.reduce(pres, axis=1)  # counts (exact small integers, as float64)
+        n_match = np.add.reduce(pres, axis=1)  # int64 counts
         sum_diff = np.add.reduce(diff, axis=1)
-        unmatched = (n_genes + self._glen.take(slots)) - 2.0 * n_match  # D + E (equal coefficients)
-        wbar = sum_diff / np.maximum(n_match, 1.0)  # 0 when nothing matches
+        unmatched = n_genes + self._glen[slots] - 2 * n_match  # D + E (equal coefficients)
+        wbar = sum_diff / np.maximum(n_match, 1)  # 0 when nothing matches
         return p.disjoint_coeff * unmatched + p.mutdiff_coeff * wbar
 
     def _pair(self, a: int, b: int) -> float:
