@@ -105,3 +105,34 @@ if __name__ == "__main__":
     for case in CASES:
         for algo in ALGORITHMS:
             print(f"    {(case, algo)!r}: {digests(case, algo)!r},")
+
+
+# ------------------------------------------------------------------ exactness of the faster building blocks
+def test_squared_distances_bitwise_equal_to_einsum():
+    from ss_taichi.evo.novelty import squared_distances
+
+    rng = np.random.default_rng(0)
+    for d in (1, 2, 3):
+        for scale in (1e-3, 1.0, 300.0):
+            a = rng.uniform(-1, 1, (57, d)) * scale
+            b = rng.uniform(-1, 1, (41, d)) * scale
+            diff = a[:, None, :] - b[None, :, :]
+            ref = np.einsum("nmd,nmd->nm", diff, diff)
+            assert squared_distances(a, b).tobytes() == ref.tobytes()
+
+
+def test_remove_worst_matches_population_order_argmin():
+    """The slot-wide victim search (stamps break ties) picks what argmin over ``order`` picks."""
+    p = apply_overrides(defaults_for("medium", "os"), CASES["small"][0])
+    d = LockstepRuns(p, WeightHashEvaluator(goal=(299.0, 1.0), radius=0.5), root_seed=2, n_runs=1)
+    d.run(max_rounds=40)
+    run = d.runs[0]
+    rng = np.random.default_rng(1)
+    for _ in range(30):
+        run.fitness[run.order] = rng.integers(0, 3, len(run.order)).astype(float)  # many ties
+        order = np.asarray(run.order)
+        expect = int(order[np.argmin(run.fitness[order] / run.sp_size[run.spid[order]])])
+        run.remove_worst()
+        assert expect not in run.order and run.genomes[expect] is None
+        run._take_slot(run.seed.copy())  # refill (appended last, like a newborn)
+        run._join(run.order[-1], run.species[0])
