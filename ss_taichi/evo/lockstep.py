@@ -32,7 +32,7 @@ import numpy as np
 
 from ss_taichi.evo.algorithms import SearchParams, build_scorer, validate
 from ss_taichi.evo.neat import Layout, network_from_spec
-from ss_taichi.evo.rtneat import RunResult, SteadyStateRun
+from ss_taichi.evo.rtneat import DenseStore, RunResult, SteadyStateRun, first_match_many
 from ss_taichi.networks import Network
 
 __all__ = ["Evaluation", "Evaluator", "LockstepRuns", "WeightHashEvaluator", "STATE_VERSION"]
@@ -118,6 +118,7 @@ class LockstepRuns:
         self.runs = [SteadyStateRun(self.params, self.scorer, i,
                                     np.random.SeedSequence(self.root_seed, spawn_key=(i,)), layout)
                      for i in indices]
+        self._stack()
         self.evaluator = evaluator
         self._pending = None
         self.initialised = False
@@ -126,6 +127,10 @@ class LockstepRuns:
         self.total_seconds = 0.0
 
     # --------------------------------------------------------------------------------------- helpers
+    def _stack(self) -> None:
+        """Share one :class:`DenseStore` between the runs (batched newborn speciation)."""
+        self._store = DenseStore(self.runs) if self.runs else None
+
     def _evaluate(self, networks: list[Network], owners: np.ndarray) -> Evaluation:
         t = time.perf_counter()
         ev = _as_callable(self.evaluator)(networks, owners)
@@ -222,10 +227,13 @@ class LockstepRuns:
             live_runs = [runs[j] for j in live]
             if i > 0:
                 self._events(live_runs)
+            # place(): take a slot, then the first compatible species of every run's newborn in one batch
+            new = [runs[j]._take_slot(kids[j][i].genome) for j in live]
+            for r, s, sp in zip(live_runs, new, first_match_many(live_runs, new)):
+                r._join(s, sp or r._new_species())
             slots = []
-            for j in live:
+            for j, s in zip(live, new):
                 r = runs[j]
-                s = r.place(kids[j][i])
                 row = offsets[j] + i
                 r.record_evaluations([s], ev.behaviour[row: row + 1], ev.distance_to_goal[row: row + 1],
                                      ev.reached[row: row + 1])
@@ -288,7 +296,12 @@ class LockstepRuns:
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
         state["evaluator"] = None
+        state.pop("_store", None)  # derived; re-stacked on load
         return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._stack()
 
     def state_dict(self) -> dict:
         """Everything needed to resume (genomes, archives, surprise models, RNG states), as picklable data."""

@@ -29,7 +29,7 @@ from ss_taichi.evo.neat import (
 )
 from ss_taichi.evo.scorers import ScoreBatch, Scorer
 
-__all__ = ["Species", "Child", "GenerationStats", "RunResult", "SteadyStateRun"]
+__all__ = ["Species", "Child", "GenerationStats", "RunResult", "SteadyStateRun", "DenseStore", "first_match_many"]
 
 
 @dataclass
@@ -181,7 +181,9 @@ class SteadyStateRun:
     def _write_dense(self, slot: int, g: Genome) -> None:
         self._ensure_dense()
         need = int(g.innov[-1]) + 1 if len(g) else 1
-        if need > self._present.shape[1]:
+        if need > self._present.shape[1] and getattr(self, "_store", None) is not None:
+            self._store.grow(need)
+        elif need > self._present.shape[1]:
             width = max(need, 2 * self._present.shape[1])
             pres = np.zeros((self.capacity, width), bool)
             pres[:, : self._present.shape[1]] = self._present
@@ -197,7 +199,7 @@ class SteadyStateRun:
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
-        for k in ("_present", "_mut", "_glen", "_empty_writes"):
+        for k in ("_present", "_mut", "_glen", "_empty_writes", "_store"):
             state.pop(k, None)
         return state
 
@@ -609,3 +611,94 @@ class SteadyStateRun:
         pos = self._positions[: self.evaluations].copy() if self.params.record_positions else np.zeros((0, 2))
         return RunResult(self.run_index, self.evaluations, self.solved_at, champ, float(self.champion_distance),
                          list(self.stats), pos, champ.n_connections, champ.n_hidden)
+
+
+class DenseStore:
+    """The dense gene tables of several runs in one array each, so that one NumPy call can serve all runs.
+
+    ``present`` ``(R, C, W)`` bool, ``mut`` ``(R, C, W)`` float64, ``glen`` ``(R, C)`` int64; run ``j``'s
+    ``_present`` / ``_mut`` / ``_glen`` are the views ``present[j]`` / ``mut[j]`` / ``glen[j]`` (same contents as
+    its own tables would have; only the storage is shared). Derived data: not pickled (the driver re-stacks).
+    """
+
+    def __init__(self, runs: list[SteadyStateRun]) -> None:
+        self.runs = list(runs)
+        for r in self.runs:
+            r._ensure_dense()
+        self.capacity = self.runs[0].capacity
+        width = max(r._present.shape[1] for r in self.runs)
+        self._allocate(width)
+
+    def _allocate(self, width: int) -> None:
+        n, cap = len(self.runs), self.capacity
+        present = np.zeros((n, cap, width), bool)
+        mut = np.zeros((n, cap, width))
+        glen = np.zeros((n, cap), np.int64)
+        for j, r in enumerate(self.runs):
+            w = r._present.shape[1]
+            present[j, :, :w] = r._present
+            mut[j, :, :w] = r._mut
+            glen[j] = r._glen
+        self.present, self.mut, self.glen = present, mut, glen
+        self.present_flat, self.mut_flat, self.glen_flat = present.reshape(-1), mut.reshape(-1), glen.reshape(-1)
+        for j, r in enumerate(self.runs):
+            r._present, r._mut, r._glen = present[j], mut[j], glen[j]
+            r._store, r._store_index = self, j
+
+    @property
+    def width(self) -> int:
+        return self.present.shape[2]
+
+    def grow(self, need: int) -> None:
+        """Widen every run's tables to at least ``need`` innovations (doubling)."""
+        self._allocate(max(need, 2 * self.width))
+
+
+def first_match_many(runs: list[SteadyStateRun], slots: list[int]) -> list[Species | None]:
+    """:meth:`SteadyStateRun._first_match` of newborn ``slots[i]`` in ``runs[i]``, for all runs in few calls.
+
+    Runs sharing one :class:`DenseStore` are computed together, one NumPy pass per genome length: rows of equal
+    length reduce exactly as in the per-run call (same values, bit for bit). Anything else takes the per-run path.
+    """
+    out: list[Species | None] = [None] * len(runs)
+    groups: dict[int, list[int]] = {}
+    store = getattr(runs[0], "_store", None) if runs else None
+    p = runs[0].neat if runs else None
+    for i, (r, slot) in enumerate(zip(runs, slots)):
+        if not r.species:
+            continue
+        n_genes = len(r.genomes[slot])
+        if (store is None or getattr(r, "_store", None) is not store or r.neat is not p or n_genes == 0
+                or r._empty_writes or p.disjoint_coeff != p.excess_coeff):
+            out[i] = r._first_match(slot)
+        else:
+            groups.setdefault(n_genes, []).append(i)
+    for n_genes, members in groups.items():
+        reps = [np.array([sp.members[0] for sp in runs[i].species], np.int64) for i in members]
+        counts = [len(x) for x in reps]
+        cap = store.capacity
+        rows = np.concatenate([x + runs[i]._store_index * cap for i, x in zip(members, reps)])  # global slots
+        genomes = [runs[i].genomes[slots[i]] for i in members]
+        task = np.repeat(np.arange(len(members)), counts)
+        flat = (rows * store.width)[:, None] + np.stack([g.innov for g in genomes])[task]
+        pres = store.present_flat.take(flat)
+        diff = store.mut_flat.take(flat)
+        diff -= np.stack([g.mutnum for g in genomes])[task]
+        np.abs(diff, out=diff)
+        diff *= pres
+        n_match = np.add.reduce(pres, axis=1)
+        sum_diff = np.add.reduce(diff, axis=1)
+        unmatched = n_genes + store.glen_flat.take(rows) - 2 * n_match
+        wbar = sum_diff / np.maximum(n_match, 1)
+        vals = p.disjoint_coeff * unmatched + p.mutdiff_coeff * wbar
+        ok = (vals < np.repeat([runs[i].compat_threshold for i in members], counts)).tolist()
+        start = 0
+        for i, x, n in zip(members, reps, counts):
+            r, slot = runs[i], slots[i]
+            v = vals[start: start + n]
+            r.compat[slot, x] = v
+            r.compat[x, slot] = v
+            seg = ok[start: start + n]
+            start += n
+            out[i] = r.species[seg.index(True)] if True in seg else None
+    return out
