@@ -228,7 +228,8 @@ class LockstepRuns:
             if i > 0:
                 self._events(live_runs)
             # place(): take a slot, then the first compatible species of every run's newborn in one batch
-            new = [runs[j]._take_slot(kids[j][i].genome) for j in live]
+            new = [runs[j]._take_slot(kids[j][i].genome, invalidate=False) for j in live]
+            self._store.invalidate(live_runs, new)
             for r, s, sp in zip(live_runs, new, first_match_many(live_runs, new)):
                 r._join(s, sp or r._new_species())
             slots = []

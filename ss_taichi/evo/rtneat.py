@@ -151,17 +151,22 @@ class SteadyStateRun:
         self._positions = np.zeros((0, 2), np.float32)
 
     # ------------------------------------------------------------------------------- population basics
-    def _take_slot(self, genome: Genome) -> int:
-        """Put ``genome`` in a free slot and append it to ``order``; returns the slot."""
+    def _take_slot(self, genome: Genome, invalidate: bool = True) -> int:
+        """Put ``genome`` in a free slot and append it to ``order``; returns the slot.
+
+        ``invalidate=False``: the caller clears the slot's cache row and column itself
+        (:meth:`DenseStore.invalidate`, for many runs at once) before any compatibility is cached for it.
+        """
         s = self.free.pop()
         self.genomes[s] = genome
         self.order.append(s)
         self.alive[s] = True
         self.stamp[s] = self._next_stamp
         self._next_stamp += 1
-        self.compat[s, :] = np.nan
-        self.compat[:, s] = np.nan
-        self.compat[s, s] = 0.0
+        if invalidate:
+            self.compat[s, :] = np.nan
+            self.compat[:, s] = np.nan
+            self.compat[s, s] = 0.0
         self._write_dense(s, genome)
         return s
 
@@ -618,14 +623,20 @@ class DenseStore:
 
     ``present`` ``(R, C, W)`` bool, ``mut`` ``(R, C, W)`` float64, ``glen`` ``(R, C)`` int64; run ``j``'s
     ``_present`` / ``_mut`` / ``_glen`` are the views ``present[j]`` / ``mut[j]`` / ``glen[j]`` (same contents as
-    its own tables would have; only the storage is shared). Derived data: not pickled (the driver re-stacks).
+    its own tables would have; only the storage is shared). The compatibility caches are stacked the same way:
+    ``compat`` ``(R, C, C)``, run ``j``'s ``compat`` is ``compat[j]``. Not pickled: each run pickles its own
+    arrays and the driver re-stacks them on load.
     """
 
     def __init__(self, runs: list[SteadyStateRun]) -> None:
         self.runs = list(runs)
         for r in self.runs:
             r._ensure_dense()
-        self.capacity = self.runs[0].capacity
+        self.capacity = cap = self.runs[0].capacity
+        self.compat = np.stack([r.compat for r in self.runs])
+        self.compat_flat = self.compat.reshape(-1)
+        for j, r in enumerate(self.runs):
+            r.compat = self.compat[j]
         width = max(r._present.shape[1] for r in self.runs)
         self._allocate(width)
 
@@ -652,6 +663,14 @@ class DenseStore:
     def grow(self, need: int) -> None:
         """Widen every run's tables to at least ``need`` innovations (doubling)."""
         self._allocate(max(need, 2 * self.width))
+
+    def invalidate(self, runs: list[SteadyStateRun], slots: list[int]) -> None:
+        """Forget the cached compatibilities of newborn ``slots[i]`` in ``runs[i]`` (row and column NaN, self 0)."""
+        j = np.array([r._store_index for r in runs], np.int64)
+        s = np.array(slots, np.int64)
+        self.compat[j, s, :] = np.nan
+        self.compat[j, :, s] = np.nan
+        self.compat[j, s, s] = 0.0
 
 
 def first_match_many(runs: list[SteadyStateRun], slots: list[int]) -> list[Species | None]:
@@ -692,13 +711,15 @@ def first_match_many(runs: list[SteadyStateRun], slots: list[int]) -> list[Speci
         wbar = sum_diff / np.maximum(n_match, 1)
         vals = p.disjoint_coeff * unmatched + p.mutdiff_coeff * wbar
         ok = (vals < np.repeat([runs[i].compat_threshold for i in members], counts)).tolist()
+        # cache both (newborn, rep) and (rep, newborn) for all runs with one put() on the stacked caches
+        run_off = np.repeat([runs[i]._store_index * cap * cap for i in members], counts)
+        newborn = np.repeat([slots[i] for i in members], counts)
+        rep_slot = np.concatenate(reps)
+        store.compat_flat.put(run_off + newborn * cap + rep_slot, vals)
+        store.compat_flat.put(run_off + rep_slot * cap + newborn, vals)
         start = 0
-        for i, x, n in zip(members, reps, counts):
-            r, slot = runs[i], slots[i]
-            v = vals[start: start + n]
-            r.compat[slot, x] = v
-            r.compat[x, slot] = v
+        for i, n in zip(members, counts):
             seg = ok[start: start + n]
             start += n
-            out[i] = r.species[seg.index(True)] if True in seg else None
+            out[i] = runs[i].species[seg.index(True)] if True in seg else None
     return out
