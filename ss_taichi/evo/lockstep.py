@@ -176,11 +176,17 @@ class LockstepRuns:
     # removal) around the single evaluator call, so that ParallelLockstepRuns can run the phases in workers.
     def _initial_propose(self) -> tuple[list, np.ndarray]:
         """Spawn the initial populations; returns ``(genome specs, owners)``."""
+        runs = self.runs
+        if runs:  # = r.initial_genomes() for each run, with the speciation of the k-th genomes batched over runs
+            for _ in range(self.params.population_size):
+                new = [r.spawn_slot(invalidate=False) for r in runs]
+                self._store.invalidate(runs, new)
+                for r, s, sp in zip(runs, new, first_match_many(runs, new)):
+                    r._join(s, sp or r._new_species())
         specs, owners = [], []
-        for r in self.runs:
-            gs = r.initial_genomes()
-            specs += [g.spec() for g in gs]
-            owners += [r.run_index] * len(gs)
+        for r in runs:
+            specs += [r.genomes[s].spec() for s in r.order]
+            owners += [r.run_index] * len(r.order)
         return specs, np.asarray(owners, np.int64)
 
     def _initial_tell(self, ev: Evaluation) -> None:

@@ -335,14 +335,16 @@ class SteadyStateRun:
 
     def initial_genomes(self) -> list[Genome]:
         """Spawn and speciate ``P`` randomised seed genomes (§7.2 steps 1–2); return them in population order."""
-        nets = []
+        out = []
         for _ in range(self.params.population_size):
-            g = spawn_genome(self.seed, self.rng, self.neat.spawn_weight_range)
-            s = self._take_slot(g)
-            sp = self._first_match(s) or self._new_species()
-            self._join(s, sp)
-            nets.append(g)
-        return nets
+            s = self.spawn_slot()
+            self._join(s, self._first_match(s) or self._new_species())
+            out.append(self.genomes[s])
+        return out
+
+    def spawn_slot(self, invalidate: bool = True) -> int:
+        """One randomised seed genome (§7.2 step 1) put into a slot (see :meth:`_take_slot`); returns the slot."""
+        return self._take_slot(spawn_genome(self.seed, self.rng, self.neat.spawn_weight_range), invalidate)
 
     def record_evaluations(self, slots: list[int], behaviour: np.ndarray, distance: np.ndarray,
                            reached: np.ndarray) -> None:
