@@ -678,13 +678,15 @@ class DenseStore:
 def first_match_many(runs: list[SteadyStateRun], slots: list[int]) -> list[Species | None]:
     """:meth:`SteadyStateRun._first_match` of newborn ``slots[i]`` in ``runs[i]``, for all runs in few calls.
 
-    Runs sharing one :class:`DenseStore` are computed together, one NumPy pass per genome length: rows of equal
-    length reduce exactly as in the per-run call (same values, bit for bit). Anything else takes the per-run path.
+    Runs sharing one :class:`DenseStore` are computed together: the (newborn gene x representative) terms of all
+    runs form one flat array, ordered so that the rows of newborns with equal gene counts G are one contiguous
+    ``(rows, G)`` block; each block is reduced along its rows exactly as the per-run call reduces its
+    ``(reps, G)`` array (same values, bit for bit). Anything else takes the per-run path.
     """
     out: list[Species | None] = [None] * len(runs)
-    groups: dict[int, list[int]] = {}
     store = getattr(runs[0], "_store", None) if runs else None
     p = runs[0].neat if runs else None
+    batch = []  # (gene count, i)
     for i, (r, slot) in enumerate(zip(runs, slots)):
         if not r.species:
             continue
@@ -693,35 +695,59 @@ def first_match_many(runs: list[SteadyStateRun], slots: list[int]) -> list[Speci
                 or r._empty_writes or p.disjoint_coeff != p.excess_coeff):
             out[i] = r._first_match(slot)
         else:
-            groups.setdefault(n_genes, []).append(i)
-    for n_genes, members in groups.items():
-        reps = [np.array([sp.members[0] for sp in runs[i].species], np.int64) for i in members]
-        counts = [len(x) for x in reps]
-        cap = store.capacity
-        rows = np.concatenate([x + runs[i]._store_index * cap for i, x in zip(members, reps)])  # global slots
-        genomes = [runs[i].genomes[slots[i]] for i in members]
-        task = np.repeat(np.arange(len(members)), counts)
-        flat = (rows * store.width)[:, None] + np.stack([g.innov for g in genomes])[task]
-        pres = store.present_flat.take(flat)
-        diff = store.mut_flat.take(flat)
-        diff -= np.stack([g.mutnum for g in genomes])[task]
-        np.abs(diff, out=diff)
-        diff *= pres
-        n_match = np.add.reduce(pres, axis=1)
-        sum_diff = np.add.reduce(diff, axis=1)
-        unmatched = n_genes + store.glen_flat.take(rows) - 2 * n_match
-        wbar = sum_diff / np.maximum(n_match, 1)
-        vals = p.disjoint_coeff * unmatched + p.mutdiff_coeff * wbar
-        ok = (vals < np.repeat([runs[i].compat_threshold for i in members], counts)).tolist()
-        # cache both (newborn, rep) and (rep, newborn) for all runs with one put() on the stacked caches
-        run_off = np.repeat([runs[i]._store_index * cap * cap for i in members], counts)
-        newborn = np.repeat([slots[i] for i in members], counts)
-        rep_slot = np.concatenate(reps)
-        store.compat_flat.put(run_off + newborn * cap + rep_slot, vals)
-        store.compat_flat.put(run_off + rep_slot * cap + newborn, vals)
-        start = 0
-        for i, n in zip(members, counts):
-            seg = ok[start: start + n]
-            start += n
-            out[i] = runs[i].species[seg.index(True)] if True in seg else None
+            batch.append((n_genes, i))
+    if not batch:
+        return out
+    batch.sort()  # by gene count (stable in i): equal-G newborns are adjacent
+    cap, width = store.capacity, store.width
+    tasks = [i for _, i in batch]
+    genes = np.array([g for g, _ in batch], np.int64)  # (T,) gene count of each newborn
+    rep_list: list[int] = []
+    counts = []
+    for i in tasks:
+        species = runs[i].species
+        rep_list.extend(sp.members[0] for sp in species)
+        counts.append(len(species))
+    rep_slot = np.array(rep_list, np.int64)  # (N,) representative slot of each row
+    counts_a = np.array(counts, np.int64)
+    run_of_row = np.repeat(np.array([runs[i]._store_index for i in tasks], np.int64), counts_a)
+    rows = run_of_row * cap + rep_slot  # global slot of each row
+    newborns = [runs[i].genomes[slots[i]] for i in tasks]
+    g_row = np.repeat(genes, counts_a)  # (N,) gene count of each row
+    n_elem = int(g_row.sum())
+    row_start = np.cumsum(g_row) - g_row  # first element of each row
+    gene_start = np.repeat(np.cumsum(genes) - genes, counts_a)  # first gene (in the concatenation) of its newborn
+    gene_idx = np.arange(n_elem) - np.repeat(row_start - gene_start, g_row)
+    innov = np.concatenate([g.innov for g in newborns])[gene_idx]
+    flat = np.repeat(rows * width, g_row) + innov
+    pres = store.present_flat.take(flat)
+    diff = store.mut_flat.take(flat)
+    diff -= np.concatenate([g.mutnum for g in newborns])[gene_idx]
+    np.abs(diff, out=diff)
+    diff *= pres
+    n_match = np.empty(len(rows), np.int64)
+    sum_diff = np.empty(len(rows))
+    r0 = e0 = 0
+    bounds = np.flatnonzero(np.diff(genes)) + 1  # task index where the gene count changes
+    for t0, t1 in zip([0, *bounds.tolist()], [*bounds.tolist(), len(tasks)]):
+        g = int(genes[t0])
+        n = int(counts_a[t0:t1].sum())
+        e1 = e0 + n * g
+        n_match[r0: r0 + n] = np.add.reduce(pres[e0:e1].reshape(n, g), axis=1)
+        sum_diff[r0: r0 + n] = np.add.reduce(diff[e0:e1].reshape(n, g), axis=1)
+        r0, e0 = r0 + n, e1
+    unmatched = g_row + store.glen_flat.take(rows) - 2 * n_match
+    wbar = sum_diff / np.maximum(n_match, 1)
+    vals = p.disjoint_coeff * unmatched + p.mutdiff_coeff * wbar
+    ok = (vals < np.repeat([runs[i].compat_threshold for i in tasks], counts_a)).tolist()
+    # cache both (newborn, rep) and (rep, newborn) of all runs with one put() each on the stacked caches
+    run_off = run_of_row * (cap * cap)
+    newborn = np.repeat(np.array([slots[i] for i in tasks], np.int64), counts_a)
+    store.compat_flat.put(run_off + newborn * cap + rep_slot, vals)
+    store.compat_flat.put(run_off + rep_slot * cap + newborn, vals)
+    start = 0
+    for i, n in zip(tasks, counts):
+        seg = ok[start: start + n]
+        start += n
+        out[i] = runs[i].species[seg.index(True)] if True in seg else None
     return out
