@@ -166,7 +166,7 @@ class Genome:
     @property
     def n_connections(self) -> int:
         """Number of enabled links (genome complexity as reported in the thesis)."""
-        return int(self.enabled.sum())
+        return int(np.count_nonzero(self.enabled))
 
     @property
     def n_hidden(self) -> int:

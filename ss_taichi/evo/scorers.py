@@ -230,15 +230,17 @@ class SurpriseScorer(Scorer):
                 out.append(surprise_scores(b.behaviour, model.predictions, self.n, self.metric))
         return out
 
-    def _stacked_predictions(self, states) -> np.ndarray:
-        """``(R, k, d)`` predictions of ``states``; cached while the runs and their prediction arrays stay the same
-        (models replace, never modify, their ``predictions``)."""
+    def _stacked_predictions(self, states) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(R, k, d)`` predictions of ``states`` and their x and y planes ``(R, k)`` (contiguous); cached while the
+        runs and their prediction arrays stay the same (models replace, never modify, their ``predictions``)."""
         current = [m.predictions for m in states]
         cached = getattr(self, "_stack_cache", None)
         if (cached is None or len(cached[0]) != len(current)
                 or any(a is not b for a, b in zip(cached[0], current))):
-            cached = self._stack_cache = (current, np.stack(current))  # same k for every run
-        return cached[1]
+            preds = np.stack(current)  # same k for every run
+            planes = tuple(np.ascontiguousarray(preds[:, :, c]) for c in range(min(2, preds.shape[2])))
+            cached = self._stack_cache = (current, preds, *planes)
+        return cached[1:]
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
@@ -247,10 +249,19 @@ class SurpriseScorer(Scorer):
 
     def _score_singles(self, states, batches):
         """One query per run: all runs' predictions as one padded ``(R, k, d)`` array, one partition."""
-        preds = self._stacked_predictions(states)
-        q = np.concatenate([b.behaviour for b in batches])[:, None, :]
-        diff = preds - q
-        d = np.sqrt((diff * diff).sum(axis=2)) if self.metric == "euclidean" else np.abs(diff).mean(axis=2)
+        preds, *planes = self._stacked_predictions(states)
+        q = np.concatenate([b.behaviour for b in batches])
+        if self.metric == "euclidean" and preds.shape[2] == 2:
+            # dx*dx + dy*dy: the same operations as ((preds - q)**2).sum(axis=2) without the (R, k, 2) temporaries
+            d = planes[0] - q[:, 0:1]
+            d *= d
+            dy = planes[1] - q[:, 1:2]
+            dy *= dy
+            d += dy
+            np.sqrt(d, out=d)
+        else:
+            diff = preds - q[:, None, :]
+            d = np.sqrt((diff * diff).sum(axis=2)) if self.metric == "euclidean" else np.abs(diff).mean(axis=2)
         n = min(self.n, d.shape[1])
         if n < d.shape[1]:
             d = np.partition(d, n - 1, axis=1)[:, :n]
