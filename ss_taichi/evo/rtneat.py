@@ -12,6 +12,7 @@ result is identical to the original's sequential first-match pass.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -499,7 +500,7 @@ class SteadyStateRun:
         p = self.neat
         rng = self.rng
         ranked = self._rank(sp)
-        pool = int(np.floor((len(ranked) - 1) * p.survival_thresh))
+        pool = math.floor((len(ranked) - 1) * p.survival_thresh)
         if pool == 0 or rng.random() < p.mutate_only_prob:
             mom = int(ranked[rng.integers(0, pool + 1)])
             child = self.genomes[mom].copy()
@@ -521,7 +522,8 @@ class SteadyStateRun:
         child = crossover(self.genomes[mom], self.genomes[dad], rng, average=average)
         gm, gd = self.genomes[mom], self.genomes[dad]
         # δ = 0 exactly iff same innovations and equal mutation numbers (no need to compute δ)
-        same = mom == dad or (np.array_equal(gm.innov, gd.innov) and np.array_equal(gm.mutnum, gd.mutnum))
+        same = mom == dad or (gm.innov.shape == gd.innov.shape and bool((gm.innov == gd.innov).all())
+                              and bool((gm.mutnum == gd.mutnum).all()))
         if rng.random() > p.mate_only_prob or same:
             mutate(child, self.tracker, rng, p)
         return child
