@@ -131,6 +131,14 @@ class LockstepRuns:
         """Share one :class:`DenseStore` between the runs (batched newborn speciation)."""
         self._store = DenseStore(self.runs) if self.runs else None
 
+    def _speciate(self, runs: list[SteadyStateRun], slots: list[int]) -> None:
+        """Finish :meth:`SteadyStateRun.place` for newborn ``slots[i]`` of ``runs[i]`` (taken with
+        ``invalidate=False``): clear their cache rows, join the first compatible species or a new one. The
+        compatibilities of all runs' newborns are computed in one batch (:func:`first_match_many`)."""
+        self._store.invalidate(runs, slots)
+        for r, s, sp in zip(runs, slots, first_match_many(runs, slots)):
+            r._join(s, sp or r._new_species())
+
     def _evaluate(self, networks: list[Network], owners: np.ndarray) -> Evaluation:
         t = time.perf_counter()
         ev = _as_callable(self.evaluator)(networks, owners)
@@ -179,10 +187,7 @@ class LockstepRuns:
         runs = self.runs
         if runs:  # = r.initial_genomes() for each run, with the speciation of the k-th genomes batched over runs
             for _ in range(self.params.population_size):
-                new = [r.spawn_slot(invalidate=False) for r in runs]
-                self._store.invalidate(runs, new)
-                for r, s, sp in zip(runs, new, first_match_many(runs, new)):
-                    r._join(s, sp or r._new_species())
+                self._speciate(runs, [r.spawn_slot(invalidate=False) for r in runs])
         specs, owners = [], []
         for r in runs:
             specs += [r.genomes[s].spec() for s in r.order]
@@ -233,11 +238,8 @@ class LockstepRuns:
             live_runs = [runs[j] for j in live]
             if i > 0:
                 self._events(live_runs)
-            # place(): take a slot, then the first compatible species of every run's newborn in one batch
-            new = [runs[j]._take_slot(kids[j][i].genome, invalidate=False) for j in live]
-            self._store.invalidate(live_runs, new)
-            for r, s, sp in zip(live_runs, new, first_match_many(live_runs, new)):
-                r._join(s, sp or r._new_species())
+            new = [runs[j]._take_slot(kids[j][i].genome, invalidate=False) for j in live]  # r.place(), batched
+            self._speciate(live_runs, new)
             slots = []
             for j, s in zip(live, new):
                 r = runs[j]

@@ -7,7 +7,8 @@ re-speciation every 12 births, model/archive update every population-size births
 
 Speed: genomes never change after birth, so pairwise compatibilities are cached in a ``(capacity, capacity)``
 matrix (NaN = unknown) and re-speciation is vectorised between the (rare) organisms that change species — the
-result is identical to the original's sequential first-match pass.
+result is identical to the original's sequential first-match pass. A driver of many runs can stack their gene
+tables and caches in a :class:`DenseStore` and speciate all newborns in one call (:func:`first_match_many`).
 """
 
 from __future__ import annotations
