@@ -212,6 +212,12 @@ class SteadyStateRun:
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
+        if "alive" not in state:  # checkpoint of an earlier version: derive the slot flags from ``order``
+            self.alive = np.zeros(self.capacity, bool)
+            self.alive[self.order] = True
+            self.stamp = np.zeros(self.capacity, np.int64)
+            self.stamp[self.order] = np.arange(len(self.order))
+            self._next_stamp = len(self.order)
         self._present = None
         self._ensure_dense()
 
