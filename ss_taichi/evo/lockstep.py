@@ -32,7 +32,7 @@ import numpy as np
 
 from ss_taichi.evo.algorithms import SearchParams, build_scorer, validate
 from ss_taichi.evo.neat import Layout, network_from_spec
-from ss_taichi.evo.rtneat import RunResult, SteadyStateRun
+from ss_taichi.evo.rtneat import DenseStore, RunResult, SteadyStateRun, first_match_many
 from ss_taichi.networks import Network
 
 __all__ = ["Evaluation", "Evaluator", "LockstepRuns", "WeightHashEvaluator", "STATE_VERSION"]
@@ -118,6 +118,7 @@ class LockstepRuns:
         self.runs = [SteadyStateRun(self.params, self.scorer, i,
                                     np.random.SeedSequence(self.root_seed, spawn_key=(i,)), layout)
                      for i in indices]
+        self._stack()
         self.evaluator = evaluator
         self._pending = None
         self.initialised = False
@@ -126,6 +127,18 @@ class LockstepRuns:
         self.total_seconds = 0.0
 
     # --------------------------------------------------------------------------------------- helpers
+    def _stack(self) -> None:
+        """Share one :class:`DenseStore` between the runs (batched newborn speciation)."""
+        self._store = DenseStore(self.runs) if self.runs else None
+
+    def _speciate(self, runs: list[SteadyStateRun], slots: list[int]) -> None:
+        """Finish :meth:`SteadyStateRun.place` for newborn ``slots[i]`` of ``runs[i]`` (taken with
+        ``invalidate=False``): clear their cache rows, join the first compatible species or a new one. The
+        compatibilities of all runs' newborns are computed in one batch (:func:`first_match_many`)."""
+        self._store.invalidate(runs, slots)
+        for r, s, sp in zip(runs, slots, first_match_many(runs, slots)):
+            r._join(s, sp or r._new_species())
+
     def _evaluate(self, networks: list[Network], owners: np.ndarray) -> Evaluation:
         t = time.perf_counter()
         ev = _as_callable(self.evaluator)(networks, owners)
@@ -171,11 +184,14 @@ class LockstepRuns:
     # removal) around the single evaluator call, so that ParallelLockstepRuns can run the phases in workers.
     def _initial_propose(self) -> tuple[list, np.ndarray]:
         """Spawn the initial populations; returns ``(genome specs, owners)``."""
+        runs = self.runs
+        if runs:  # = r.initial_genomes() for each run, with the speciation of the k-th genomes batched over runs
+            for _ in range(self.params.population_size):
+                self._speciate(runs, [r.spawn_slot(invalidate=False) for r in runs])
         specs, owners = [], []
-        for r in self.runs:
-            gs = r.initial_genomes()
-            specs += [g.spec() for g in gs]
-            owners += [r.run_index] * len(gs)
+        for r in runs:
+            specs += [r.genomes[s].spec() for s in r.order]
+            owners += [r.run_index] * len(r.order)
         return specs, np.asarray(owners, np.int64)
 
     def _initial_tell(self, ev: Evaluation) -> None:
@@ -222,10 +238,11 @@ class LockstepRuns:
             live_runs = [runs[j] for j in live]
             if i > 0:
                 self._events(live_runs)
+            new = [runs[j]._take_slot(kids[j][i].genome, invalidate=False) for j in live]  # r.place(), batched
+            self._speciate(live_runs, new)
             slots = []
-            for j in live:
+            for j, s in zip(live, new):
                 r = runs[j]
-                s = r.place(kids[j][i])
                 row = offsets[j] + i
                 r.record_evaluations([s], ev.behaviour[row: row + 1], ev.distance_to_goal[row: row + 1],
                                      ev.reached[row: row + 1])
@@ -288,7 +305,12 @@ class LockstepRuns:
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
         state["evaluator"] = None
+        state.pop("_store", None)  # derived; re-stacked on load
         return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._stack()
 
     def state_dict(self) -> dict:
         """Everything needed to resume (genomes, archives, surprise models, RNG states), as picklable data."""

@@ -135,8 +135,12 @@ class Genome:
         return int(self.innov.shape[0])
 
     def copy(self) -> Genome:
-        return Genome(self.innov.copy(), self.src.copy(), self.dst.copy(), self.weight.copy(),
-                      self.mutnum.copy(), self.enabled.copy(), self.recurrent.copy(), self.hidden, self.layout)
+        g = Genome.__new__(Genome)  # the arrays are already typed and ``hidden`` sorted: skip __init__
+        g.innov, g.src, g.dst = self.innov.copy(), self.src.copy(), self.dst.copy()
+        g.weight, g.mutnum = self.weight.copy(), self.mutnum.copy()
+        g.enabled, g.recurrent = self.enabled.copy(), self.recurrent.copy()
+        g.hidden, g.layout = self.hidden, self.layout
+        return g
 
     def __getstate__(self):
         return {k: getattr(self, k) for k in self.__slots__}
@@ -162,7 +166,7 @@ class Genome:
     @property
     def n_connections(self) -> int:
         """Number of enabled links (genome complexity as reported in the thesis)."""
-        return int(self.enabled.sum())
+        return int(np.count_nonzero(self.enabled))
 
     @property
     def n_hidden(self) -> int:
@@ -193,8 +197,13 @@ class Genome:
 def network_from_spec(layout: Layout, spec: tuple) -> Network:
     """Build the :class:`Network` of a :meth:`Genome.spec` ``(hidden, src, dst, weight, enabled)``."""
     hidden, src, dst, weight, enabled = spec
-    nodes = tuple(sorted(_static_nodes(layout) + tuple(_hidden_node(h) for h in hidden), key=lambda n: n.id))
-    return Network(nodes, tuple(map(Connection, src, dst, weight, enabled)))
+    return Network(_nodes(layout, tuple(hidden)), tuple(map(Connection, src, dst, weight, enabled)))
+
+
+@lru_cache(maxsize=4096)
+def _nodes(layout: Layout, hidden: tuple[int, ...]) -> tuple[Node, ...]:
+    """Nodes sorted by id for a hidden-id set (few distinct sets per run: cached)."""
+    return tuple(sorted(_static_nodes(layout) + tuple(_hidden_node(h) for h in hidden), key=lambda n: n.id))
 
 
 @lru_cache(maxsize=8)
@@ -267,19 +276,18 @@ def mutate_weights(genome: Genome, rng: np.random.Generator, power: float = 0.8)
     severe = rng.random() < 0.5
     step = rng.uniform(-power, power, n)
     u = rng.random(n)
+    # thresholds g, c: scalars where they are uniform (compares the same as full arrays)
     if severe:
-        g = np.full(n, 0.3)
-        c = np.full(n, 0.1)
+        g, c = 0.3, 0.1
+    elif n >= 10:
+        tail = np.arange(n) > 0.8 * n
+        g = np.where(tail, 0.5, 0.0)
+        c = np.where(tail, 0.3, 0.0)
     else:
-        g = np.zeros(n)
-        c = np.zeros(n)
-        if n >= 10:
-            tail = np.arange(n) > 0.8 * n
-            g[tail] = 0.5
-            c[tail] = 0.3
+        g = c = 0.0
     w = genome.weight
     w = np.where(u > g, w + step, np.where(u > c, step, w))
-    np.clip(w, -WEIGHT_CAP, WEIGHT_CAP, out=w)
+    np.minimum(np.maximum(w, -WEIGHT_CAP, out=w), WEIGHT_CAP, out=w)  # = clip (finite weights), cheaper
     genome.weight = w
     genome.mutnum = w.copy()
 
@@ -452,40 +460,51 @@ def crossover(mom: Genome, dad: Genome, rng: np.random.Generator, *, average: bo
                       mom.enabled.tolist(), mom.recurrent.tolist()))
     d_rows = list(zip(d_in, dad.src.tolist(), dad.dst.tolist(), dad.weight.tolist(), dad.mutnum.tolist(),
                       dad.enabled.tolist(), dad.recurrent.tolist()))
-    d_index = {g: k for k, g in enumerate(d_in)}
-    n_match = sum(1 for g in m_in if g in d_index)
+    same = m_in == d_in  # most matings: the same innovations, every gene matches, in order
+    n_match = len(m_in) if same else len(set(m_in).intersection(d_in))
+    pick_mom = disable_draw = []
     if n_match:
         pick_mom = (rng.random(n_match) < 0.5).tolist()
         disable_draw = (rng.random(n_match) < 0.75).tolist()
+    if same:
+        if average:
+            merged = [(a[0], a[1], a[2], (a[3] + b[3]) / 2.0, (a[4] + b[4]) / 2.0, not (dd and not (a[5] and b[5])),
+                       a[6]) for a, b, dd in zip(m_rows, d_rows, disable_draw)]
+        else:
+            merged = [_pick(a if pm else b, dd and not (a[5] and b[5]))
+                      for a, b, pm, dd in zip(m_rows, d_rows, pick_mom, disable_draw)]
+    else:
+        merged = []
+        i = j = k = 0
+        nm, nd = len(m_rows), len(d_rows)
+        while i < nm or j < nd:
+            if j >= nd or (i < nm and m_rows[i][0] < d_rows[j][0]):
+                merged.append(m_rows[i])
+                i += 1
+            elif i >= nm or d_rows[j][0] < m_rows[i][0]:
+                merged.append(d_rows[j])
+                j += 1
+            else:
+                a, b = m_rows[i], d_rows[j]
+                i += 1
+                j += 1
+                off = disable_draw[k] and not (a[5] and b[5])
+                if average:
+                    merged.append((a[0], a[1], a[2], (a[3] + b[3]) / 2.0, (a[4] + b[4]) / 2.0, not off, a[6]))
+                else:
+                    merged.append(_pick(a if pick_mom[k] else b, off))
+                k += 1
     out = []
     seen: set[tuple[int, int, bool]] = set()
     seen_ff: set[tuple[int, int]] = set()
-    i = j = k = 0
-    nm, nd = len(m_rows), len(d_rows)
-    while i < nm or j < nd:
-        if j >= nd or (i < nm and m_rows[i][0] < d_rows[j][0]):
-            gene = m_rows[i]
-            i += 1
-        elif i >= nm or d_rows[j][0] < m_rows[i][0]:
-            gene = d_rows[j]
-            j += 1
-        else:
-            a, b = m_rows[i], d_rows[j]
-            i += 1
-            j += 1
-            off = disable_draw[k] and not (a[5] and b[5])
-            if average:
-                gene = (a[0], a[1], a[2], (a[3] + b[3]) / 2.0, (a[4] + b[4]) / 2.0, not off, a[6])
-            else:
-                c = a if pick_mom[k] else b
-                gene = (c[0], c[1], c[2], c[3], c[4], c[5] and not off, c[6])
-            k += 1
-        key = (gene[1], gene[2], gene[6])
-        if key in seen or (not gene[6] and (gene[2], gene[1]) in seen_ff):
+    for gene in merged:
+        src, dst, rec = gene[1], gene[2], gene[6]
+        key = (src, dst, rec)
+        if key in seen or (not rec and (dst, src) in seen_ff):
             continue
         seen.add(key)
-        if not gene[6]:
-            seen_ff.add((gene[1], gene[2]))
+        if not rec:
+            seen_ff.add((src, dst))
         out.append(gene)
     lay = mom.layout
     fixed = lay.n_sensors
@@ -493,6 +512,11 @@ def crossover(mom: Genome, dad: Genome, rng: np.random.Generator, *, average: bo
     cols = list(zip(*out)) if out else [[]] * 7
     hidden = {x for x in (*cols[1], *cols[2]) if x > fixed and x not in outs}
     return Genome(cols[0], cols[1], cols[2], cols[3], cols[4], cols[5], cols[6], hidden, lay)
+
+
+def _pick(c: tuple, off: bool) -> tuple:
+    """A matching gene row copied from one parent, disabled if ``off``."""
+    return (c[0], c[1], c[2], c[3], c[4], c[5] and not off, c[6])
 
 
 # ------------------------------------------------------------------------------------ compatibility

@@ -7,11 +7,13 @@ re-speciation every 12 births, model/archive update every population-size births
 
 Speed: genomes never change after birth, so pairwise compatibilities are cached in a ``(capacity, capacity)``
 matrix (NaN = unknown) and re-speciation is vectorised between the (rare) organisms that change species — the
-result is identical to the original's sequential first-match pass.
+result is identical to the original's sequential first-match pass. A driver of many runs can stack their gene
+tables and caches in a :class:`DenseStore` and speciate all newborns in one call (:func:`first_match_many`).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -29,7 +31,7 @@ from ss_taichi.evo.neat import (
 )
 from ss_taichi.evo.scorers import ScoreBatch, Scorer
 
-__all__ = ["Species", "Child", "GenerationStats", "RunResult", "SteadyStateRun"]
+__all__ = ["Species", "Child", "GenerationStats", "RunResult", "SteadyStateRun", "DenseStore", "first_match_many"]
 
 
 @dataclass
@@ -125,6 +127,9 @@ class SteadyStateRun:
         self.fitness = np.zeros(cap)
         self.spid = np.full(cap, -1, np.int64)
         self.order: list[int] = []
+        self.alive = np.zeros(cap, bool)  # slot is in ``order``
+        self.stamp = np.zeros(cap, np.int64)  # insertion counter: ``order`` is sorted by it
+        self._next_stamp = 0
         self.free: list[int] = list(range(cap - 1, -1, -1))
         self.species: list[Species] = []
         self.sp_by_id: dict[int, Species] = {}
@@ -148,12 +153,22 @@ class SteadyStateRun:
         self._positions = np.zeros((0, 2), np.float32)
 
     # ------------------------------------------------------------------------------- population basics
-    def _take_slot(self, genome: Genome) -> int:
+    def _take_slot(self, genome: Genome, invalidate: bool = True) -> int:
+        """Put ``genome`` in a free slot and append it to ``order``; returns the slot.
+
+        ``invalidate=False``: the caller clears the slot's cache row and column itself
+        (:meth:`DenseStore.invalidate`, for many runs at once) before any compatibility is cached for it.
+        """
         s = self.free.pop()
         self.genomes[s] = genome
-        self.compat[s, :] = np.nan
-        self.compat[:, s] = np.nan
-        self.compat[s, s] = 0.0
+        self.order.append(s)
+        self.alive[s] = True
+        self.stamp[s] = self._next_stamp
+        self._next_stamp += 1
+        if invalidate:
+            self.compat[s, :] = np.nan
+            self.compat[:, s] = np.nan
+            self.compat[s, s] = 0.0
         self._write_dense(s, genome)
         return s
 
@@ -165,7 +180,7 @@ class SteadyStateRun:
             self._present = np.zeros((self.capacity, width), bool)
             self._mut = np.zeros((self.capacity, width))
             self._glen = np.zeros(self.capacity, np.int64)
-            self._gmax = np.zeros(self.capacity, np.int64)
+            self._empty_writes = 0  # gene-less genomes written (never, in practice): enables the general path
             for s, g in enumerate(self.genomes):
                 if g is not None:
                     self._write_dense(s, g)
@@ -173,7 +188,9 @@ class SteadyStateRun:
     def _write_dense(self, slot: int, g: Genome) -> None:
         self._ensure_dense()
         need = int(g.innov[-1]) + 1 if len(g) else 1
-        if need > self._present.shape[1]:
+        if need > self._present.shape[1] and getattr(self, "_store", None) is not None:
+            self._store.grow(need)
+        elif need > self._present.shape[1]:
             width = max(need, 2 * self._present.shape[1])
             pres = np.zeros((self.capacity, width), bool)
             pres[:, : self._present.shape[1]] = self._present
@@ -184,16 +201,23 @@ class SteadyStateRun:
         self._present[slot, g.innov] = True
         self._mut[slot, g.innov] = g.mutnum
         self._glen[slot] = len(g)
-        self._gmax[slot] = int(g.innov[-1]) if len(g) else -1
+        if not len(g):
+            self._empty_writes += 1
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
-        for k in ("_present", "_mut", "_glen", "_gmax"):
+        for k in ("_present", "_mut", "_glen", "_empty_writes", "_store"):
             state.pop(k, None)
         return state
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
+        if "alive" not in state:  # checkpoint of an earlier version: derive the slot flags from ``order``
+            self.alive = np.zeros(self.capacity, bool)
+            self.alive[self.order] = True
+            self.stamp = np.zeros(self.capacity, np.int64)
+            self.stamp[self.order] = np.arange(len(self.order))
+            self._next_stamp = len(self.order)
         self._present = None
         self._ensure_dense()
 
@@ -201,18 +225,20 @@ class SteadyStateRun:
         """Compatibility (maze-domain.md §7.6) of the genome in slot ``a`` with those in ``slots``: ``(n,)``."""
         g = self.genomes[a]
         p = self.neat
-        if len(g) == 0 or (self._glen[slots] == 0).any() or p.disjoint_coeff != p.excess_coeff:
+        n_genes = len(g)
+        if (n_genes == 0 or p.disjoint_coeff != p.excess_coeff
+                or (self._empty_writes and (self._glen[slots] == 0).any())):
             return compatibility_many(g, [self.genomes[s] for s in slots], p)
-        # flat take() on the (C, W) tables is cheaper than 2-D fancy indexing
+        # flat take() on the (C, W) tables is cheaper than 2-D fancy indexing; ufunc.reduce skips the wrappers
         flat = (slots * self._present.shape[1])[:, None] + g.innov
-        pres = self._present.ravel().take(flat)
-        diff = self._mut.ravel().take(flat)
+        pres = self._present.reshape(-1).take(flat)
+        diff = self._mut.reshape(-1).take(flat)
         diff -= g.mutnum
         np.abs(diff, out=diff)
         diff *= pres
-        n_match = np.count_nonzero(pres, axis=1)
-        sum_diff = diff.sum(axis=1)
-        unmatched = len(g) + self._glen[slots] - 2 * n_match  # D + E (equal coefficients)
+        n_match = np.add.reduce(pres, axis=1)  # int64 counts
+        sum_diff = np.add.reduce(diff, axis=1)
+        unmatched = n_genes + self._glen[slots] - 2 * n_match  # D + E (equal coefficients)
         wbar = sum_diff / np.maximum(n_match, 1)  # 0 when nothing matches
         return p.disjoint_coeff * unmatched + p.mutdiff_coeff * wbar
 
@@ -231,7 +257,8 @@ class SteadyStateRun:
         """``(len(rows), len(cols))`` compatibilities, filling the cache where unknown."""
         ri = np.asarray(rows, np.int64)
         ci = np.asarray(cols, np.int64)
-        block = self.compat[np.ix_(ri, ci)]
+        cap = self.capacity
+        block = self.compat.reshape(-1).take((ri * cap)[:, None] + ci)  # = compat[np.ix_(ri, ci)], faster
         missing = np.isnan(block)
         if missing.any():
             miss_cols = np.flatnonzero(missing.any(axis=0))
@@ -269,7 +296,7 @@ class SteadyStateRun:
 
     def _estimate(self, sp: Species) -> None:
         m = sp.members
-        sp.average = float(self.fitness[m].sum()) / len(m) if m else 0.0
+        sp.average = float(np.add.reduce(self.fitness.take(m))) / len(m) if m else 0.0
 
     def _new_species(self) -> Species:
         self.last_species_id += 1
@@ -283,20 +310,20 @@ class SteadyStateRun:
         del self.sp_by_id[sp.id]
 
     def _first_match(self, slot: int) -> Species | None:
-        """First species (list order) whose representative is within the threshold (maze-domain.md §7.4)."""
-        if not self.species:
+        """First species (list order) whose representative is within the threshold (maze-domain.md §7.4).
+
+        Called for newborns, whose cache row is empty: the distances to all representatives are computed in one
+        call (and cached for the next re-speciation).
+        """
+        species = self.species
+        if not species:
             return None
-        reps = np.array([sp.members[0] for sp in self.species], np.int64)
-        vals = self.compat[slot, reps]
-        unknown = vals != vals
-        if unknown.any():
-            vals[unknown] = self._compat_one_many(slot, reps[unknown])
-            self.compat[slot, reps] = vals
-            self.compat[reps, slot] = vals
-        ok = vals < self.compat_threshold
-        if not ok.any():
-            return None
-        return self.species[int(ok.argmax())]
+        reps = np.array([sp.members[0] for sp in species], np.int64)
+        vals = self._compat_one_many(slot, reps)
+        self.compat[slot, reps] = vals
+        self.compat[reps, slot] = vals
+        first = int((vals < self.compat_threshold).argmax())
+        return species[first] if vals[first] < self.compat_threshold else None
 
     def _join(self, slot: int, sp: Species) -> None:
         sp.members.append(slot)
@@ -316,15 +343,16 @@ class SteadyStateRun:
 
     def initial_genomes(self) -> list[Genome]:
         """Spawn and speciate ``P`` randomised seed genomes (§7.2 steps 1–2); return them in population order."""
-        nets = []
+        out = []
         for _ in range(self.params.population_size):
-            g = spawn_genome(self.seed, self.rng, self.neat.spawn_weight_range)
-            s = self._take_slot(g)
-            self.order.append(s)
-            sp = self._first_match(s) or self._new_species()
-            self._join(s, sp)
-            nets.append(g)
-        return nets
+            s = self.spawn_slot()
+            self._join(s, self._first_match(s) or self._new_species())
+            out.append(self.genomes[s])
+        return out
+
+    def spawn_slot(self, invalidate: bool = True) -> int:
+        """One randomised seed genome (§7.2 step 1) put into a slot (see :meth:`_take_slot`); returns the slot."""
+        return self._take_slot(spawn_genome(self.seed, self.rng, self.neat.spawn_weight_range), invalidate)
 
     def record_evaluations(self, slots: list[int], behaviour: np.ndarray, distance: np.ndarray,
                            reached: np.ndarray) -> None:
@@ -399,16 +427,18 @@ class SteadyStateRun:
         pos_of[[sp.id for sp in species]] = np.arange(len(species))
         cur = pos_of[self.spid[order]]  # current species index of each organism
         touched: dict[int, Species] = {}  # averages are re-estimated once at the end (fitness is fixed here)
-        i = 0
-        while True:
-            diff = np.flatnonzero(first[i:] != cur[i:])
-            if diff.size == 0:
-                break
-            j = i + int(diff[0])
+        # Positions still to switch, in order. Moving organism j only changes cur[j]; the list is recomputed from
+        # j + 1 only when ``first`` / ``cur`` change elsewhere (new species, representative left, species emptied).
+        pending = np.flatnonzero(first != cur).tolist()
+        k = 0
+        while k < len(pending):
+            j = pending[k]
+            k += 1
             slot = int(order[j])
             old_col = int(cur[j])
             old = species[old_col]
             was_rep = old.members[0] == slot
+            stale = False
             if first[j] >= 0:
                 new_col = int(first[j])
                 new = species[new_col]
@@ -419,10 +449,12 @@ class SteadyStateRun:
                 ok = np.concatenate([ok, col[:, None]], axis=1)
                 upd = (first == -1) & col
                 first[upd] = new_col
+                stale = True
             self._leave(slot, old)
             self._join(slot, new)
             cur[j] = new_col
             if not old.members:
+                stale = True
                 self._drop_species(old)
                 ok = np.delete(ok, old_col, axis=1)
                 redo = first == old_col
@@ -434,12 +466,15 @@ class SteadyStateRun:
             else:
                 touched[old.id] = old
                 if was_rep:
+                    stale = True
                     ok[:, old_col] = self._compat_column(order, old.members[0]) < thr
                     redo = (first == -1) | (first >= old_col)
                     sub = ok[redo]
                     first[redo] = np.where(sub.any(axis=1), sub.argmax(axis=1), -1)
             touched[new.id] = new
-            i = j + 1
+            if stale:
+                pending = (j + 1 + np.flatnonzero(first[j + 1:] != cur[j + 1:])).tolist()
+                k = 0
         for sp in touched.values():
             if sp.members:
                 self._estimate(sp)
@@ -472,7 +507,7 @@ class SteadyStateRun:
         p = self.neat
         rng = self.rng
         ranked = self._rank(sp)
-        pool = int(np.floor((len(ranked) - 1) * p.survival_thresh))
+        pool = math.floor((len(ranked) - 1) * p.survival_thresh)
         if pool == 0 or rng.random() < p.mutate_only_prob:
             mom = int(ranked[rng.integers(0, pool + 1)])
             child = self.genomes[mom].copy()
@@ -494,7 +529,8 @@ class SteadyStateRun:
         child = crossover(self.genomes[mom], self.genomes[dad], rng, average=average)
         gm, gd = self.genomes[mom], self.genomes[dad]
         # δ = 0 exactly iff same innovations and equal mutation numbers (no need to compute δ)
-        same = mom == dad or (np.array_equal(gm.innov, gd.innov) and np.array_equal(gm.mutnum, gd.mutnum))
+        same = mom == dad or (gm.innov.shape == gd.innov.shape and bool((gm.innov == gd.innov).all())
+                              and bool((gm.mutnum == gd.mutnum).all()))
         if rng.random() > p.mate_only_prob or same:
             mutate(child, self.tracker, rng, p)
         return child
@@ -513,25 +549,44 @@ class SteadyStateRun:
     def place(self, child: Child) -> int:
         """Add the offspring to the population and to the first compatible species (or a new one)."""
         s = self._take_slot(child.genome)
-        self.order.append(s)
         sp = self._first_match(s) or self._new_species()
         self._join(s, sp)
         return s
 
     def insert(self, slot: int) -> None:
-        """After the offspring was evaluated and scored: re-estimate its species, stop or remove the worst."""
-        self._estimate(self.sp_by_id[int(self.spid[slot])])
+        """After the offspring was evaluated and scored: re-estimate its species, stop or remove the worst.
+
+        The average only depends on the species' own members, so when the worst is removed it is computed after
+        the removal, once, and skipped when ``remove_worst`` already re-estimated that same species.
+        """
+        sp = self.sp_by_id[int(self.spid[slot])]
         self.births += 1
         if self.solved_at is not None and self.params.stops_at_solution:
             self.stopped = True
+            self._estimate(sp)
             return
-        self.remove_worst()
+        if self.remove_worst() is not sp:
+            self._estimate(sp)
 
-    def remove_worst(self) -> None:
-        """Remove the organism with the lowest fitness ÷ species size; ties go to the earliest (§7.3 step 7)."""
-        order = np.asarray(self.order, np.int64)
-        sizes = self.sp_size[self.spid[order]]
-        victim = int(order[int(np.argmin(self.fitness[order] / sizes))])
+    def remove_worst(self) -> Species:
+        """Remove the organism with the lowest fitness ÷ species size; ties go to the earliest (§7.3 step 7).
+
+        Computed over all slots (free ones masked to +inf); the earliest in ``order`` is the smallest stamp.
+        Returns the victim's species (re-estimated, or dropped if it became empty).
+        """
+        key = np.divide(self.fitness, self.sp_size[self.spid], out=np.full(self.capacity, np.inf),
+                        where=self.alive)
+        low = key.min()
+        ties = (key == low).nonzero()[0]
+        if low == np.inf:  # every organism at +inf: free slots tie too
+            ties = ties[self.alive[ties]]
+        if ties.size == 1:
+            victim = int(ties[0])
+        elif ties.size:
+            victim = int(ties[np.argmin(self.stamp[ties])])
+        else:  # NaN keys: the first NaN in population order, as argmin over ``order`` would pick
+            order = np.asarray(self.order, np.int64)
+            victim = int(order[int(np.argmin(key[order]))])
         sp = self.sp_by_id[int(self.spid[victim])]
         self._leave(victim, sp)
         if sp.members:
@@ -539,10 +594,12 @@ class SteadyStateRun:
         else:
             self._drop_species(sp)
         self.order.remove(victim)
+        self.alive[victim] = False
         self.spid[victim] = -1
         self.genomes[victim] = None
         self.behaviour[victim] = np.inf
         self.free.append(victim)
+        return sp
 
     # -------------------------------------------------------------------------------------- logging
     def log_generation(self) -> None:
@@ -570,3 +627,136 @@ class SteadyStateRun:
         pos = self._positions[: self.evaluations].copy() if self.params.record_positions else np.zeros((0, 2))
         return RunResult(self.run_index, self.evaluations, self.solved_at, champ, float(self.champion_distance),
                          list(self.stats), pos, champ.n_connections, champ.n_hidden)
+
+
+class DenseStore:
+    """The dense gene tables of several runs in one array each, so that one NumPy call can serve all runs.
+
+    ``present`` ``(R, C, W)`` bool, ``mut`` ``(R, C, W)`` float64, ``glen`` ``(R, C)`` int64; run ``j``'s
+    ``_present`` / ``_mut`` / ``_glen`` are the views ``present[j]`` / ``mut[j]`` / ``glen[j]`` (same contents as
+    its own tables would have; only the storage is shared). The compatibility caches are stacked the same way:
+    ``compat`` ``(R, C, C)``, run ``j``'s ``compat`` is ``compat[j]``. Not pickled: each run pickles its own
+    arrays and the driver re-stacks them on load.
+    """
+
+    def __init__(self, runs: list[SteadyStateRun]) -> None:
+        self.runs = list(runs)
+        for r in self.runs:
+            r._ensure_dense()
+        self.capacity = cap = self.runs[0].capacity
+        self.compat = np.stack([r.compat for r in self.runs])
+        self.compat_flat = self.compat.reshape(-1)
+        for j, r in enumerate(self.runs):
+            r.compat = self.compat[j]
+        width = max(r._present.shape[1] for r in self.runs)
+        self._allocate(width)
+
+    def _allocate(self, width: int) -> None:
+        n, cap = len(self.runs), self.capacity
+        present = np.zeros((n, cap, width), bool)
+        mut = np.zeros((n, cap, width))
+        glen = np.zeros((n, cap), np.int64)
+        for j, r in enumerate(self.runs):
+            w = r._present.shape[1]
+            present[j, :, :w] = r._present
+            mut[j, :, :w] = r._mut
+            glen[j] = r._glen
+        self.present, self.mut, self.glen = present, mut, glen
+        self.present_flat, self.mut_flat, self.glen_flat = present.reshape(-1), mut.reshape(-1), glen.reshape(-1)
+        for j, r in enumerate(self.runs):
+            r._present, r._mut, r._glen = present[j], mut[j], glen[j]
+            r._store, r._store_index = self, j
+
+    @property
+    def width(self) -> int:
+        return self.present.shape[2]
+
+    def grow(self, need: int) -> None:
+        """Widen every run's tables to at least ``need`` innovations (doubling)."""
+        self._allocate(max(need, 2 * self.width))
+
+    def invalidate(self, runs: list[SteadyStateRun], slots: list[int]) -> None:
+        """Forget the cached compatibilities of newborn ``slots[i]`` in ``runs[i]`` (row and column NaN, self 0)."""
+        j = np.array([r._store_index for r in runs], np.int64)
+        s = np.array(slots, np.int64)
+        self.compat[j, s, :] = np.nan
+        self.compat[j, :, s] = np.nan
+        self.compat[j, s, s] = 0.0
+
+
+def first_match_many(runs: list[SteadyStateRun], slots: list[int]) -> list[Species | None]:
+    """:meth:`SteadyStateRun._first_match` of newborn ``slots[i]`` in ``runs[i]``, for all runs in few calls.
+
+    Runs sharing one :class:`DenseStore` are computed together: the (newborn gene x representative) terms of all
+    runs form one flat array, ordered so that the rows of newborns with equal gene counts G are one contiguous
+    ``(rows, G)`` block; each block is reduced along its rows exactly as the per-run call reduces its
+    ``(reps, G)`` array (same values, bit for bit). Anything else takes the per-run path.
+    """
+    out: list[Species | None] = [None] * len(runs)
+    store = getattr(runs[0], "_store", None) if runs else None
+    p = runs[0].neat if runs else None
+    batch = []  # (gene count, i)
+    for i, (r, slot) in enumerate(zip(runs, slots)):
+        if not r.species:
+            continue
+        n_genes = len(r.genomes[slot])
+        if (store is None or getattr(r, "_store", None) is not store or r.neat is not p or n_genes == 0
+                or r._empty_writes or p.disjoint_coeff != p.excess_coeff):
+            out[i] = r._first_match(slot)
+        else:
+            batch.append((n_genes, i))
+    if not batch:
+        return out
+    batch.sort()  # by gene count (stable in i): equal-G newborns are adjacent
+    cap, width = store.capacity, store.width
+    tasks = [i for _, i in batch]
+    genes = np.array([g for g, _ in batch], np.int64)  # (T,) gene count of each newborn
+    rep_list: list[int] = []
+    counts = []
+    for i in tasks:
+        species = runs[i].species
+        rep_list.extend(sp.members[0] for sp in species)
+        counts.append(len(species))
+    rep_slot = np.array(rep_list, np.int64)  # (N,) representative slot of each row
+    counts_a = np.array(counts, np.int64)
+    run_of_row = np.repeat(np.array([runs[i]._store_index for i in tasks], np.int64), counts_a)
+    rows = run_of_row * cap + rep_slot  # global slot of each row
+    newborns = [runs[i].genomes[slots[i]] for i in tasks]
+    g_row = np.repeat(genes, counts_a)  # (N,) gene count of each row
+    n_elem = int(g_row.sum())
+    row_start = np.cumsum(g_row) - g_row  # first element of each row
+    gene_start = np.repeat(np.cumsum(genes) - genes, counts_a)  # first gene (in the concatenation) of its newborn
+    gene_idx = np.arange(n_elem) - np.repeat(row_start - gene_start, g_row)
+    innov = np.concatenate([g.innov for g in newborns])[gene_idx]
+    flat = np.repeat(rows * width, g_row) + innov
+    pres = store.present_flat.take(flat)
+    diff = store.mut_flat.take(flat)
+    diff -= np.concatenate([g.mutnum for g in newborns])[gene_idx]
+    np.abs(diff, out=diff)
+    diff *= pres
+    n_match = np.empty(len(rows), np.int64)
+    sum_diff = np.empty(len(rows))
+    r0 = e0 = 0
+    bounds = np.flatnonzero(np.diff(genes)) + 1  # task index where the gene count changes
+    for t0, t1 in zip([0, *bounds.tolist()], [*bounds.tolist(), len(tasks)]):
+        g = int(genes[t0])
+        n = int(counts_a[t0:t1].sum())
+        e1 = e0 + n * g
+        n_match[r0: r0 + n] = np.add.reduce(pres[e0:e1].reshape(n, g), axis=1)
+        sum_diff[r0: r0 + n] = np.add.reduce(diff[e0:e1].reshape(n, g), axis=1)
+        r0, e0 = r0 + n, e1
+    unmatched = g_row + store.glen_flat.take(rows) - 2 * n_match
+    wbar = sum_diff / np.maximum(n_match, 1)
+    vals = p.disjoint_coeff * unmatched + p.mutdiff_coeff * wbar
+    ok = (vals < np.repeat([runs[i].compat_threshold for i in tasks], counts_a)).tolist()
+    # cache both (newborn, rep) and (rep, newborn) of all runs with one put() each on the stacked caches
+    run_off = run_of_row * (cap * cap)
+    newborn = np.repeat(np.array([slots[i] for i in tasks], np.int64), counts_a)
+    store.compat_flat.put(run_off + newborn * cap + rep_slot, vals)
+    store.compat_flat.put(run_off + rep_slot * cap + newborn, vals)
+    start = 0
+    for i, n in zip(tasks, counts):
+        seg = ok[start: start + n]
+        start += n
+        out[i] = runs[i].species[seg.index(True)] if True in seg else None
+    return out
