@@ -17,7 +17,7 @@ from ss_taichi.evo.scorers import (
     make_scorer,
     objective_fitness,
 )
-from ss_taichi.evo.surprise import SurpriseModel, kmeans, linear_prediction, surprise_scores
+from ss_taichi.evo.surprise import kmeans, linear_prediction, surprise_scores
 
 
 def batch(points, population=None, distance=None):

@@ -35,7 +35,7 @@ from ss_taichi.evo.neat import Layout, network_from_spec
 from ss_taichi.evo.rtneat import DenseStore, RunResult, SteadyStateRun, first_match_many
 from ss_taichi.networks import Network
 
-__all__ = ["Evaluation", "Evaluator", "LockstepRuns", "WeightHashEvaluator", "STATE_VERSION"]
+__all__ = ["Evaluation", "Evaluator", "LockstepRuns", "WeightHashEvaluator", "STATE_VERSION", "run_rounds"]
 
 STATE_VERSION = 1
 
@@ -286,12 +286,7 @@ class LockstepRuns:
     def run(self, max_rounds: int | None = None, callback: Callable[[LockstepRuns], Any] | None = None
             ) -> list[RunResult]:
         """Step until every run has stopped (or ``max_rounds``); ``callback(self)`` after each round."""
-        k = 0
-        while (max_rounds is None or k < max_rounds) and self.step():
-            k += 1
-            if callback is not None:
-                callback(self)
-        return self.results()
+        return run_rounds(self, max_rounds, callback)
 
     def results(self) -> list[RunResult]:
         """Per-run results, in run order."""
@@ -323,6 +318,17 @@ class LockstepRuns:
         obj = pickle.loads(state["driver"])
         obj.evaluator = evaluator
         return obj
+
+
+def run_rounds(driver, max_rounds: int | None = None, callback: Callable[[Any], Any] | None = None
+               ) -> list[RunResult]:
+    """Drive any lockstep driver (``step()``/``results()``) until it stops or ``max_rounds`` rounds ran."""
+    k = 0
+    while (max_rounds is None or k < max_rounds) and driver.step():
+        k += 1
+        if callback is not None:
+            callback(driver)
+    return driver.results()
 
 
 def benchmark(algorithm: str = "ss", maze: str = "medium", n_runs: int = 50, generations: int = 6,

@@ -22,7 +22,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from ss_taichi.evo.algorithms import SearchParams, validate
-from ss_taichi.evo.lockstep import STATE_VERSION, Evaluation, LockstepRuns, _as_callable
+from ss_taichi.evo.lockstep import STATE_VERSION, Evaluation, LockstepRuns, _as_callable, run_rounds
 from ss_taichi.evo.neat import Layout, network_from_spec
 from ss_taichi.evo.rtneat import RunResult
 
@@ -170,12 +170,8 @@ class ParallelLockstepRuns:
         return self._active
 
     def run(self, max_rounds: int | None = None, callback: Callable | None = None) -> list[RunResult]:
-        k = 0
-        while (max_rounds is None or k < max_rounds) and self.step():
-            k += 1
-            if callback is not None:
-                callback(self)
-        return self.results()
+        """Step until every run has stopped (or ``max_rounds``); ``callback(self)`` after each round."""
+        return run_rounds(self, max_rounds, callback)
 
     def results(self) -> list[RunResult]:
         res = [r for part in self._call("results") for r in part]

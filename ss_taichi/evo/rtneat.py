@@ -263,7 +263,6 @@ class SteadyStateRun:
         if missing.any():
             miss_cols = np.flatnonzero(missing.any(axis=0))
             miss_rows = np.flatnonzero(missing.any(axis=1))
-            genomes = self.genomes
             if len(miss_cols) <= len(miss_rows):
                 for j in miss_cols:
                     col = int(ci[j])
@@ -643,7 +642,7 @@ class DenseStore:
         self.runs = list(runs)
         for r in self.runs:
             r._ensure_dense()
-        self.capacity = cap = self.runs[0].capacity
+        self.capacity = self.runs[0].capacity
         self.compat = np.stack([r.compat for r in self.runs])
         self.compat_flat = self.compat.reshape(-1)
         for j, r in enumerate(self.runs):
