@@ -76,3 +76,13 @@ def test_refuses_to_overwrite_a_run(taichi_cpu, tmp_path, capsys):
     capsys.readouterr()
     assert run_cli(tmp_path, "x", "--seed", "1")[0] == 2
     assert "--resume" in capsys.readouterr().err
+
+
+def test_worker_processes_give_identical_results_and_resume(taichi_cpu, tmp_path):
+    assert run_cli(tmp_path, "serial", "--seed", "4")[0] == 0
+    assert run_cli(tmp_path, "parallel", "--seed", "4", "--workers", "2", "--max-rounds", "20")[0] == 0
+    assert main(TINY + ["--out", str(tmp_path / "parallel"), "--resume"]) == 0
+    (rs, ps), (rp, pp) = load(tmp_path / "serial"), load(tmp_path / "parallel")
+    assert rs["runs"] == rp["runs"]
+    for key in ps:
+        np.testing.assert_array_equal(ps[key], pp[key])

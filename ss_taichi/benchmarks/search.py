@@ -26,6 +26,7 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--runs", type=int, default=50, help="runs in lockstep (default 50)")
     parser.add_argument("--generations", type=int, default=4, help="generations to run (default 4)")
     parser.add_argument("--offspring-per-step", type=int, default=1, help="offspring per run per launch (default 1)")
+    parser.add_argument("--workers", type=int, default=1, help="processes for the NEAT bookkeeping (default 1)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     add_arch_flag(parser)
@@ -35,11 +36,13 @@ def add_parser(subparsers) -> None:
 def _run(args: argparse.Namespace) -> int:
     from ss_taichi.evo.algorithms import MAZES, apply_overrides, defaults_for  # noqa: PLC0415
     from ss_taichi.evo.lockstep import LockstepRuns  # noqa: PLC0415
+    from ss_taichi.evo.parallel import ParallelLockstepRuns  # noqa: PLC0415
     from ss_taichi.maze.mazes import resolve_maze  # noqa: PLC0415
     from ss_taichi.maze.search import KernelEvaluator  # noqa: PLC0415
 
-    if args.runs < 1 or args.generations < 1:
-        raise InputError("--runs" if args.runs < 1 else "--generations", "", "expected a positive integer")
+    for flag in ("runs", "generations", "workers"):
+        if getattr(args, flag) < 1:
+            raise InputError(f"--{flag}", "", f"expected a positive integer, got {getattr(args, flag)}")
     maze = resolve_maze(args.maze)
     params = defaults_for(maze.name if maze.name in MAZES else "generated", args.algorithm)
     # Never stop early, so every run does the same work; positions are not kept.
@@ -50,24 +53,33 @@ def _run(args: argparse.Namespace) -> int:
     evaluator = KernelEvaluator([maze], [params.episode_steps])
     warm = LockstepRuns(params, evaluator, root_seed=args.seed + 1, n_runs=2)
     warm.step()  # compile the kernel; not timed
-    driver = LockstepRuns(params, evaluator, root_seed=args.seed, n_runs=args.runs)
+    if args.workers > 1:
+        driver = ParallelLockstepRuns(params, evaluator, root_seed=args.seed, n_runs=args.runs, workers=args.workers)
+    else:
+        driver = LockstepRuns(params, evaluator, root_seed=args.seed, n_runs=args.runs)
     began, cpu = time.perf_counter(), time.process_time()
-    driver.run()
+    try:
+        driver.run()
+        evaluations = driver.evaluations
+    finally:
+        if args.workers > 1:
+            driver.close()
     wall, cpu = time.perf_counter() - began, time.process_time() - cpu
     result = {
         "benchmark": "search", "maze": maze.name, "algorithm": args.algorithm, "arch": info.arch,
         "runs": args.runs, "generations": args.generations, "offspring_per_step": args.offspring_per_step,
-        "evaluations": driver.evaluations, "seconds": wall, "rounds": driver.rounds,
-        "evaluations_per_second": driver.evaluations / wall,
+        "workers": args.workers, "evaluations": evaluations, "seconds": wall, "rounds": driver.rounds,
+        "evaluations_per_second": evaluations / wall,
         "simulation_seconds": driver.eval_seconds,
         "bookkeeping_seconds": wall - driver.eval_seconds,
-        "process_cpu_seconds": cpu, "cpu_count": os.cpu_count(),
+        "parent_process_cpu_seconds": cpu, "cpu_count": os.cpu_count(),
     }
     if args.json:
         print_json(result)
     else:
         print(f"{args.algorithm} on {maze.name}, {args.runs} runs x {args.generations} generations: "
-              f"{result['evaluations_per_second']:,.0f} evaluations/s ({driver.evaluations:,} in {wall:.1f} s; "
+              f"{result['evaluations_per_second']:,.0f} evaluations/s ({evaluations:,} in {wall:.1f} s, "
+              f"{args.workers} bookkeeping process(es); "
               f"simulation {driver.eval_seconds:.1f} s, NEAT bookkeeping and scoring "
               f"{result['bookkeeping_seconds']:.1f} s)")
     return 0

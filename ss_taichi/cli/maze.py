@@ -41,6 +41,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--seed", type=int, default=None, help="root seed (default: fresh entropy, recorded)")
     p.add_argument("--out", type=Path, default=None, help="run directory (default runs/<maze>-<algo>-seed<S>)")
     p.add_argument("--resume", action="store_true", help="continue the run whose checkpoint is in --out")
+    p.add_argument("--workers", type=int, default=1,
+                   help="processes for the NEAT bookkeeping (default 1 = in-process; results are identical)")
     p.add_argument("--checkpoint-every", type=float, default=60.0, help="seconds between checkpoints (default 60)")
     p.add_argument("--max-rounds", type=int, default=None,
                    help="stop after this many lockstep rounds, leaving a checkpoint (continue with --resume)")
@@ -112,14 +114,15 @@ def _run(args: argparse.Namespace) -> int:
     import numpy as np  # noqa: PLC0415
 
     from ss_taichi import __version__  # noqa: PLC0415
-    from ss_taichi.evo.lockstep import LockstepRuns  # noqa: PLC0415
     from ss_taichi.maze.mazes import resolve_maze  # noqa: PLC0415
-    from ss_taichi.maze.search import KernelEvaluator, summarise, write_results  # noqa: PLC0415
+    from ss_taichi.maze.search import KernelEvaluator  # noqa: PLC0415
 
     if args.max_rounds is not None and args.max_rounds < 0:
         raise InputError("--max-rounds", "", f"expected a non-negative integer, got {args.max_rounds}")
     if args.runs < 1:
         raise InputError("--runs", "", f"expected a positive integer, got {args.runs}")
+    if args.workers < 1:
+        raise InputError("--workers", "", f"expected a positive integer, got {args.workers}")
     if not args.checkpoint_every > 0:
         raise InputError("--checkpoint-every", "", f"expected a positive number of seconds, got {args.checkpoint_every}")
     maze = resolve_maze(args.maze)
@@ -150,10 +153,33 @@ def _run(args: argparse.Namespace) -> int:
     start_runtime(args)
     evaluator = KernelEvaluator([maze], [params.episode_steps], sensor_layout=args.sensor_layout,
                                 round_weights=args.round_weights)
+    driver = _make_driver(args, params, evaluator, seed)
+    try:
+        return _drive(args, params, driver, maze)
+    finally:
+        if hasattr(driver, "close"):
+            driver.close()
+
+
+def _make_driver(args, params, evaluator, seed: int):
+    """The in-process driver, or the process-parallel one with ``--workers`` > 1 (identical results).
+
+    A checkpoint resumes with the driver that wrote it (its format says which)."""
+    from ss_taichi.evo.lockstep import LockstepRuns  # noqa: PLC0415
+    from ss_taichi.evo.parallel import ParallelLockstepRuns  # noqa: PLC0415
+
     if args.resume:
-        driver = LockstepRuns.from_state_dict(pickle.loads((args.out / CHECKPOINT).read_bytes()), evaluator)
-    else:
-        driver = LockstepRuns(params, evaluator, root_seed=seed, n_runs=args.runs)
+        state = pickle.loads((args.out / CHECKPOINT).read_bytes())
+        loader = ParallelLockstepRuns if "parallel" in state else LockstepRuns
+        return loader.from_state_dict(state, evaluator)
+    if args.workers > 1:
+        return ParallelLockstepRuns(params, evaluator, root_seed=seed, n_runs=args.runs, workers=args.workers)
+    return LockstepRuns(params, evaluator, root_seed=seed, n_runs=args.runs)
+
+
+def _drive(args, params, driver, maze) -> int:
+    from ss_taichi.maze.search import summarise, write_results  # noqa: PLC0415
+
     bar = _progress(args.runs * params.max_evaluations, driver.evaluations, disable=args.no_progress,
                     desc=f"{args.algorithm} {maze.name}")
     last_checkpoint = time.monotonic()
@@ -168,7 +194,7 @@ def _run(args: argparse.Namespace) -> int:
     try:
         while (args.max_rounds is None or rounds < args.max_rounds) and driver.step():
             rounds += 1
-            _show(bar, driver, params.max_evaluations)
+            _show(bar, driver)
             if time.monotonic() - last_checkpoint >= args.checkpoint_every:
                 checkpoint()
                 last_checkpoint = time.monotonic()
@@ -185,7 +211,7 @@ def _run(args: argparse.Namespace) -> int:
         print(f"stopped after {rounds} rounds: checkpoint saved; continue with --resume --out {args.out}",
               file=sys.stderr)
         return 0
-    _show(bar, driver, params.max_evaluations)
+    _show(bar, driver)
     bar.close()
     checkpoint()
     results = driver.results()
@@ -202,12 +228,12 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _show(bar, driver, max_evaluations: int) -> None:
+def _show(bar, driver) -> None:
     """Progress: evaluations done of what is left to do (a run that stopped early needs no more)."""
-    bar.total = sum(r.evaluations if not r.active else max_evaluations for r in driver.runs)
-    bar.n = driver.evaluations
-    solved = sum(r.solved_at is not None for r in driver.runs)
-    bar.set_postfix_str(f"solved {solved}/{len(driver.runs)}", refresh=False)
+    progress = driver.progress()
+    bar.total = progress["evaluations"] + progress["left"]
+    bar.n = progress["evaluations"]
+    bar.set_postfix_str(f"solved {progress['solved']}/{progress['runs']}", refresh=False)
     bar.update(0)
 
 

@@ -292,6 +292,15 @@ class LockstepRuns:
         """Per-run results, in run order."""
         return [r.result() for r in self.runs]
 
+    def progress(self) -> dict[str, int]:
+        """Cheap counters for progress displays: ``evaluations`` done, ``left`` (budget still open to the
+        active runs), ``solved``, ``active`` and ``runs``."""
+        budget = self.params.max_evaluations
+        return {"evaluations": self.evaluations,
+                "left": sum(budget - r.evaluations for r in self.runs if r.active),
+                "solved": sum(r.solved_at is not None for r in self.runs),
+                "active": sum(bool(r.active) for r in self.runs), "runs": len(self.runs)}
+
     @property
     def evaluations(self) -> int:
         return sum(r.evaluations for r in self.runs)

@@ -48,6 +48,8 @@ def _worker(conn, blob: bytes) -> None:
                 out = driver.results()
             elif cmd == "evaluations":
                 out = driver.evaluations
+            elif cmd == "progress":
+                out = driver.progress()
             elif cmd == "state":
                 out = pickle.dumps(driver, protocol=pickle.HIGHEST_PROTOCOL)
             elif cmd == "close":
@@ -180,6 +182,11 @@ class ParallelLockstepRuns:
     @property
     def evaluations(self) -> int:
         return int(sum(self._call("evaluations")))
+
+    def progress(self) -> dict[str, int]:
+        """The workers' :meth:`LockstepRuns.progress` counters, summed."""
+        parts = self._call("progress")
+        return {key: int(sum(p[key] for p in parts)) for key in parts[0]}
 
     def state_dict(self) -> dict:
         """Picklable checkpoint; :meth:`from_state_dict` resumes with the same worker split."""
