@@ -53,6 +53,8 @@ SENSOR_LAYOUTS = {"lehman2011": 0, "fixed": 1}
 N_SENSOR_SLOTS = 11
 N_OUTPUTS = 2
 PI = 3.1415926  # the original's pi, used everywhere (maze-domain.md §2.1)
+#: Smallest parallel-loop range that Taichi's CPU backend splits over its threads (measured, Taichi 1.7.4).
+PARALLEL_RANGE = 2048
 
 
 @dataclass(frozen=True)
@@ -453,132 +455,137 @@ def _simulate_kernel(
     goal_radius: ti.f32,
     warmup_calls: ti.i32,
     max_passes: ti.i32,
+    spread: ti.i32,
 ):
-    for b in range(net_i.shape[0]):
-        m = net_i[b, 4]
-        fallback = cull.shape[1] - 1  # the all-walls row
-        n_rays = 6
-        if layout == 0:
-            n_rays = 5  # lehman2011 overwrites the back rangefinder's slot: no need to cast it
-        gx, gy = maze_f[m, 3], maze_f[m, 4]
-        x, y, h = maze_f[m, 0], maze_f[m, 1], maze_f[m, 2]
-        speed = ti.cast(0.0, ti.f32)
-        ang_vel = ti.cast(0.0, ti.f32)
-        reached = 0
-        reached_step = -1
-        nn = net_i[b, 0]
-        nc = net_i[b, 1]
-        out0 = net_i[b, 2]
-        out1 = net_i[b, 3]
-        # Flush: activations and counts to 0. Sensors count as active sources for the gating
-        # ("in_node->type == SENSOR"), so their flag is set once here.
-        flags_stable = 0
-        for i in range(nn):
-            state[b, i, 0] = 0.0
-            state[b, i, 1] = 0.0
-            act_flag[b, i] = 0
-            if node_i[b, i, 0] == 0:
-                act_flag[b, i] = 1
-        # cos/sin of the current heading in float64; reused by the next displacement.
-        rad0 = ti.cast(h, ti.f64) / ti.f64(180.0) * ti.f64(PI)
-        cos_h = ti.cos(rad0)
-        sin_h = ti.sin(rad0)
-        t_total = maze_i[m, 0]
-        # step == -1 is the zero-velocity update that only refreshes the sensors.
-        for step in range(-1, t_total):
-            if step >= 0:
-                # ---- load sensors, one activation call (10 warm-up calls before the first step)
-                calls = 1
-                if step == 0:
-                    calls = warmup_calls + 1
-                for call in range(calls):
-                    # Sensor nodes already hold the readings: the environment update writes them
-                    # straight into act, which nothing reads between that update and this call.
-                    passes = 0
-                    while True:
-                        changed = _network_pass(b, nc, node_i, link_src, link_weight, state, act_flag, flags_stable)
-                        if changed == 0:
-                            flags_stable = 1
-                        passes += 1
-                        # "every output has been active once": flags never turn off again within an
-                        # evaluation (they are monotone over passes), so the current flag says it.
-                        if (act_flag[b, out0] != 0 and act_flag[b, out1] != 0) or passes >= max_passes:
-                            break
-                # ---- apply outputs as accelerations (maze-domain.md §2.4)
-                ang_vel = ti.cast(ti.cast(ang_vel, ti.f64) + (state[b, out0, 0] - ti.f64(0.5)), ti.f32)
-                speed = ti.cast(ti.cast(speed, ti.f64) + (state[b, out1, 0] - ti.f64(0.5)), ti.f32)
-                speed = ti.min(ti.max(speed, -max_speed), max_speed)
-                ang_vel = ti.min(ti.max(ang_vel, -max_ang), max_ang)
-            # ---- environment update (maze-domain.md §2.5); a robot at the goal is frozen
-            if reached == 0:
-                vx = ti.cast(cos_h * ti.cast(speed, ti.f64), ti.f32)
-                vy = ti.cast(sin_h * ti.cast(speed, ti.f64), ti.f32)
-                h = h + ang_vel
-                if h > 360.0:
-                    h = h - 360.0
-                if h < 0.0:
-                    h = h + 360.0
-                nx = vx + x
-                ny = vy + y
-                c = _cell_of(maze_f, m, nx, ny, fallback)
-                if _collides(walls, m, cull_walls, cull[m, c, 2], cull[m, c, 3], nx, ny, radius) == 0:
-                    x, y = nx, ny
-                rad = ti.cast(h, ti.f64) / ti.f64(180.0) * ti.f64(PI)
-                cos_h = ti.cos(rad)
-                sin_h = ti.sin(rad)
-                ch = ti.cast(cos_h, ti.f32)
-                sh = ti.cast(sin_h, ti.f32)
-                # rangefinders: unrotated far point, then rotated about the robot by the heading
-                rdx = ti.Vector([0.0] * 6, dt=ti.f32)
-                rdy = ti.Vector([0.0] * 6, dt=ti.f32)
-                for r in ti.static(range(6)):
-                    fx = x + consts[0, r] * max_range
-                    fy = y + consts[1, r] * max_range
-                    ox, oy = fx - x, fy - y
-                    dx = (ch * ox - sh * oy) + x
-                    dy = (sh * ox + ch * oy) + y
-                    rdx[r] = dx - x
-                    rdy[r] = dy - y
-                c = _cell_of(maze_f, m, x, y, fallback)
-                readings = _cast_rays(walls, m, cull_walls, cull[m, c, 0], cull[m, c, 1], x, y, rdx, rdy,
-                                      max_range, n_rays)
-                for r in ti.static(range(6)):
-                    if r < 5 or layout == 1:  # lehman2011: the back rangefinder's slot is overwritten
-                        state[b, node_i[b, 1 + r, 5], 0] = ti.cast(readings[r] / max_range, ti.f64)
-                # radar: goal rotated about the robot by -heading, angle in (-90, 270]
-                ox, oy = gx - x, gy - y
-                tx = (ch * ox + sh * oy) + x
-                ty = (-sh * ox + ch * oy) + y
-                rx, ry = tx - x, ty - y
-                first_radar = 7
-                if layout == 0:
-                    first_radar = 6
-                slice_ = _radar_slice(rx, ry, consts)
-                for q in ti.static(range(4)):
-                    state[b, node_i[b, first_radar + q, 5], 0] = 0.0
-                state[b, node_i[b, first_radar + slice_, 5], 0] = 1.0
-                state[b, node_i[b, 0, 5], 0] = 1.0
-                if layout == 0:
-                    state[b, node_i[b, 10, 5], 0] = 0.0
-            if step >= 0:
-                ddx, ddy = x - gx, y - gy
-                if reached == 0 and ti.sqrt(ddx * ddx + ddy * ddy) < goal_radius:
-                    reached = 1
-                    reached_step = step + 1
+    # Taichi's CPU thread pool leaves small ranges (under ~2,000 items, measured) on one thread,
+    # so small batches spread their robots over a longer range of which every spread-th item works.
+    for item in range(net_i.shape[0] * spread):
+        if item % spread == 0:
+            b = item // spread
+            m = net_i[b, 4]
+            fallback = cull.shape[1] - 1  # the all-walls row
+            n_rays = 6
+            if layout == 0:
+                n_rays = 5  # lehman2011 overwrites the back rangefinder's slot: no need to cast it
+            gx, gy = maze_f[m, 3], maze_f[m, 4]
+            x, y, h = maze_f[m, 0], maze_f[m, 1], maze_f[m, 2]
+            speed = ti.cast(0.0, ti.f32)
+            ang_vel = ti.cast(0.0, ti.f32)
+            reached = 0
+            reached_step = -1
+            nn = net_i[b, 0]
+            nc = net_i[b, 1]
+            out0 = net_i[b, 2]
+            out1 = net_i[b, 3]
+            # Flush: activations and counts to 0. Sensors count as active sources for the gating
+            # ("in_node->type == SENSOR"), so their flag is set once here.
+            flags_stable = 0
+            for i in range(nn):
+                state[b, i, 0] = 0.0
+                state[b, i, 1] = 0.0
+                act_flag[b, i] = 0
+                if node_i[b, i, 0] == 0:
+                    act_flag[b, i] = 1
+            # cos/sin of the current heading in float64; reused by the next displacement.
+            rad0 = ti.cast(h, ti.f64) / ti.f64(180.0) * ti.f64(PI)
+            cos_h = ti.cos(rad0)
+            sin_h = ti.sin(rad0)
+            t_total = maze_i[m, 0]
+            # step == -1 is the zero-velocity update that only refreshes the sensors.
+            for step in range(-1, t_total):
+                if step >= 0:
+                    # ---- load sensors, one activation call (10 warm-up calls before the first step)
+                    calls = 1
+                    if step == 0:
+                        calls = warmup_calls + 1
+                    for call in range(calls):
+                        # Sensor nodes already hold the readings: the environment update writes them
+                        # straight into act, which nothing reads between that update and this call.
+                        passes = 0
+                        while True:
+                            changed = _network_pass(b, nc, node_i, link_src, link_weight, state, act_flag, flags_stable)
+                            if changed == 0:
+                                flags_stable = 1
+                            passes += 1
+                            # "every output has been active once": flags never turn off again within an
+                            # evaluation (they are monotone over passes), so the current flag says it.
+                            if (act_flag[b, out0] != 0 and act_flag[b, out1] != 0) or passes >= max_passes:
+                                break
+                    # ---- apply outputs as accelerations (maze-domain.md §2.4)
+                    ang_vel = ti.cast(ti.cast(ang_vel, ti.f64) + (state[b, out0, 0] - ti.f64(0.5)), ti.f32)
+                    speed = ti.cast(ti.cast(speed, ti.f64) + (state[b, out1, 0] - ti.f64(0.5)), ti.f32)
+                    speed = ti.min(ti.max(speed, -max_speed), max_speed)
+                    ang_vel = ti.min(ti.max(ang_vel, -max_ang), max_ang)
+                # ---- environment update (maze-domain.md §2.5); a robot at the goal is frozen
+                if reached == 0:
+                    vx = ti.cast(cos_h * ti.cast(speed, ti.f64), ti.f32)
+                    vy = ti.cast(sin_h * ti.cast(speed, ti.f64), ti.f32)
+                    h = h + ang_vel
+                    if h > 360.0:
+                        h = h - 360.0
+                    if h < 0.0:
+                        h = h + 360.0
+                    nx = vx + x
+                    ny = vy + y
+                    c = _cell_of(maze_f, m, nx, ny, fallback)
+                    if _collides(walls, m, cull_walls, cull[m, c, 2], cull[m, c, 3], nx, ny, radius) == 0:
+                        x, y = nx, ny
+                    rad = ti.cast(h, ti.f64) / ti.f64(180.0) * ti.f64(PI)
+                    cos_h = ti.cos(rad)
+                    sin_h = ti.sin(rad)
+                    ch = ti.cast(cos_h, ti.f32)
+                    sh = ti.cast(sin_h, ti.f32)
+                    # rangefinders: unrotated far point, then rotated about the robot by the heading
+                    rdx = ti.Vector([0.0] * 6, dt=ti.f32)
+                    rdy = ti.Vector([0.0] * 6, dt=ti.f32)
+                    for r in ti.static(range(6)):
+                        fx = x + consts[0, r] * max_range
+                        fy = y + consts[1, r] * max_range
+                        ox, oy = fx - x, fy - y
+                        dx = (ch * ox - sh * oy) + x
+                        dy = (sh * ox + ch * oy) + y
+                        rdx[r] = dx - x
+                        rdy[r] = dy - y
+                    c = _cell_of(maze_f, m, x, y, fallback)
+                    readings = _cast_rays(walls, m, cull_walls, cull[m, c, 0], cull[m, c, 1], x, y, rdx, rdy,
+                                          max_range, n_rays)
+                    for r in ti.static(range(6)):
+                        if r < 5 or layout == 1:  # lehman2011: the back rangefinder's slot is overwritten
+                            state[b, node_i[b, 1 + r, 5], 0] = ti.cast(readings[r] / max_range, ti.f64)
+                    # radar: goal rotated about the robot by -heading, angle in (-90, 270]
+                    ox, oy = gx - x, gy - y
+                    tx = (ch * ox + sh * oy) + x
+                    ty = (-sh * ox + ch * oy) + y
+                    rx, ry = tx - x, ty - y
+                    first_radar = 7
+                    if layout == 0:
+                        first_radar = 6
+                    slice_ = _radar_slice(rx, ry, consts)
+                    for q in ti.static(range(4)):
+                        state[b, node_i[b, first_radar + q, 5], 0] = 0.0
+                    state[b, node_i[b, first_radar + slice_, 5], 0] = 1.0
+                    state[b, node_i[b, 0, 5], 0] = 1.0
+                    if layout == 0:
+                        state[b, node_i[b, 10, 5], 0] = 0.0
+                if step >= 0:
+                    ddx, ddy = x - gx, y - gy
+                    if reached == 0 and ti.sqrt(ddx * ddx + ddy * ddy) < goal_radius:
+                        reached = 1
+                        reached_step = step + 1
+                if record != 0:
+                    trajectory[b, step + 1, 0] = x
+                    trajectory[b, step + 1, 1] = y
             if record != 0:
-                trajectory[b, step + 1, 0] = x
-                trajectory[b, step + 1, 1] = y
-        if record != 0:
-            for t in range(t_total + 1, trajectory.shape[1]):
-                trajectory[b, t, 0] = x
-                trajectory[b, t, 1] = y
-        ddx, ddy = x - gx, y - gy
-        out[b, 0] = x
-        out[b, 1] = y
-        out[b, 2] = h
-        out[b, 3] = ti.sqrt(ddx * ddx + ddy * ddy)
-        out[b, 4] = ti.cast(reached, ti.f32)
-        out[b, 5] = ti.cast(reached_step, ti.f32)
+                for t in range(t_total + 1, trajectory.shape[1]):
+                    trajectory[b, t, 0] = x
+                    trajectory[b, t, 1] = y
+            ddx, ddy = x - gx, y - gy
+            out[b, 0] = x
+            out[b, 1] = y
+            out[b, 2] = h
+            out[b, 3] = ti.sqrt(ddx * ddx + ddy * ddy)
+            out[b, 4] = ti.cast(reached, ti.f32)
+            out[b, 5] = ti.cast(reached_step, ti.f32)
 
 
 def _sensor_constants(constants: RobotConstants) -> np.ndarray:
@@ -658,7 +665,7 @@ def simulate(
             _sensor_constants(constants), out, trajectory,
             int(record_trajectory), SENSOR_LAYOUTS[sensor_layout],
             constants.radius, constants.range, constants.max_speed, constants.max_angular_velocity,
-            constants.goal_radius, constants.warmup_calls, constants.max_passes,
+            constants.goal_radius, constants.warmup_calls, constants.max_passes, -(-PARALLEL_RANGE // batch),
         )
         ti.sync()
     wall = time.perf_counter() - began
