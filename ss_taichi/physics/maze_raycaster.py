@@ -457,6 +457,19 @@ def _simulate_kernel(
     max_passes: ti.i32,
     spread: ti.i32,
 ):
+    """Simulate every robot's whole episode (see the module docstring for the step order).
+
+    Layout of the wide arguments (few arguments keep the launch cheap):
+        walls ``(M, W, 4)``; maze_f ``(M, 10)`` start x, y, heading, goal x, y, culling grid x0, y0, cell,
+        nx, ny; maze_i ``(M, 2)`` steps, walls; cull ``(M, G, 4)`` and cull_walls ``(M, 2, K)`` (PackedMazes).
+        net_i ``(B, 5)``: nodes, compute nodes, output 0, output 1, maze index.
+        node_i ``(B, N, 6)``: kind, activation, first incoming link, incoming count, compute order,
+        sensor index (the last two valid for their first n_compute / 11 entries).
+        link_src, link_weight ``(B, L)``; state ``(B, N, 2)`` activation and input sum (scratch);
+        act_flag ``(B, N)`` (scratch); consts ``(4, 6)`` rangefinder cos, sin, radar bounds.
+        out ``(B, 6)``: x, y, heading, distance to goal, reached (0/1), reached step.
+        trajectory ``(B, T + 1, 2)`` when ``record`` else ``(1, 1, 2)``.
+    """
     # Taichi's CPU thread pool leaves small ranges (under ~2,000 items, measured) on one thread,
     # so small batches spread their robots over a longer range of which every spread-th item works.
     for item in range(net_i.shape[0] * spread):
