@@ -13,8 +13,7 @@ import time
 
 import numpy as np
 
-from ss_taichi.cli.common import add_arch_flag, print_json, start_runtime
-from ss_taichi.errors import InputError
+from ss_taichi.cli.common import add_arch_flag, print_json, require_positive, start_runtime
 
 __all__ = ["add_parser", "neat_sized_networks"]
 
@@ -69,10 +68,7 @@ def _run(args: argparse.Namespace) -> int:
     from ss_taichi.maze.evaluate import MazeEvaluator  # noqa: PLC0415
     from ss_taichi.maze.mazes import episode_steps_for, resolve_maze  # noqa: PLC0415
 
-    if args.batch < 1:
-        raise InputError("--batch", "", f"expected a positive integer, got {args.batch}")
-    if args.repeats < 1:
-        raise InputError("--repeats", "", f"expected a positive integer, got {args.repeats}")
+    require_positive(args, "batch", "repeats")
     maze = resolve_maze(args.maze)
     steps = episode_steps_for(maze) if args.steps is None else args.steps
     info = start_runtime(args)

@@ -13,7 +13,7 @@ import argparse
 
 import numpy as np
 
-from ss_taichi.cli.common import add_arch_flag, print_json
+from ss_taichi.cli.common import add_arch_flag, print_json, require_positive
 from ss_taichi.errors import InputError
 
 __all__ = ["add_parser", "run"]
@@ -46,12 +46,7 @@ def _robots(args) -> list[np.ndarray]:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.res < 1:
-        raise InputError("--res", "", f"expected an integer >= 1, got {args.res}")
-    if args.batch < 1:
-        raise InputError("--batch", "", f"expected an integer >= 1, got {args.batch}")
-    if not args.time > 0:
-        raise InputError("--time", "", f"expected seconds > 0, got {args.time}")
+    require_positive(args, "res", "batch", "time")
     if not 0 < args.fill <= 1:
         raise InputError("--fill", "", f"expected a probability in (0, 1], got {args.fill}")
     from ss_taichi import runtime  # noqa: PLC0415

@@ -11,8 +11,7 @@ import dataclasses
 import os
 import time
 
-from ss_taichi.cli.common import add_arch_flag, print_json, start_runtime
-from ss_taichi.errors import InputError
+from ss_taichi.cli.common import add_arch_flag, print_json, require_positive, start_runtime
 
 __all__ = ["add_parser"]
 
@@ -40,9 +39,7 @@ def _run(args: argparse.Namespace) -> int:
     from ss_taichi.maze.mazes import resolve_maze  # noqa: PLC0415
     from ss_taichi.maze.search import KernelEvaluator  # noqa: PLC0415
 
-    for flag in ("runs", "generations", "workers"):
-        if getattr(args, flag) < 1:
-            raise InputError(f"--{flag}", "", f"expected a positive integer, got {getattr(args, flag)}")
+    require_positive(args, "runs", "generations", "workers")
     maze = resolve_maze(args.maze)
     params = defaults_for(maze.name if maze.name in MAZES else "generated", args.algorithm)
     # Never stop early, so every run does the same work; positions are not kept.

@@ -9,7 +9,7 @@ import sys
 from ss_taichi.runtime import ARCHES
 
 __all__ = ["OneLineErrorParser", "build_dispatcher", "dispatch", "add_arch_flag", "start_runtime", "print_json",
-           "parse_int_range"]
+           "parse_int_range", "require_positive"]
 
 
 class OneLineErrorParser(argparse.ArgumentParser):
@@ -79,3 +79,14 @@ def parse_int_range(text: str) -> tuple[int, int]:
     if len(values) != 2 or values[0] > values[1] or values[0] < 0:
         raise argparse.ArgumentTypeError(f"expected N or A-B with 0 <= A <= B, got {text!r}")
     return values[0], values[1]
+
+
+def require_positive(args: argparse.Namespace, *names: str) -> None:
+    """Raise ``InputError("--name", ...)`` unless every named flag is a positive number."""
+    from ss_taichi.errors import InputError  # noqa: PLC0415
+
+    for name in names:
+        value = getattr(args, name)
+        if not value > 0:
+            kind = "integer" if isinstance(value, int) else "number"
+            raise InputError("--" + name.replace("_", "-"), "", f"expected a positive {kind}, got {value}")

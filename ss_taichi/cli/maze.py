@@ -20,7 +20,7 @@ import sys
 import time
 from pathlib import Path
 
-from ss_taichi.cli.common import add_arch_flag, start_runtime
+from ss_taichi.cli.common import add_arch_flag, require_positive, start_runtime
 from ss_taichi.errors import InputError
 
 __all__ = ["add_parser"]
@@ -119,12 +119,7 @@ def _run(args: argparse.Namespace) -> int:
 
     if args.max_rounds is not None and args.max_rounds < 0:
         raise InputError("--max-rounds", "", f"expected a non-negative integer, got {args.max_rounds}")
-    if args.runs < 1:
-        raise InputError("--runs", "", f"expected a positive integer, got {args.runs}")
-    if args.workers < 1:
-        raise InputError("--workers", "", f"expected a positive integer, got {args.workers}")
-    if not args.checkpoint_every > 0:
-        raise InputError("--checkpoint-every", "", f"expected a positive number of seconds, got {args.checkpoint_every}")
+    require_positive(args, "runs", "workers", "checkpoint_every")
     maze = resolve_maze(args.maze)
     params = _params(args, maze)
     if args.resume:
