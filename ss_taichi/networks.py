@@ -40,6 +40,8 @@ __all__ = [
     "Connection",
     "Network",
     "PackedNetworks",
+    "FlatNetworks",
+    "flatten_networks",
     "pack_networks",
     "activate_numpy",
     "round_weights_like_original",
@@ -65,8 +67,9 @@ ACTIVATIONS: dict[str, int] = {
     "plain_sigmoid": 10,
     "signed_sigmoid": 11,
 }
-#: Kernel codes for node kinds.
+#: Kernel codes for node kinds (and the name -> code map :data:`KIND_CODES`).
 KIND_SENSOR, KIND_HIDDEN, KIND_OUTPUT = 0, 1, 2
+KIND_CODES = {"bias": KIND_SENSOR, "input": KIND_SENSOR, "hidden": KIND_HIDDEN, "output": KIND_OUTPUT}
 
 
 def activate_numpy(code: np.ndarray | int, x: np.ndarray) -> np.ndarray:
@@ -299,8 +302,68 @@ class PackedNetworks:
         return int(self.node_kind.shape[1])
 
 
+@dataclass(frozen=True)
+class FlatNetworks:
+    """A batch of ``B`` networks as concatenated per-node and per-link arrays (what :func:`pack_flat` packs).
+
+    Nodes of network ``b`` are ``node_*[node_offset[b] : node_offset[b] + node_count[b]]`` in pass order;
+    links likewise with ``link_count``. Node references in links are node *ids*.
+
+    Attributes:
+        node_count: ``(B,)`` int64.
+        node_id, node_kind, node_activation: ``(sum node_count,)`` int64 ids, kind codes
+            (``KIND_SENSOR`` / ``KIND_HIDDEN`` / ``KIND_OUTPUT``), activation codes (:data:`ACTIVATIONS`).
+        link_count: ``(B,)`` int64.
+        link_src, link_dst: ``(sum link_count,)`` int64 node ids; ``link_weight`` float64; ``link_enabled`` bool.
+    """
+
+    node_count: np.ndarray
+    node_id: np.ndarray
+    node_kind: np.ndarray
+    node_activation: np.ndarray
+    link_count: np.ndarray
+    link_src: np.ndarray
+    link_dst: np.ndarray
+    link_weight: np.ndarray
+    link_enabled: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.node_count.shape[0])
+
+
+def flatten_networks(networks: Sequence[Network]) -> FlatNetworks:
+    """The :class:`FlatNetworks` of a sequence of :class:`Network` objects."""
+    nodes = [n for net in networks for n in net.nodes]
+    links = [c for net in networks for c in net.connections]
+    n_nodes, n_links = len(nodes), len(links)
+    return FlatNetworks(
+        node_count=np.fromiter((len(net.nodes) for net in networks), np.int64, len(networks)),
+        node_id=np.fromiter((n.id for n in nodes), np.int64, n_nodes),
+        node_kind=np.fromiter((KIND_CODES[n.kind] for n in nodes), np.int64, n_nodes),
+        node_activation=np.fromiter((ACTIVATIONS[n.activation] for n in nodes), np.int64, n_nodes),
+        link_count=np.fromiter((len(net.connections) for net in networks), np.int64, len(networks)),
+        link_src=np.fromiter((c.src for c in links), np.int64, n_links),
+        link_dst=np.fromiter((c.dst for c in links), np.int64, n_links),
+        link_weight=np.fromiter((c.weight for c in links), np.float64, n_links),
+        link_enabled=np.fromiter((c.enabled for c in links), bool, n_links),
+    )
+
+
+def _offsets(counts: np.ndarray) -> np.ndarray:
+    """Exclusive prefix sums: ``(B,)`` start of each group in a concatenation."""
+    out = np.zeros(len(counts), np.int64)
+    np.cumsum(counts[:-1], out=out[1:])
+    return out
+
+
+def _rank_in_row(mask: np.ndarray, row: np.ndarray, row_start: np.ndarray) -> np.ndarray:
+    """For grouped elements, the rank of each ``mask`` element among the masked ones of its row."""
+    before = np.concatenate([[0], np.cumsum(mask)])
+    return before[1:][mask] - 1 - before[row_start][row[mask]]
+
+
 def pack_networks(
-    networks: Sequence[Network],
+    networks: Sequence[Network] | FlatNetworks,
     *,
     n_outputs: int = 2,
     round_weights: bool = False,
@@ -310,78 +373,95 @@ def pack_networks(
     """Pack ``networks`` into :class:`PackedNetworks` (see its docstring for shapes).
 
     Args:
-        networks: the batch; each must have exactly ``n_outputs`` output nodes.
+        networks: the batch — :class:`Network` objects, a :class:`FlatNetworks`, or any object with a
+            ``to_flat()`` method returning one (NEAT genome batches use this to skip building objects);
+            each network must have exactly ``n_outputs`` output nodes.
         round_weights: apply the original code's phenotype weight rounding
             (:func:`round_weights_like_original`).
         min_nodes, min_links: lower bounds on the padded widths (keeps kernel shapes stable).
     """
-    batch = len(networks)
+    if isinstance(networks, FlatNetworks):
+        flat = networks
+    elif hasattr(networks, "to_flat"):
+        flat = networks.to_flat()
+    else:
+        flat = flatten_networks(networks)
+    batch = len(flat)
     if batch == 0:
         raise ValueError("pack_networks needs at least one network")
-    # Built as flat Python lists and converted once: per-element NumPy writes would dominate.
-    kinds, codes, slots, starts, counts, srcs, weights, outs, orders, sensor_idx = ([] for _ in range(10))
-    n_nodes, n_links, n_compute, n_sensors = [], [], [], []
-    kind_code = {"bias": KIND_SENSOR, "input": KIND_SENSOR, "hidden": KIND_HIDDEN, "output": KIND_OUTPUT}
-    for b, net in enumerate(networks):
-        nodes = net.nodes
-        index = {node.id: i for i, node in enumerate(nodes)}
-        incoming: list[list[Connection]] = [[] for _ in nodes]
-        for conn in net.connections:
-            if conn.enabled:
-                incoming[index[conn.dst]].append(conn)
-        k, c, sl, order, sens, out = [], [], [], [], [], []
-        for i, node in enumerate(nodes):
-            k.append(kind_code[node.kind])
-            c.append(ACTIVATIONS[node.activation])
-            if node.kind in ("bias", "input"):
-                sl.append(len(sens))
-                sens.append(i)
-            else:
-                sl.append(-1)
-                order.append(i)
-                if node.kind == "output":
-                    out.append(i)
-        if len(out) != n_outputs:
-            raise ValueError(f"network {b} has {len(out)} outputs, expected {n_outputs}")
-        st, ct, sr, wt = [], [], [], []
-        for links in incoming:
-            st.append(len(sr))
-            ct.append(len(links))
-            sr.extend(index[conn.src] for conn in links)
-            wt.extend(conn.weight for conn in links)
-        kinds.append(k), codes.append(c), slots.append(sl), starts.append(st), counts.append(ct)
-        srcs.append(sr), weights.append(wt), outs.append(out), orders.append(order), sensor_idx.append(sens)
-        n_nodes.append(len(nodes)), n_links.append(len(sr)), n_compute.append(len(order)), n_sensors.append(len(sens))
-    width_nodes = max(min_nodes, max(n_nodes))
-    width_links = max(min_links, max(n_links))
-    width_sensors = max(1, max(n_sensors))
+    # All networks at once with NumPy: a per-network Python loop cost ~30 µs each and dominated launches.
+    n_nodes = flat.node_count.astype(np.int64)
+    node_start = _offsets(n_nodes)
+    node_row = np.repeat(np.arange(batch), n_nodes)
+    node_col = np.arange(node_row.size) - node_start[node_row]
+    width_nodes = max(min_nodes, int(n_nodes.max()))
+    kind = flat.node_kind
 
-    def padded(rows, width, dtype, fill=0):
+    def scatter(rows, cols, values, width, dtype, fill=0):
         out = np.full((batch, width), fill, dtype)
-        lengths = np.fromiter((len(r) for r in rows), np.int64, batch)
-        mask = np.arange(width)[None, :] < lengths[:, None]
-        out[mask] = np.fromiter((v for r in rows for v in r), dtype, int(lengths.sum()))
+        out[rows, cols] = values
         return out
 
-    link_weight = padded(weights, width_links, np.float64)
+    def ranked(mask):
+        """``(rank within row, count per row)`` of the nodes selected by ``mask``."""
+        return _rank_in_row(mask, node_row, node_start), np.bincount(node_row[mask], minlength=batch)
+
+    is_sensor = kind == KIND_SENSOR
+    sensor_rank, n_sensors = ranked(is_sensor)
+    compute_rank, n_compute = ranked(~is_sensor)
+    is_output = kind == KIND_OUTPUT
+    output_rank, outputs = ranked(is_output)
+    wrong = np.flatnonzero(outputs != n_outputs)
+    if wrong.size:
+        b = int(wrong[0])
+        raise ValueError(f"network {b} has {int(outputs[b])} outputs, expected {n_outputs}")
+
+    # Links: enabled only, node ids -> node indices, grouped by destination in connection-list order.
+    link_row = np.repeat(np.arange(batch), flat.link_count.astype(np.int64))
+    enabled = flat.link_enabled.astype(bool)
+    link_row = link_row[enabled]
+    id_span = int(max(flat.node_id.max(initial=0), flat.link_src.max(initial=0), flat.link_dst.max(initial=0))) + 1
+    node_key = node_row * id_span + flat.node_id
+    by_key = np.argsort(node_key, kind="stable")
+    sorted_key = node_key[by_key]
+
+    def local_index(ids):
+        key = link_row * id_span + ids
+        pos = np.minimum(np.searchsorted(sorted_key, key), max(sorted_key.size - 1, 0))
+        if key.size and not np.array_equal(sorted_key[pos], key):
+            b = int(link_row[np.flatnonzero(sorted_key[pos] != key)[0]])
+            raise ValueError(f"network {b} has a connection to or from an unknown node id")
+        return by_key[pos] - node_start[link_row]
+
+    src = local_index(flat.link_src[enabled])
+    dst = local_index(flat.link_dst[enabled])
+    grouped = np.lexsort((dst, link_row))  # stable: connection-list order within a destination
+    n_links = np.bincount(link_row, minlength=batch)
+    width_links = max(min_links, int(n_links.max(initial=0)))
+    link_col = np.arange(link_row.size) - _offsets(n_links)[link_row[grouped]]
+    in_count = np.bincount(link_row * width_nodes + dst, minlength=batch * width_nodes).reshape(batch, width_nodes)
+    in_start = np.cumsum(in_count, axis=1) - in_count
+    in_start[np.arange(width_nodes)[None, :] >= n_nodes[:, None]] = 0
+
+    link_weight = scatter(link_row[grouped], link_col, flat.link_weight[enabled][grouped], width_links, np.float64)
     if round_weights:
         link_weight = round_weights_like_original(link_weight)
     return PackedNetworks(
-        n_nodes=np.asarray(n_nodes, np.int32),
-        node_kind=padded(kinds, width_nodes, np.int32),
-        node_activation=padded(codes, width_nodes, np.int32),
-        sensor_slot=padded(slots, width_nodes, np.int32, -1),
-        in_start=padded(starts, width_nodes, np.int32),
-        in_count=padded(counts, width_nodes, np.int32),
-        link_src=padded(srcs, width_links, np.int32),
+        n_nodes=n_nodes.astype(np.int32),
+        node_kind=scatter(node_row, node_col, kind, width_nodes, np.int32),
+        node_activation=scatter(node_row, node_col, flat.node_activation, width_nodes, np.int32),
+        sensor_slot=scatter(node_row[is_sensor], node_col[is_sensor], sensor_rank, width_nodes, np.int32, -1),
+        in_start=in_start.astype(np.int32),
+        in_count=in_count.astype(np.int32),
+        link_src=scatter(link_row[grouped], link_col, src[grouped], width_links, np.int32),
         link_weight=link_weight,
-        output_index=np.asarray(outs, np.int32).reshape(batch, n_outputs),
-        compute_order=padded(orders, width_nodes, np.int32),
-        n_compute=np.asarray(n_compute, np.int32),
-        sensor_index=padded(sensor_idx, width_sensors, np.int32),
-        n_sensors=np.asarray(n_sensors, np.int32),
+        output_index=scatter(node_row[is_output], output_rank, node_col[is_output], n_outputs, np.int32),
+        compute_order=scatter(node_row[~is_sensor], compute_rank, node_col[~is_sensor], width_nodes, np.int32),
+        n_compute=n_compute.astype(np.int32),
+        sensor_index=scatter(node_row[is_sensor], sensor_rank, node_col[is_sensor], max(1, int(n_sensors.max())),
+                             np.int32),
+        n_sensors=n_sensors.astype(np.int32),
     )
-
 
 
 #: Hidden activations :func:`random_network` draws from (all bounded, so recurrent nets stay finite).

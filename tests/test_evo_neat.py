@@ -11,6 +11,7 @@ from ss_taichi.evo.neat import (
     InnovationTracker,
     Layout,
     NeatParams,
+    SpecBatch,
     _compat_slow,
     compatibility,
     compatibility_many,
@@ -207,3 +208,19 @@ def test_mutate_keeps_invariants(rng):
     net = g.to_network()
     assert [n.id for n in net.nodes] == sorted(ids)
     pack_networks([net])
+
+
+def test_spec_batch_packs_like_its_networks(rng):
+    p = NeatParams(mutate_add_node_prob=0.3, mutate_add_link_prob=0.5, mutate_toggle_enable_prob=0.3)
+    tracker = InnovationTracker.for_seed(seed_genome())
+    genomes = []
+    for _ in range(25):
+        g = spawn_genome(seed_genome(), rng)
+        for _ in range(int(rng.integers(0, 30))):
+            mutate(g, tracker, rng, p)
+        genomes.append(g)
+    batch = SpecBatch(Layout(), [g.spec() for g in genomes])
+    assert len(batch) == 25 and batch[3] == genomes[3].to_network()
+    fast, slow = pack_networks(batch), pack_networks([g.to_network() for g in genomes])
+    for name in fast.__dataclass_fields__:
+        assert np.array_equal(getattr(fast, name), getattr(slow, name)), name

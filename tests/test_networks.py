@@ -89,3 +89,55 @@ def test_activation_codes_match_their_formulas():
     assert np.allclose(activate_numpy(ACTIVATIONS["signed_sqrt"], x), np.sign(x) * np.sqrt(np.abs(x)))
     assert np.allclose(activate_numpy(ACTIVATIONS["gaussian"], x), np.exp(-x * x))
     assert activate_numpy(ACTIVATIONS["sigmoid"], 0.0) == 0.5
+
+
+def reference_pack(networks, n_outputs=2, min_nodes=1, min_links=1):
+    """One network at a time, straight from the PackedNetworks docstring (the vectorised packer's oracle)."""
+    kind_code = {"bias": 0, "input": 0, "hidden": 1, "output": 2}
+    rows = []
+    for net in networks:
+        index = {n.id: i for i, n in enumerate(net.nodes)}
+        sensors = [i for i, n in enumerate(net.nodes) if n.is_sensor]
+        incoming = [[c for c in net.connections if c.enabled and index[c.dst] == i] for i in range(len(net.nodes))]
+        starts = np.cumsum([0] + [len(x) for x in incoming])[:-1]
+        rows.append(dict(
+            kind=[kind_code[n.kind] for n in net.nodes], act=[ACTIVATIONS[n.activation] for n in net.nodes],
+            slot=[sensors.index(i) if i in sensors else -1 for i in range(len(net.nodes))],
+            start=list(starts), count=[len(x) for x in incoming],
+            src=[index[c.src] for x in incoming for c in x], weight=[c.weight for x in incoming for c in x],
+            out=[i for i, n in enumerate(net.nodes) if n.kind == "output"],
+            order=[i for i, n in enumerate(net.nodes) if not n.is_sensor], sensors=sensors))
+    width_n = max(min_nodes, max(len(r["kind"]) for r in rows))
+    width_l = max(min_links, max(len(r["src"]) for r in rows))
+    width_s = max(len(r["sensors"]) for r in rows)
+
+    def pad(key, width, fill=0, dtype=np.int32):
+        return np.array([r[key] + [fill] * (width - len(r[key])) for r in rows], dtype)
+
+    return dict(node_kind=pad("kind", width_n), node_activation=pad("act", width_n), sensor_slot=pad("slot", width_n, -1),
+                in_start=pad("start", width_n), in_count=pad("count", width_n), link_src=pad("src", width_l),
+                link_weight=pad("weight", width_l, dtype=np.float64), output_index=pad("out", n_outputs),
+                compute_order=pad("order", width_n), sensor_index=pad("sensors", width_s),
+                n_nodes=np.array([len(r["kind"]) for r in rows], np.int32),
+                n_compute=np.array([len(r["order"]) for r in rows], np.int32),
+                n_sensors=np.array([len(r["sensors"]) for r in rows], np.int32))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_vectorised_packing_matches_per_network_reference(seed):
+    rng = np.random.default_rng(seed)
+    nets = [random_network(rng, unreachable_output=bool(rng.random() < 0.2)) for _ in range(int(rng.integers(1, 40)))]
+    if seed == 0:
+        nets[0] = Network(nets[0].nodes, ())  # no links at all
+    min_nodes, min_links = int(rng.integers(1, 25)), int(rng.integers(1, 45))
+    packed = pack_networks(nets, min_nodes=min_nodes, min_links=min_links)
+    expected = reference_pack(nets, min_nodes=min_nodes, min_links=min_links)
+    for name, want in expected.items():
+        got = getattr(packed, name)
+        assert got.dtype == want.dtype and np.array_equal(got, want), name
+
+
+def test_packing_rejects_wrong_output_count():
+    with pytest.raises(ValueError, match="network 1 has 1 outputs, expected 2"):
+        net = seed_like_network()
+        pack_networks([net, Network(net.nodes[:-1], net.connections[:-1])])

@@ -31,7 +31,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from ss_taichi.evo.algorithms import SearchParams, build_scorer, validate
-from ss_taichi.evo.neat import Layout, network_from_spec
+from ss_taichi.evo.neat import Layout, SpecBatch
 from ss_taichi.evo.rtneat import DenseStore, RunResult, SteadyStateRun, first_match_many
 from ss_taichi.networks import Network
 
@@ -255,9 +255,9 @@ class LockstepRuns:
                 r.log_generation()
         self.rounds += 1
 
-    def _compile(self, specs: list) -> list[Network]:
+    def _compile(self, specs: list) -> SpecBatch:
         lay = self.runs[0].layout if self.runs else Layout()
-        return [network_from_spec(lay, sp) for sp in specs]
+        return SpecBatch(lay, specs)
 
     # ------------------------------------------------------------------------------------------ API
     def initialise(self) -> None:

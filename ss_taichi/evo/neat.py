@@ -17,12 +17,14 @@ Documented departures (see ``docs/algorithms.md``):
 
 from __future__ import annotations
 
+import itertools
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 
-from ss_taichi.networks import Connection, Network, Node
+from ss_taichi.networks import ACTIVATIONS, KIND_CODES, Connection, FlatNetworks, Network, Node
 
 __all__ = [
     "Layout",
@@ -31,6 +33,7 @@ __all__ = [
     "InnovationTracker",
     "seed_genome",
     "network_from_spec",
+    "SpecBatch",
     "spawn_genome",
     "mutate",
     "mutate_weights",
@@ -198,6 +201,52 @@ def network_from_spec(layout: Layout, spec: tuple) -> Network:
     """Build the :class:`Network` of a :meth:`Genome.spec` ``(hidden, src, dst, weight, enabled)``."""
     hidden, src, dst, weight, enabled = spec
     return Network(_nodes(layout, tuple(hidden)), tuple(map(Connection, src, dst, weight, enabled)))
+
+
+class SpecBatch(Sequence):
+    """A batch of :meth:`Genome.spec` phenotypes, read as a sequence of :class:`Network` objects.
+
+    Items are compiled lazily (:func:`network_from_spec`); :meth:`to_flat` gives the batch's
+    :class:`~ss_taichi.networks.FlatNetworks` straight from the specs, which is what
+    :func:`~ss_taichi.networks.pack_networks` uses — so the evaluation path builds no objects.
+    """
+
+    def __init__(self, layout: Layout, specs: Sequence[tuple]) -> None:
+        self.layout = layout
+        self.specs = list(specs)
+
+    def __len__(self) -> int:
+        return len(self.specs)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return SpecBatch(self.layout, self.specs[i])
+        return network_from_spec(self.layout, self.specs[i])
+
+    def to_flat(self) -> FlatNetworks:
+        specs, chain = self.specs, itertools.chain.from_iterable
+        node_arrays = [_node_arrays(self.layout, tuple(sp[0])) for sp in specs]
+        link_count = np.fromiter((len(sp[1]) for sp in specs), np.int64, len(specs))
+        total = int(link_count.sum())
+        return FlatNetworks(
+            node_count=np.fromiter((a[0].size for a in node_arrays), np.int64, len(specs)),
+            node_id=np.concatenate([a[0] for a in node_arrays]) if specs else np.zeros(0, np.int64),
+            node_kind=np.concatenate([a[1] for a in node_arrays]) if specs else np.zeros(0, np.int64),
+            node_activation=np.concatenate([a[2] for a in node_arrays]) if specs else np.zeros(0, np.int64),
+            link_count=link_count,
+            link_src=np.fromiter(chain(sp[1] for sp in specs), np.int64, total),
+            link_dst=np.fromiter(chain(sp[2] for sp in specs), np.int64, total),
+            link_weight=np.fromiter(chain(sp[3] for sp in specs), np.float64, total),
+            link_enabled=np.fromiter(chain(sp[4] for sp in specs), bool, total),
+        )
+
+
+@lru_cache(maxsize=4096)
+def _node_arrays(layout: Layout, hidden: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(ids, kind codes, activation codes)`` of :func:`_nodes` (cached like it)."""
+    nodes = _nodes(layout, hidden)
+    return (np.array([n.id for n in nodes], np.int64), np.array([KIND_CODES[n.kind] for n in nodes], np.int64),
+            np.array([ACTIVATIONS[n.activation] for n in nodes], np.int64))
 
 
 @lru_cache(maxsize=4096)

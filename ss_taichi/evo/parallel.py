@@ -23,7 +23,7 @@ import numpy as np
 
 from ss_taichi.evo.algorithms import SearchParams, validate
 from ss_taichi.evo.lockstep import STATE_VERSION, Evaluation, LockstepRuns, _as_callable, run_rounds
-from ss_taichi.evo.neat import Layout, network_from_spec
+from ss_taichi.evo.neat import Layout, SpecBatch
 from ss_taichi.evo.rtneat import RunResult
 
 __all__ = ["ParallelLockstepRuns"]
@@ -122,7 +122,7 @@ class ParallelLockstepRuns:
             specs += sp
             owners.append(ow)
             sizes.append(len(sp))
-        nets = [network_from_spec(self.layout, sp) for sp in specs]
+        nets = SpecBatch(self.layout, specs)
         t = time.perf_counter()
         ev = _as_callable(self.evaluator)(nets, np.concatenate(owners) if owners else np.zeros(0, np.int64))
         self.eval_seconds += time.perf_counter() - t
