@@ -15,7 +15,23 @@ name       scorer                                                    thesis
 ``nss``    λ·novelty + (1 − λ)·surprise                              Eq. 3.3, §5.1.1
 =========  ========================================================  =====================
 
-Per-maze defaults come from thesis Tables A.2 (chapter 4) and A.3 (chapter 5); see ``docs/algorithms.md``.
+Multi-objective algorithms: a :class:`~ss_taichi.evo.scorers.MultiObjectiveScorer` (one objective vector per
+individual) ranked by steady-state NSGA-II (:class:`~ss_taichi.evo.moo.ParetoReplacement`; ``moea="nsga3"`` for
+pymoo's NSGA-III survival):
+
+============  ==================================================  =====================
+name          objectives                                          thesis
+============  ==================================================  =====================
+``ns-ss``     novelty, surprise                                   §3.2, §5.1.1
+``ns-lc``     novelty, local competition (population ∪ archive)   Alg. 1, §6.1.1
+``ss-lc``     surprise, local competition (population only)       §3.3.1
+``nss-lc``    λ·novelty + (1 − λ)·surprise, local competition     §3.3.2, Eq. 3.4
+``ns-ss-lc``  novelty, surprise, local competition                §3.3.3
+``ssa-lc``    surprise vs predictions ∪ archive, LC (∪ archive)   §6.1.3
+============  ==================================================  =====================
+
+Per-maze defaults come from thesis Tables A.2 (chapter 4), A.3 (chapter 5) and A.4 / 6.2 (chapter 6, the default
+for the multi-objective algorithms); see ``docs/algorithms.md``.
 """
 
 from __future__ import annotations
@@ -29,8 +45,11 @@ from typing import Any
 
 from ss_taichi.errors import InputError
 from ss_taichi.evo.neat import NeatParams
+from ss_taichi.evo.moo import SURVIVALS, TIE_BREAKS, ParetoReplacement, ReplacementPolicy, SpeciesReplacement
 from ss_taichi.evo.novelty import METRICS, ArchiveParams
 from ss_taichi.evo.scorers import (
+    LocalCompetition,
+    MultiObjectiveScorer,
     NoveltyScorer,
     NoveltySurpriseScorer,
     ObjectiveScorer,
@@ -46,10 +65,21 @@ __all__ = [
     "defaults_for",
     "apply_overrides",
     "build_scorer",
+    "build_policy",
     "validate",
+    "MULTI_OBJECTIVE",
 ]
 
-ALGORITHMS = ("os", "rs", "ns", "ss", "ss-r", "ss-np", "nss")
+#: Multi-objective algorithm -> its objectives (:data:`ss_taichi.evo.scorers.OBJECTIVES`).
+MULTI_OBJECTIVE = {
+    "ns-ss": ("novelty", "surprise"),
+    "ns-lc": ("novelty", "local_competition"),
+    "ss-lc": ("surprise", "local_competition"),
+    "nss-lc": ("novelty_surprise", "local_competition"),
+    "ns-ss-lc": ("novelty", "surprise", "local_competition"),
+    "ssa-lc": ("surprise_archive", "local_competition"),
+}
+ALGORITHMS = ("os", "rs", "ns", "ss", "ss-r", "ss-np", "nss", *MULTI_OBJECTIVE)
 MAZES = ("medium", "hard", "very_hard", "extremely_hard", "generated")
 NORMALISATIONS = ("none", "running_max")
 
@@ -82,6 +112,12 @@ class SearchParams:
     archive_raise_above: int = 4
     archive_raise_factor: float = 1.2
     kmeans_max_iter: int = 100
+    n_lc: int = 5                       # local competition n_LC, Tables A.4 / 6.2 (10 for SS-LC)
+    #: Neighbours of local competition from population ∪ archive (None = algorithm default: all but SS-LC).
+    lc_archive: bool | None = None
+    moea: str = "nsga2"                 # steady-state NSGA-II (§3.3); "nsga3" = pymoo NSGA-III survival (§7.1.3)
+    moea_tie_break: str = "newborn"     # equally worst: remove the offspring if it is one of them, else the oldest
+    nsga3_partitions: int = 12          # Das-Dennis partitions of the NSGA-III reference directions
     #: Behaviour-space box ((x0, x1), (y0, y1)) for SS_r predictions (thesis maze sizes, §4.1.1).
     behaviour_bounds: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 300.0), (0.0, 150.0))
     #: None = algorithm default (objective search does not stop, maze-domain.md §7.1; all others stop).
@@ -122,6 +158,15 @@ _CH5 = {
     "extremely_hard": dict(k_ss=220, lam=0.6),
     "generated": dict(k_ss=200, lam=0.6),
 }
+# Tables A.4 and 6.2 (chapter 6); steps 400 on medium/hard as in §6.2.2's text (Table A.4 prints 300).
+_CH6 = {
+    "medium": dict(episode_steps=400, generations=300),
+    "hard": dict(episode_steps=400, generations=300),
+    "very_hard": dict(episode_steps=500, generations=1000),
+    "extremely_hard": dict(episode_steps=1000, generations=1000),
+    "generated": dict(episode_steps=300, generations=600),
+}
+_CH6_COMMON = dict(n_ns=15, k_ss=200, n_ss=2, history=2, lam=0.7)
 # Maze sizes, thesis §4.1.1 / Fig. 4.1 (generated mazes: 200 x 200, Fig. 4.7).
 _BOUNDS = {"medium": ((0.0, 300.0), (0.0, 150.0))}
 _DEFAULT_BOUNDS = ((0.0, 200.0), (0.0, 200.0))
@@ -130,21 +175,24 @@ _DEFAULT_BOUNDS = ((0.0, 200.0), (0.0, 200.0))
 def defaults_for(maze: str = "medium", algorithm: str = "ss", *, chapter: int | None = None) -> SearchParams:
     """Thesis defaults for ``algorithm`` on ``maze``.
 
-    ``chapter`` 4 uses Table A.2 (+ §4.1.3 n_SS); 5 uses Table A.3 (k_SS, λ, n_SS = 2). Default: 5 for ``nss``,
-    4 otherwise.
+    ``chapter`` 4 uses Table A.2 (+ §4.1.3 n_SS); 5 uses Table A.3 (k_SS, λ, n_SS = 2); 6 uses Tables A.4 and
+    6.2 (n_NS = 15, k_SS = 200, n_SS = 2, h = 2, λ = 0.7, n_LC = 5, 10 for SS-LC). Default: 6 for the
+    multi-objective algorithms, 5 for ``nss``, 4 otherwise.
     """
     if maze not in MAZES:
         raise InputError("--maze", "", f"expected one of {', '.join(MAZES)}, got {maze!r}")
     if algorithm not in ALGORITHMS:
         raise InputError("--algorithm", "", f"expected one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
     if chapter is None:
-        chapter = 5 if algorithm == "nss" else 4
-    if chapter not in (4, 5):
-        raise InputError("--chapter", "", f"expected 4 or 5, got {chapter!r}")
+        chapter = 6 if algorithm in MULTI_OBJECTIVE else 5 if algorithm == "nss" else 4
+    if chapter not in (4, 5, 6):
+        raise InputError("--chapter", "", f"expected 4, 5 or 6, got {chapter!r}")
     values: dict[str, Any] = dict(_CH4[maze])
     values["lam"] = _CH5[maze]["lam"]
     if chapter == 5:
         values.update(_CH5[maze], n_ss=2)
+    if chapter == 6:
+        values.update(_CH6[maze], **_CH6_COMMON, n_lc=10 if algorithm == "ss-lc" else 5)
     params = SearchParams(algorithm=algorithm, maze=maze, behaviour_bounds=_BOUNDS.get(maze, _DEFAULT_BOUNDS),
                           **values)
     validate(params)
@@ -199,6 +247,15 @@ def validate(p: SearchParams) -> SearchParams:
     need(isinstance(p.offspring_per_step, int) and 1 <= p.offspring_per_step <= p.population_size,
          "offspring_per_step", f"must be an integer in [1, population_size ({p.population_size})], "
          f"got {p.offspring_per_step!r}")
+    need(isinstance(p.n_lc, int) and p.n_lc >= 1, "n_lc", f"must be an integer >= 1, got {p.n_lc!r}")
+    need(p.lc_archive in (None, True, False), "lc_archive", f"must be true, false or null, got {p.lc_archive!r}")
+    need(p.moea in SURVIVALS, "moea", f"expected one of {', '.join(SURVIVALS)}, got {p.moea!r}")
+    need(p.moea == "nsga2" or p.algorithm in MULTI_OBJECTIVE, "moea",
+         f"{p.moea} needs a multi-objective algorithm ({', '.join(MULTI_OBJECTIVE)}), got {p.algorithm!r}")
+    need(p.moea_tie_break in TIE_BREAKS, "moea_tie_break",
+         f"expected one of {', '.join(TIE_BREAKS)}, got {p.moea_tie_break!r}")
+    need(isinstance(p.nsga3_partitions, int) and p.nsga3_partitions >= 1, "nsga3_partitions",
+         f"must be an integer >= 1, got {p.nsga3_partitions!r}")
     n = p.neat
     for name in ("survival_thresh", "mutate_only_prob", "mutate_link_weights_prob", "mutate_toggle_enable_prob",
                  "mutate_gene_reenable_prob", "mutate_add_node_prob", "mutate_add_link_prob",
@@ -284,4 +341,23 @@ def build_scorer(p: SearchParams) -> Scorer:
     if p.algorithm == "nss":
         return NoveltySurpriseScorer(NoveltyScorer(k=p.n_ns, archive=p.archive), surprise("predict"),
                                      lam=p.lam, normalise=p.nss_normalise)
+    if p.algorithm in MULTI_OBJECTIVE:
+        objectives = MULTI_OBJECTIVE[p.algorithm]
+        use_archive = (p.algorithm != "ss-lc") if p.lc_archive is None else bool(p.lc_archive)
+        needs_novelty = bool({"novelty", "novelty_surprise", "surprise_archive"} & set(objectives)) or (
+            "local_competition" in objectives and use_archive)
+        needs_surprise = bool({"surprise", "novelty_surprise", "surprise_archive"} & set(objectives))
+        lc = LocalCompetition(p.n_lc, use_archive, p.metric) if "local_competition" in objectives else None
+        return MultiObjectiveScorer(objectives,
+                                    novelty=NoveltyScorer(k=p.n_ns, archive=p.archive) if needs_novelty else None,
+                                    surprise=surprise("predict") if needs_surprise else None, lc=lc, lam=p.lam,
+                                    normalise=p.nss_normalise)
     raise InputError("--algorithm", "", f"expected one of {', '.join(ALGORITHMS)}, got {p.algorithm!r}")
+
+
+def build_policy(p: SearchParams) -> ReplacementPolicy:
+    """Who breeds and who is removed: rtNEAT species replacement for single scores, steady-state NSGA-II (or
+    NSGA-III with ``moea="nsga3"``) for the multi-objective algorithms."""
+    if p.algorithm in MULTI_OBJECTIVE:
+        return ParetoReplacement(p.moea, p.moea_tie_break, p.nsga3_partitions)
+    return SpeciesReplacement()

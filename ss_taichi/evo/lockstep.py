@@ -170,7 +170,8 @@ class LockstepRuns:
                 if r.births > 0:
                     r.log_generation()
             self.scorer.update_model([r.scorer_state for r in up], [r.population_behaviour() for r in up],
-                                     [r.rng for r in up], initial=False)
+                                     [r.rng for r in up], initial=False,
+                                     distances=[r.population_distance() for r in up])
             if self.scorer.rescore_after_update:
                 self._rescore(up)
         rs = [r for r in runs if r.needs_rescore(r.births)]
@@ -204,10 +205,11 @@ class LockstepRuns:
             start += p
         runs = self.runs
         self.scorer.begin([r.scorer_state for r in runs], [r.population_behaviour() for r in runs],
-                          [r.rng for r in runs])
+                          [r.rng for r in runs], distances=[r.population_distance() for r in runs])
         self._score(runs, [list(r.order) for r in runs], rescore=False)
         self.scorer.update_model([r.scorer_state for r in runs], [r.population_behaviour() for r in runs],
-                                 [r.rng for r in runs], initial=True)
+                                 [r.rng for r in runs], initial=True,
+                                 distances=[r.population_distance() for r in runs])
         for r in runs:
             r.finish_initial()
         self.initialised = True

@@ -97,6 +97,8 @@ class NoveltyArchive:
 
     Attributes:
         points: ``(size, d)`` archived behaviours (a view of the internal buffer).
+        values: ``(size,)`` a value recorded with each point (the final distance to the goal, for local
+            competition against the archive); NaN where :meth:`admission_pass` was given none.
         threshold: current admission threshold.
         added_since_update: admissions since the last :meth:`update_threshold`.
     """
@@ -104,6 +106,7 @@ class NoveltyArchive:
     def __init__(self, params: ArchiveParams, dim: int = 2) -> None:
         self.params = params
         self._buf = np.zeros((64, dim))
+        self._vals = np.full(64, np.nan)
         self.size = 0
         self.threshold = float(params.threshold)
         self.timeout = 0
@@ -113,10 +116,23 @@ class NoveltyArchive:
     def points(self) -> np.ndarray:
         return self._buf[: self.size]
 
-    def _append(self, point: np.ndarray) -> None:
+    @property
+    def values(self) -> np.ndarray:
+        if getattr(self, "_vals", None) is None:  # archive pickled before values existed
+            self._vals = np.full(len(self._buf), np.nan)
+        return self._vals[: self.size]
+
+    def _append(self, point: np.ndarray, value: float = np.nan) -> None:
         if self.size == len(self._buf):
             self._buf = np.concatenate([self._buf, np.zeros_like(self._buf)])
+        if getattr(self, "_vals", None) is None or len(self._vals) < len(self._buf):
+            vals = np.full(len(self._buf), np.nan)
+            old = getattr(self, "_vals", None)
+            if old is not None:
+                vals[: len(old)] = old
+            self._vals = vals
         self._buf[self.size] = point
+        self._vals[self.size] = value
         self.size += 1
         self.added_since_update += 1
 
@@ -135,27 +151,28 @@ class NoveltyArchive:
             self.threshold *= p.raise_factor
         self.added_since_update = 0
 
-    def admission_pass(self, behaviours: np.ndarray) -> int:
+    def admission_pass(self, behaviours: np.ndarray, values: np.ndarray | None = None) -> int:
         """Test every behaviour in order (``(n, d)``): admit if nearest-archive distance > threshold (strict).
 
-        An empty archive admits the first one unconditionally; admitted points count for later ones. Returns the
-        number admitted.
+        An empty archive admits the first one unconditionally; admitted points count for later ones. ``values``
+        (``(n,)``, optional) are stored with the admitted points (:attr:`values`). Returns the number admitted.
         """
         behaviours = np.asarray(behaviours, np.float64)
+        vals = np.full(len(behaviours), np.nan) if values is None else np.asarray(values, np.float64)
         metric = self.params.metric
         added = 0
         if len(behaviours) == 0:
             return 0
         start = 0
         if self.size == 0:
-            self._append(behaviours[0])
+            self._append(behaviours[0], vals[0])
             added += 1
             start = 1
         # Distances to the archive as it was, then updated incrementally with new admissions.
         nearest = pairwise_distance(behaviours[start:], self.points, metric).min(axis=1)
         for j in range(start, len(behaviours)):
             if nearest[j - start] > self.threshold:
-                self._append(behaviours[j])
+                self._append(behaviours[j], vals[j])
                 added += 1
                 rest = behaviours[j + 1:]
                 if len(rest):

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ss_taichi.evo.algorithms import SearchParams
+from ss_taichi.evo.algorithms import SearchParams, build_policy
 from ss_taichi.evo.neat import (
     Genome,
     InnovationTracker,
@@ -29,6 +29,7 @@ from ss_taichi.evo.neat import (
     seed_genome,
     spawn_genome,
 )
+from ss_taichi.evo.moo import ReplacementPolicy, SpeciesReplacement
 from ss_taichi.evo.scorers import ScoreBatch, Scorer
 
 __all__ = ["Species", "Child", "GenerationStats", "RunResult", "SteadyStateRun", "DenseStore", "first_match_many"]
@@ -109,10 +110,14 @@ class SteadyStateRun:
         behaviour: ``(C, 2)`` final positions (``inf`` for free slots); ``distance``, ``fitness``: ``(C,)``.
         species: species in creation order; ``spid``: ``(C,)`` species id of each slot.
         compat: ``(C, C)`` cached compatibilities (NaN = not computed yet).
+        objectives: ``(C, m)`` objective vectors of multi-objective scorers (``m = scorer.n_objectives``; unused,
+            ``(C, 1)``, for single scores); ``fitness`` then holds the first objective (logs only).
+        policy: who breeds and who is removed (:mod:`ss_taichi.evo.moo`; default from the algorithm,
+            :func:`~ss_taichi.evo.algorithms.build_policy`); ``policy_state`` its per-run cache.
     """
 
     def __init__(self, params: SearchParams, scorer: Scorer, run_index: int, seed_sequence: np.random.SeedSequence,
-                 layout: Layout | None = None) -> None:
+                 layout: Layout | None = None, policy: ReplacementPolicy | None = None) -> None:
         self.params = params
         self.neat = params.neat
         self.scorer = scorer
@@ -125,6 +130,7 @@ class SteadyStateRun:
         self.behaviour = np.full((cap, 2), np.inf)  # free slots are infinitely far (novelty k-NN)
         self.distance = np.full(cap, np.inf)
         self.fitness = np.zeros(cap)
+        self.objectives = np.zeros((cap, max(1, int(getattr(scorer, "n_objectives", 1)))))
         self.spid = np.full(cap, -1, np.int64)
         self.order: list[int] = []
         self.alive = np.zeros(cap, bool)  # slot is in ``order``
@@ -151,6 +157,8 @@ class SteadyStateRun:
         self.best_distance = np.inf
         self.stats: list[GenerationStats] = []
         self._positions = np.zeros((0, 2), np.float32)
+        self.policy = policy if policy is not None else build_policy(params)
+        self.policy_state = self.policy.new_state(self)
 
     # ------------------------------------------------------------------------------- population basics
     def _take_slot(self, genome: Genome, invalidate: bool = True) -> int:
@@ -212,6 +220,10 @@ class SteadyStateRun:
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
+        if "policy" not in state:  # checkpoint of an earlier version: rtNEAT
+            self.policy = SpeciesReplacement()
+            self.policy_state = None
+            self.objectives = np.zeros((self.capacity, 1))
         if "alive" not in state:  # checkpoint of an earlier version: derive the slot flags from ``order``
             self.alive = np.zeros(self.capacity, bool)
             self.alive[self.order] = True
@@ -252,6 +264,10 @@ class SteadyStateRun:
     def population_behaviour(self) -> np.ndarray:
         """``(P', 2)`` behaviours in population order."""
         return self.behaviour[self.order]
+
+    def population_distance(self) -> np.ndarray:
+        """``(P',)`` final distances to the goal in population order."""
+        return self.distance[self.order]
 
     def _compat_block(self, rows: list[int], cols: list[int]) -> np.ndarray:
         """``(len(rows), len(cols))`` compatibilities, filling the cache where unknown."""
@@ -378,10 +394,18 @@ class SteadyStateRun:
 
     def score_batch(self, slots: list[int]) -> ScoreBatch:
         s = np.asarray(slots, np.int64)
-        return ScoreBatch(s, self.behaviour[s], self.distance[s], self.behaviour)
+        return ScoreBatch(s, self.behaviour[s], self.distance[s], self.behaviour, self.distance)
 
     def set_scores(self, slots, scores: np.ndarray) -> None:
-        self.fitness[np.asarray(slots, np.int64)] = scores
+        """``(q,)`` scores, or ``(q, m)`` objective vectors (``fitness`` then takes the first objective)."""
+        s = np.asarray(slots, np.int64)
+        scores = np.asarray(scores, np.float64)
+        if scores.ndim == 2:
+            self.objectives[s] = scores
+            self.fitness[s] = scores[:, 0]
+            self.policy.scores_changed(self)
+        else:
+            self.fitness[s] = scores
 
     def finish_initial(self) -> None:
         """§7.2 step 5: rank each species' members by fitness and compute the averages; first log row."""
@@ -541,9 +565,28 @@ class SteadyStateRun:
         for k in range(count):
             if reset and (self.births + k) % reset == 0:
                 self.tracker.clear()
-            g = self._reproduce_one(self._choose_species())
-            kids.append(Child(g))
+            kids.append(Child(self.policy.breed(self)))
         return kids
+
+    def _breed(self, mom: int, dad: int) -> Genome:
+        """One offspring of the parents in slots ``mom`` and ``dad`` (chosen by a policy), with rtNEAT's operator
+        probabilities: mutation only with ``mutate_only_prob`` (of ``mom``); else crossover (multipoint with
+        ``mate_multipoint_prob``, else averaging), then mutation unless ``mate_only_prob`` says mating only (always
+        mutated when both parents are identical)."""
+        p = self.neat
+        rng = self.rng
+        gm, gd = self.genomes[mom], self.genomes[dad]
+        if mom == dad or rng.random() < p.mutate_only_prob:
+            child = gm.copy()
+            mutate(child, self.tracker, rng, p)
+            return child
+        average = not (rng.random() < p.mate_multipoint_prob)
+        child = crossover(gm, gd, rng, average=average)
+        same = (gm.innov.shape == gd.innov.shape and bool((gm.innov == gd.innov).all())
+                and bool((gm.mutnum == gd.mutnum).all()))
+        if rng.random() > p.mate_only_prob or same:
+            mutate(child, self.tracker, rng, p)
+        return child
 
     def place(self, child: Child) -> int:
         """Add the offspring to the population and to the first compatible species (or a new one)."""
@@ -558,14 +601,12 @@ class SteadyStateRun:
         The average only depends on the species' own members, so when the worst is removed it is computed after
         the removal, once, and skipped when ``remove_worst`` already re-estimated that same species.
         """
-        sp = self.sp_by_id[int(self.spid[slot])]
         self.births += 1
         if self.solved_at is not None and self.params.stops_at_solution:
             self.stopped = True
-            self._estimate(sp)
+            self._estimate(self.sp_by_id[int(self.spid[slot])])
             return
-        if self.remove_worst() is not sp:
-            self._estimate(sp)
+        self.policy.insert(self, slot)
 
     def remove_worst(self) -> Species:
         """Remove the organism with the lowest fitness ÷ species size; ties go to the earliest (§7.3 step 7).
@@ -586,6 +627,10 @@ class SteadyStateRun:
         else:  # NaN keys: the first NaN in population order, as argmin over ``order`` would pick
             order = np.asarray(self.order, np.int64)
             victim = int(order[int(np.argmin(key[order]))])
+        return self._remove_slot(victim)
+
+    def _remove_slot(self, victim: int) -> Species:
+        """Remove the organism in slot ``victim``; returns its species (re-estimated, or dropped if emptied)."""
         sp = self.sp_by_id[int(self.spid[victim])]
         self._leave(victim, sp)
         if sp.members:

@@ -25,7 +25,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ss_taichi.evo.novelty import ArchiveParams, NoveltyArchive, knn_mean
+from ss_taichi.evo.novelty import ArchiveParams, NoveltyArchive, knn_mean, pairwise_distance
 from ss_taichi.evo.surprise import SurpriseModel, surprise_scores
 
 __all__ = [
@@ -36,6 +36,10 @@ __all__ = [
     "NoveltyScorer",
     "SurpriseScorer",
     "NoveltySurpriseScorer",
+    "local_competition",
+    "LocalCompetition",
+    "MultiObjectiveScorer",
+    "OBJECTIVES",
     "SCORERS",
     "make_scorer",
     "objective_fitness",
@@ -57,12 +61,15 @@ class ScoreBatch:
         distance: ``(q,)`` their final distances to the goal.
         population: ``(C, 2)`` behaviours of the current population (queries included); rows of free slots
             hold ``inf`` and must be ignored (they never rank among the nearest).
+        population_distance: ``(C,)`` final distances to the goal of the same slots (local competition), or
+            ``None`` when the driver does not provide them.
     """
 
     slots: np.ndarray
     behaviour: np.ndarray
     distance: np.ndarray
     population: np.ndarray
+    population_distance: np.ndarray | None = None
 
 
 class Scorer(ABC):
@@ -76,12 +83,24 @@ class Scorer(ABC):
         """Per-run state (``capacity`` = maximum population slots)."""
         return None
 
-    def begin(self, states: list, populations: list[np.ndarray], rngs: list[np.random.Generator]) -> None:
-        """Called once on the evaluated initial population, before its first scoring."""
+    #: Number of objectives: 1 = a ``(q,)`` score per individual; ``m > 1`` = ``(q, m)`` objective vectors
+    #: (:class:`MultiObjectiveScorer`, ranked by a Pareto replacement policy, :mod:`ss_taichi.evo.moo`).
+    n_objectives: int = 1
+
+    def begin(self, states: list, populations: list[np.ndarray], rngs: list[np.random.Generator], *,
+              distances: list[np.ndarray] | None = None) -> None:
+        """Called once on the evaluated initial population, before its first scoring.
+
+        ``distances`` (optional, aligned with ``populations``): ``(P,)`` final distances to the goal.
+        """
 
     def update_model(self, states: list, populations: list[np.ndarray], rngs: list[np.random.Generator],
-                     *, initial: bool) -> None:
-        """Generation boundary (every ``P`` births; ``initial`` = right after the initial scoring)."""
+                     *, initial: bool, distances: list[np.ndarray] | None = None) -> None:
+        """Generation boundary (every ``P`` births; ``initial`` = right after the initial scoring).
+
+        ``distances`` (optional, aligned with ``populations``): ``(P,)`` final distances to the goal (stored with
+        archived behaviours for local competition).
+        """
 
     @abstractmethod
     def score(self, states: list, batches: list[ScoreBatch], rngs: list[np.random.Generator], *,
@@ -140,11 +159,11 @@ class NoveltyScorer(Scorer):
     def new_state(self, capacity):
         return _NoveltyState(NoveltyArchive(self.archive_params))
 
-    def update_model(self, states, populations, rngs, *, initial):
-        for st, pop in zip(states, populations):
+    def update_model(self, states, populations, rngs, *, initial, distances=None):
+        for j, (st, pop) in enumerate(zip(states, populations)):
             if not initial:
                 st.archive.update_threshold()
-            st.archive.admission_pass(pop)
+            st.archive.admission_pass(pop, None if distances is None else distances[j])
 
     def score(self, states, batches, rngs, *, rescore):
         metric = self.archive_params.metric
@@ -208,11 +227,11 @@ class SurpriseScorer(Scorer):
     def new_state(self, capacity):
         return SurpriseModel(self.k, self.h, self.mode, self.bounds, self.max_iter)
 
-    def begin(self, states, populations, rngs):
+    def begin(self, states, populations, rngs, *, distances=None):
         for model, pop, rng in zip(states, populations, rngs):
             model.update(pop, rng)
 
-    def update_model(self, states, populations, rngs, *, initial):
+    def update_model(self, states, populations, rngs, *, initial, distances=None):
         if initial:
             return  # the initial update happened in begin(), before the first scoring
         for model, pop, rng in zip(states, populations, rngs):
@@ -292,11 +311,11 @@ class NoveltySurpriseScorer(Scorer):
         # third entry: running maxima [novelty, surprise] for normalise="running_max"
         return (self.novelty.new_state(capacity), self.surprise.new_state(capacity), np.full(2, 1e-12))
 
-    def begin(self, states, populations, rngs):
+    def begin(self, states, populations, rngs, *, distances=None):
         self.surprise.begin([s[1] for s in states], populations, rngs)
 
-    def update_model(self, states, populations, rngs, *, initial):
-        self.novelty.update_model([s[0] for s in states], populations, rngs, initial=initial)
+    def update_model(self, states, populations, rngs, *, initial, distances=None):
+        self.novelty.update_model([s[0] for s in states], populations, rngs, initial=initial, distances=distances)
         self.surprise.update_model([s[1] for s in states], populations, rngs, initial=initial)
 
     def score(self, states, batches, rngs, *, rescore):
@@ -314,6 +333,182 @@ class NoveltySurpriseScorer(Scorer):
         return {**self.novelty.stats(state[0]), **self.surprise.stats(state[1])}
 
 
+def local_competition(queries: np.ndarray, query_distance: np.ndarray, refs: np.ndarray, ref_distance: np.ndarray,
+                      n: int, metric: str = "euclidean") -> np.ndarray:
+    """Local competition, thesis Algorithm 1: ``lc(i) = n - #{j among the n nearest refs : f(i) < f(j)}``.
+
+    ``f`` is closeness to the goal, so ``f(i) < f(j)`` iff ``d_i > d_j`` for the final distances to the goal ``d``:
+    lc counts the nearest neighbours that ``i`` is at least as close to the goal as (equal distances count as
+    outperformed, as ``f(i) < f(T_j)`` is strict in Algorithm 1). When the references hold the query itself (the
+    population does), it is one of its own nearest (distance 0) and always counts, as in Algorithm 1 where
+    ``T = Pop ∪ A`` contains ``i``. Neighbours at equal behaviour distance are taken in reference order (stable).
+    With fewer than ``n`` references all of them are used and lc is relative to ``n`` as written.
+
+    Args:
+        queries: ``(q, d)`` behaviours; query_distance: ``(q,)`` their final distances to the goal.
+        refs: ``(m, d)`` neighbour behaviours (finite rows only); ref_distance: ``(m,)``.
+        n: neighbourhood size n_LC.
+    Returns:
+        ``(q,)`` float64 scores in ``[n - min(n, m), n]``.
+    """
+    queries = np.asarray(queries, np.float64)
+    refs = np.asarray(refs, np.float64)
+    q, m = len(queries), len(refs)
+    if q == 0:
+        return np.zeros(0)
+    if m == 0:
+        return np.full(q, float(n))
+    kk = min(n, m)
+    d = pairwise_distance(queries, refs, metric)
+    near = np.argsort(d, axis=1, kind="stable")[:, :kk]
+    better = np.asarray(ref_distance, np.float64)[near] < np.asarray(query_distance, np.float64)[:, None]
+    return float(n) - better.sum(axis=1).astype(np.float64)
+
+
+@dataclass(frozen=True)
+class LocalCompetition:
+    """Local-competition settings: ``n`` nearest neighbours; ``use_archive`` = neighbours from population ∪
+    novelty archive (NS-LC, NSS-LC, NS-SS-LC, SSA-LC) or the population only (SS-LC, thesis §3.3.1)."""
+
+    n: int = 5
+    use_archive: bool = True
+    metric: str = "euclidean"
+
+
+#: Objective names understood by :class:`MultiObjectiveScorer`.
+OBJECTIVES = ("novelty", "surprise", "novelty_surprise", "surprise_archive", "local_competition")
+
+
+@dataclass
+class _MultiState:
+    novelty: Any = None
+    surprise: Any = None
+    maxima: np.ndarray | None = None  # running maxima [novelty, surprise] for normalise="running_max"
+
+
+class MultiObjectiveScorer(Scorer):
+    """A vector of scores per individual: the objectives of a multi-objective (QD) algorithm, ``(q, m)`` per run.
+
+    Each objective is computed from shared components, so a novelty archive or a surprise model exists once per
+    run however many objectives use it:
+
+    * ``"novelty"`` -- Eq. 2.3 (:class:`NoveltyScorer`; its archive is *the* archive of the run);
+    * ``"surprise"`` -- Eq. 3.2 (:class:`SurpriseScorer`, U[0, 1) while the model has < h generations);
+    * ``"novelty_surprise"`` -- ``lam * novelty + (1 - lam) * surprise`` (Eq. 3.4, NSS-LC);
+    * ``"surprise_archive"`` -- SSA-LC (§6.1.3): mean distance to the ``n_SS`` nearest of predictions ∪ novelty
+      archive (U[0, 1) while the model is not ready);
+    * ``"local_competition"`` -- :func:`local_competition` over population (∪ archive if ``lc.use_archive``).
+
+    The archive is kept (admission by the dynamic threshold, thesis §6.1.3 "identical to NS-LC") whenever
+    ``novelty`` is given, even if no objective is the novelty score itself (SSA-LC). All objectives are maximised.
+    The population is re-scored after every model update (thesis Fig. 3.2: "we then re-evaluate the entire
+    population and recompute the non-domination fronts").
+    """
+
+    name = "multi-objective"
+    rescore_after_update = True
+
+    def __init__(self, objectives: tuple[str, ...], *, novelty: NoveltyScorer | None = None,
+                 surprise: SurpriseScorer | None = None, lc: LocalCompetition | None = None, lam: float = 0.7,
+                 normalise: str = "none") -> None:
+        unknown = [o for o in objectives if o not in OBJECTIVES]
+        if unknown or len(objectives) < 2:
+            raise ValueError(f"objectives must be >= 2 of {OBJECTIVES}, got {objectives!r}")
+        needs_novelty = {"novelty", "novelty_surprise", "surprise_archive"} & set(objectives)
+        needs_surprise = {"surprise", "novelty_surprise", "surprise_archive"} & set(objectives)
+        if needs_novelty and novelty is None:
+            raise ValueError(f"objectives {sorted(needs_novelty)} need a novelty scorer")
+        if needs_surprise and surprise is None:
+            raise ValueError(f"objectives {sorted(needs_surprise)} need a surprise scorer")
+        if "local_competition" in objectives and lc is None:
+            raise ValueError("local_competition needs lc settings")
+        if lc is not None and lc.use_archive and novelty is None:
+            raise ValueError("local competition against the archive needs a novelty scorer (the archive keeper)")
+        self.objectives = tuple(objectives)
+        self.novelty = novelty
+        self.surprise = surprise
+        self.lc = lc
+        self.lam = lam
+        self.normalise = normalise
+
+    @property
+    def n_objectives(self) -> int:  # type: ignore[override]
+        return len(self.objectives)
+
+    def new_state(self, capacity):
+        return _MultiState(self.novelty.new_state(capacity) if self.novelty else None,
+                           self.surprise.new_state(capacity) if self.surprise else None, np.full(2, 1e-12))
+
+    def begin(self, states, populations, rngs, *, distances=None):
+        if self.surprise is not None:
+            self.surprise.begin([s.surprise for s in states], populations, rngs)
+
+    def update_model(self, states, populations, rngs, *, initial, distances=None):
+        if self.novelty is not None:
+            self.novelty.update_model([s.novelty for s in states], populations, rngs, initial=initial,
+                                      distances=distances)
+        if self.surprise is not None:
+            self.surprise.update_model([s.surprise for s in states], populations, rngs, initial=initial)
+
+    def _surprise_archive(self, states, batches, rngs) -> list[np.ndarray]:
+        out = []
+        for st, b, rng in zip(states, batches, rngs):
+            model = st.surprise
+            if model.predictions is None:
+                out.append(rng.random(len(b.slots)))
+                continue
+            arch = st.novelty.archive
+            refs = np.concatenate([model.predictions, arch.points]) if arch.size else model.predictions
+            out.append(knn_mean(b.behaviour, refs, self.surprise.n, self.surprise.metric))
+        return out
+
+    def _local_competition(self, states, batches) -> list[np.ndarray]:
+        out = []
+        for st, b in zip(states, batches):
+            if b.population_distance is None:
+                raise ValueError("local competition needs ScoreBatch.population_distance")
+            live = np.isfinite(b.population[:, 0])
+            refs, ref_d = b.population[live], b.population_distance[live]
+            if self.lc.use_archive and st.novelty.archive.size:
+                arch = st.novelty.archive
+                refs = np.concatenate([refs, arch.points])
+                ref_d = np.concatenate([ref_d, arch.values])
+            out.append(local_competition(b.behaviour, b.distance, refs, ref_d, self.lc.n, self.lc.metric))
+        return out
+
+    def score(self, states, batches, rngs, *, rescore):
+        objs = set(self.objectives)
+        parts: dict[str, list[np.ndarray]] = {}
+        # Random scores (surprise model not ready) are drawn in this fixed order: surprise, surprise_archive.
+        if objs & {"novelty", "novelty_surprise"}:
+            parts["novelty"] = self.novelty.score([s.novelty for s in states], batches, rngs, rescore=rescore)
+        if objs & {"surprise", "novelty_surprise"}:
+            parts["surprise"] = self.surprise.score([s.surprise for s in states], batches, rngs, rescore=rescore)
+        if "novelty_surprise" in objs:
+            n, s_ = parts["novelty"], parts["surprise"]
+            if self.normalise == "running_max":
+                for st, a, b in zip(states, n, s_):
+                    st.maxima[0] = max(st.maxima[0], float(a.max()) if a.size else 0.0)
+                    st.maxima[1] = max(st.maxima[1], float(b.max()) if b.size else 0.0)
+                n = [a / st.maxima[0] for st, a in zip(states, n)]
+                s_ = [b / st.maxima[1] for st, b in zip(states, s_)]
+            parts["novelty_surprise"] = [self.lam * a + (1.0 - self.lam) * b for a, b in zip(n, s_)]
+        if "surprise_archive" in objs:
+            parts["surprise_archive"] = self._surprise_archive(states, batches, rngs)
+        if "local_competition" in objs:
+            parts["local_competition"] = self._local_competition(states, batches)
+        return [np.column_stack([np.asarray(parts[o][j], np.float64) for o in self.objectives])
+                for j in range(len(batches))]
+
+    def stats(self, state):
+        out = {}
+        if self.novelty is not None:
+            out.update(self.novelty.stats(state.novelty))
+        if self.surprise is not None:
+            out.update(self.surprise.stats(state.surprise))
+        return out
+
+
 #: Scorer name -> class. Algorithms compose these (``ss_taichi.evo.algorithms.ALGORITHMS``).
 SCORERS: dict[str, type[Scorer]] = {
     "objective": ObjectiveScorer,
@@ -321,6 +516,7 @@ SCORERS: dict[str, type[Scorer]] = {
     "novelty": NoveltyScorer,
     "surprise": SurpriseScorer,
     "novelty-surprise": NoveltySurpriseScorer,
+    "multi-objective": MultiObjectiveScorer,
 }
 
 

@@ -1,0 +1,261 @@
+"""Pareto ranking glue (pymoo) and the replacement policies of the steady-state loop.
+
+Multi-objective algorithms (NS-SS, NS-LC, SS-LC, NSS-LC, NS-SS-LC, SSA-LC; thesis §3.3, Fig. 3.2, §5.1.1, §6.1.1)
+run the same steady-state NEAT loop as the single-score ones (:mod:`ss_taichi.evo.rtneat`); only *who breeds* and
+*who is removed* change. That choice is a :class:`ReplacementPolicy` picked by the algorithm
+(:func:`ss_taichi.evo.algorithms.build_policy`):
+
+* :class:`SpeciesReplacement` -- rtNEAT (maze-domain.md §7.3): roulette over species averages, removal of the
+  lowest fitness / species size.
+* :class:`ParetoReplacement` -- steady-state NSGA-II (Deb et al. 2002; Li et al. 2017): parents by binary
+  tournament on (rank, crowding distance); after each birth the population plus the offspring is sorted into
+  non-dominated fronts and the worst individual -- last front, smallest crowding distance -- is removed, which is
+  the offspring itself when it is the worst ("replaced if the offspring is better"). ``survival="nsga3"`` removes
+  the individual that pymoo's NSGA-III reference-direction survival drops instead (thesis §7.1.3).
+
+Scores are maximised everywhere in this package; they are negated only at the pymoo calls below (pymoo
+minimises). Ranks come from pymoo's :class:`NonDominatedSorting` (moocore ``pareto_rank`` in pymoo 0.6.2; pin
+``moocore>=0.3.2`` for duplicate rows), crowding distances from pymoo's ``"cd"`` crowding function.
+
+Fronts after an insertion: the removed individual is in the last front, so it dominates nobody and the ranks of
+the others do not change; the ranks of ``P + 1`` individuals are therefore recomputed once per birth (a full sort,
+≈ 0.1 ms at P = 250, the same fronts Li et al.'s ENLU update produces) and crowding distances are computed per front
+only when needed (a tournament between equal ranks, or the removal).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ss_taichi.evo.neat import Genome
+    from ss_taichi.evo.rtneat import SteadyStateRun
+
+__all__ = [
+    "pareto_ranks",
+    "crowding_distances",
+    "rank_and_crowding",
+    "binary_tournament",
+    "ReplacementPolicy",
+    "SpeciesReplacement",
+    "ParetoReplacement",
+    "SURVIVALS",
+    "TIE_BREAKS",
+]
+
+SURVIVALS = ("nsga2", "nsga3")
+#: Who is removed when several last-front individuals share the smallest crowding distance.
+TIE_BREAKS = ("newborn", "oldest")
+
+
+def pareto_ranks(F: np.ndarray) -> np.ndarray:
+    """Non-dominated rank (0 = first front) of each row of the ``(n, m)`` *maximised* objectives ``F``.
+
+    Calls pymoo's :class:`NonDominatedSorting` on ``-F``; equal rows get equal ranks. Returns ``(n,)`` int64.
+    """
+    from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting  # noqa: PLC0415
+
+    F = np.asarray(F, np.float64)
+    if len(F) == 0:
+        return np.zeros(0, np.int64)
+    _, rank = NonDominatedSorting().do(-F, return_rank=True)
+    return np.asarray(rank, np.int64)
+
+
+def crowding_distances(F: np.ndarray) -> np.ndarray:
+    """Crowding distance of each row of one front ``(n, m)`` (maximised objectives), from pymoo's ``"cd"``.
+
+    pymoo conventions: extremes of each objective get ``inf``; gaps are normalised per objective by its range (an
+    objective with zero range contributes 0) and summed over objectives divided by ``m``; fronts of one or two
+    points are all ``inf``; duplicate rows are not filtered (ties are ordered stably by row).
+    """
+    from pymoo.operators.survival.rank_and_crowding.metrics import get_crowding_function  # noqa: PLC0415
+
+    F = np.asarray(F, np.float64)
+    if len(F) == 0:
+        return np.zeros(0)
+    return np.asarray(get_crowding_function("cd").do(-F), np.float64)
+
+
+def rank_and_crowding(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(ranks, crowding)`` of every row of ``F`` (maximised), crowding computed within each front."""
+    rank = pareto_ranks(F)
+    crowd = np.zeros(len(F))
+    for r in np.unique(rank):
+        idx = np.flatnonzero(rank == r)
+        crowd[idx] = crowding_distances(F[idx])
+    return rank, crowd
+
+
+def binary_tournament(a: int, b: int, rank: np.ndarray, crowding, rng: np.random.Generator) -> int:
+    """NSGA-II's crowded comparison of individuals ``a`` and ``b`` (indices into ``rank``): the lower rank wins,
+    then the larger crowding distance (``crowding(i)`` is called only for equal ranks; ``None`` skips it), then a
+    coin flip (pymoo's ``compare(..., return_random_if_equal=True)`` semantics)."""
+    from pymoo.operators.selection.tournament import compare  # noqa: PLC0415
+
+    w = compare(a, rank[a], b, rank[b], method="smaller_is_better")
+    if w is not None:
+        return int(w)
+    if crowding is not None:
+        w = compare(a, crowding(a), b, crowding(b), method="larger_is_better")
+        if w is not None:
+            return int(w)
+    return int(a if rng.random() < 0.5 else b)
+
+
+class ReplacementPolicy:
+    """Who breeds and who is removed in a :class:`~ss_taichi.evo.rtneat.SteadyStateRun` (stateless; per-run state
+    is created by :meth:`new_state` and kept in ``run.policy_state``)."""
+
+    name = ""
+
+    def new_state(self, run: SteadyStateRun) -> Any:
+        return None
+
+    def scores_changed(self, run: SteadyStateRun) -> None:
+        """Some scores of ``run`` were (re)set: derived rankings are stale."""
+
+    def breed(self, run: SteadyStateRun) -> Genome:
+        """One offspring genome of ``run``."""
+        raise NotImplementedError
+
+    def insert(self, run: SteadyStateRun, slot: int) -> None:
+        """The evaluated, scored offspring in ``slot`` joins: remove the worst (possibly the offspring)."""
+        raise NotImplementedError
+
+
+class SpeciesReplacement(ReplacementPolicy):
+    """rtNEAT (maze-domain.md §7.3): species roulette breeding, removal of the lowest fitness / species size."""
+
+    name = "rtneat"
+
+    def breed(self, run):
+        return run._reproduce_one(run._choose_species())
+
+    def insert(self, run, slot):
+        sp = run.sp_by_id[int(run.spid[slot])]
+        if run.remove_worst() is not sp:
+            run._estimate(sp)
+
+
+class _ParetoState:
+    """Per-run cache: ranks of the alive slots and the crowding distances of the fronts computed so far."""
+
+    def __init__(self, capacity: int, survival: str, n_obj: int, partitions: int) -> None:
+        self.rank = np.zeros(capacity, np.int64)
+        self.valid = False
+        self.crowd: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # rank -> (slots, crowding)
+        self.nsga3 = None
+        if survival == "nsga3":
+            from pymoo.algorithms.moo.nsga3 import ReferenceDirectionSurvival  # noqa: PLC0415
+            from pymoo.util.ref_dirs import get_reference_directions  # noqa: PLC0415
+
+            ref = get_reference_directions("das-dennis", n_obj, n_partitions=partitions)
+            self.nsga3 = ReferenceDirectionSurvival(ref)  # keeps the ideal / nadir estimates of the run
+
+
+class ParetoReplacement(ReplacementPolicy):
+    """Steady-state NSGA-II / NSGA-III replacement on the run's ``(C, m)`` objective vectors (module docstring).
+
+    Args:
+        survival: ``"nsga2"`` (last front, smallest crowding distance) or ``"nsga3"`` (pymoo's reference-direction
+            survival of ``P`` out of ``P + 1``).
+        tie_break: among equally worst individuals remove the ``"newborn"`` if it is one of them (an offspring
+            only replaces an individual it beats), else the oldest; ``"oldest"`` always removes the oldest.
+        nsga3_partitions: Das-Dennis partitions of the NSGA-III reference directions.
+
+    Breeding: two parents by independent binary tournaments (NSGA-III: rank, then a coin flip, as pymoo's NSGA-III
+    selection has no crowding); NEAT's mutate-only / crossover probabilities apply as in rtNEAT
+    (:meth:`~ss_taichi.evo.rtneat.SteadyStateRun._breed`).
+    """
+
+    name = "nsga"
+
+    def __init__(self, survival: str = "nsga2", tie_break: str = "newborn", nsga3_partitions: int = 12) -> None:
+        if survival not in SURVIVALS:
+            raise ValueError(f"survival must be one of {SURVIVALS}, got {survival!r}")
+        if tie_break not in TIE_BREAKS:
+            raise ValueError(f"tie_break must be one of {TIE_BREAKS}, got {tie_break!r}")
+        self.survival = survival
+        self.tie_break = tie_break
+        self.nsga3_partitions = nsga3_partitions
+
+    def new_state(self, run):
+        return _ParetoState(run.capacity, self.survival, run.objectives.shape[1], self.nsga3_partitions)
+
+    def scores_changed(self, run):
+        run.policy_state.valid = False
+
+    # ------------------------------------------------------------------------------------ ranking
+    def _ranks(self, run) -> tuple[np.ndarray, _ParetoState]:
+        st = run.policy_state
+        order = np.asarray(run.order, np.int64)
+        if not st.valid:
+            st.rank[order] = pareto_ranks(run.objectives[order])
+            st.crowd = {}
+            st.valid = True
+        return order, st
+
+    def _crowding(self, run, st: _ParetoState, order: np.ndarray, r: int) -> tuple[np.ndarray, np.ndarray]:
+        got = st.crowd.get(r)
+        if got is None:
+            slots = order[st.rank[order] == r]
+            got = st.crowd[r] = (slots, crowding_distances(run.objectives[slots]))
+        return got
+
+    def _tournament(self, run, order: np.ndarray, st: _ParetoState) -> int:
+        rng = run.rng
+        if len(order) == 1:
+            return int(order[0])
+        i, j = rng.choice(len(order), size=2, replace=False)
+        a, b = int(order[i]), int(order[j])
+        crowding = None
+        if self.survival == "nsga2":
+            def crowding(s: int) -> float:
+                slots, cd = self._crowding(run, st, order, int(st.rank[s]))
+                return float(cd[np.flatnonzero(slots == s)[0]])
+        return binary_tournament(a, b, st.rank, crowding, rng)
+
+    def parents(self, run) -> tuple[int, int]:
+        """Two parent slots, each the winner of a binary tournament."""
+        order, st = self._ranks(run)
+        return self._tournament(run, order, st), self._tournament(run, order, st)
+
+    def breed(self, run):
+        mom, dad = self.parents(run)
+        return run._breed(mom, dad)
+
+    # -------------------------------------------------------------------------------------- removal
+    def worst(self, run, newborn: int | None = None) -> int:
+        """The slot to remove from the current population (``newborn`` = the offspring just added)."""
+        order, st = self._ranks(run)
+        if self.survival == "nsga3":
+            return self._nsga3_worst(run, order, st)
+        last = int(st.rank[order].max())
+        slots, cd = self._crowding(run, st, order, last)
+        ties = slots[cd == cd.min()]
+        if self.tie_break == "newborn" and newborn is not None and newborn in ties:
+            return int(newborn)
+        return int(ties[np.argmin(run.stamp[ties])])
+
+    def _nsga3_worst(self, run, order: np.ndarray, st: _ParetoState) -> int:
+        from pymoo.core.population import Population  # noqa: PLC0415
+        from pymoo.core.problem import Problem  # noqa: PLC0415
+
+        F = -run.objectives[order]  # pymoo minimises
+        problem = Problem(n_var=1, n_obj=F.shape[1])
+        pop = Population.new("F", F)
+        keep = st.nsga3.do(problem, pop, n_survive=len(order) - 1, random_state=run.rng, return_indices=True)
+        dropped = np.setdiff1d(np.arange(len(order)), np.asarray(keep, np.int64))
+        return int(order[int(dropped[0])])
+
+    def insert(self, run, slot):
+        victim = self.worst(run, newborn=slot)
+        st = run.policy_state
+        newborn_species = run.sp_by_id[int(run.spid[slot])]
+        removed_from = run._remove_slot(victim)
+        st.crowd.pop(int(st.rank[victim]), None)  # ranks stay valid: the victim (last front) dominates nobody
+        if newborn_species is not removed_from and victim != slot:
+            run._estimate(newborn_species)  # species averages are only logged under this policy
