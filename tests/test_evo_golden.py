@@ -89,6 +89,25 @@ GOLDEN: dict[tuple[str, str], list[tuple]] = {
     ('batch', 'ss-r'): [(240, None, 6, 'cdf254f88a66449d9ee4'), (240, None, 7, '99cb404ef38259b0af02')],
     ('batch', 'ss-np'): [(240, None, 11, '3f011b840d80b9be82c5'), (240, None, 7, 'c2cc9a9a8c634e260817')],
     ('batch', 'nss'): [(240, None, 10, '860c70eb2ef875e0d75b'), (240, None, 11, '238a31e878dec4e51cf8')],
+    # multi-objective algorithms (issue 4): recorded when they were added
+    ('small', 'ns-ss'): [(360, None, 16, '4fe51672dca0d250cf96'), (71, 71, 3, '6cd22dbfc729456c3d58'), (360, None, 18, 'ea998dc9a4c37f732b84')],
+    ('small', 'ns-lc'): [(360, None, 13, '5bc5e440369586f6d463'), (360, None, 12, 'f7b918bcc8753a0cbcf3'), (130, 130, 4, 'fde73ea6a4126fff0907')],
+    ('small', 'ss-lc'): [(360, None, 7, 'e44bf7d4c62d355103a4'), (206, 206, 4, '860133f45bc3e43e6730'), (51, 51, 1, 'bb103e70323380c27e20')],
+    ('small', 'nss-lc'): [(360, None, 14, '5bd3c746555a7265e4c8'), (360, None, 13, '7846b7eaecf661b5ae48'), (360, None, 14, '4e5ca53373bd21028661')],
+    ('small', 'ns-ss-lc'): [(123, 123, 2, '8b87667eb9ecfd79bb2a'), (79, 79, 5, 'ba843a4f4a1c2a4ed451'), (31, 31, 1, 'fbcbf7a667b6fb63c916')],
+    ('small', 'ssa-lc'): [(360, None, 12, '418a549d3acb00eacda1'), (360, None, 12, '5a9b6f79e5eb8a4cd2c7'), (360, None, 12, '002e52605116dc6827ac')],
+    ('full', 'ns-ss'): [(750, None, 15, 'd4680c8a68f6a9d1f7d7'), (750, None, 12, '93c5b3ee8b18e7419f22')],
+    ('full', 'ns-lc'): [(750, None, 14, '09d2b4492f1aba563a83'), (750, None, 14, '2f01922894c3cad638ca')],
+    ('full', 'ss-lc'): [(750, None, 16, 'b1ccdfe4310902c31fee'), (750, None, 16, 'b77a22b1c18c2ac2af44')],
+    ('full', 'nss-lc'): [(750, None, 16, 'edd5777cef3de6195061'), (750, None, 18, 'b98c2b97c50d8842cd1f')],
+    ('full', 'ns-ss-lc'): [(750, None, 15, '673431f616ce12194806'), (750, None, 17, '95553a9354cf7ddc3dc1')],
+    ('full', 'ssa-lc'): [(750, None, 16, 'fe18d23fca939d0e562e'), (750, None, 18, 'de0cc42480677314d110')],
+    ('batch', 'ns-ss'): [(240, None, 8, 'a27b0a86f7de17134414'), (240, None, 7, 'aa77d1475797eee0cfa0')],
+    ('batch', 'ns-lc'): [(240, None, 5, 'c6ca02d967d84674e71d'), (240, None, 5, '96c878a49ad428d0157e')],
+    ('batch', 'ss-lc'): [(240, None, 5, 'e3b4bccecaecb0dc5bc6'), (240, None, 6, '7472ef8c0f3c0c617e64')],
+    ('batch', 'nss-lc'): [(240, None, 6, 'd7d98ed220b67a3bcc11'), (240, None, 4, '572a235265637e8cc29d')],
+    ('batch', 'ns-ss-lc'): [(240, None, 8, '71d29a44f5a53f938d18'), (240, None, 12, '4eceaf935923f46667fb')],
+    ('batch', 'ssa-lc'): [(240, None, 7, '66739ca6d694e388a556'), (240, None, 9, '703278dc69a6541f6d68')],
 }
 
 

@@ -32,7 +32,8 @@ def add_parser(subparsers) -> None:
     from ss_taichi.evo.algorithms import ALGORITHMS  # noqa: PLC0415
     from ss_taichi.evo.novelty import METRICS  # noqa: PLC0415
 
-    p = subparsers.add_parser("maze", help="evolve maze controllers (os, rs, ns, ss, ss-r, ss-np, nss)",
+    p = subparsers.add_parser("maze", help="evolve maze controllers (os, rs, ns, ss, ss-r, ss-np, nss and the "
+                              "multi-objective ns-ss, ns-lc, ss-lc, nss-lc, ns-ss-lc, ssa-lc)",
                               description=__doc__.splitlines()[0])
     p.add_argument("--maze", default="medium", help="authored maze name or maze file (default medium)")
     p.add_argument("--algo", "--algorithm", dest="algorithm", default="ss", choices=ALGORITHMS,
@@ -46,8 +47,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--checkpoint-every", type=float, default=60.0, help="seconds between checkpoints (default 60)")
     p.add_argument("--max-rounds", type=int, default=None,
                    help="stop after this many lockstep rounds, leaving a checkpoint (continue with --resume)")
-    p.add_argument("--chapter", type=int, choices=(4, 5), default=None,
-                   help="parameter table: 4 = Table A.2, 5 = Table A.3 (default 5 for nss, else 4)")
+    p.add_argument("--chapter", type=int, choices=(4, 5, 6), default=None,
+                   help="parameter table: 4 = Table A.2, 5 = Table A.3, 6 = Tables A.4/6.2 (default 6 for the "
+                   "multi-objective algorithms, 5 for nss, else 4)")
     g = p.add_argument_group("algorithm parameters (defaults: thesis Tables A.1-A.3 for the maze)")
     g.add_argument("--population", dest="population_size", type=int, help="population size (250)")
     g.add_argument("--generations", type=int, help="budget in generations of --population births")
@@ -57,6 +59,9 @@ def add_parser(subparsers) -> None:
     g.add_argument("--n-ss", dest="n_ss", type=int, help="surprise: nearest predictions n_SS")
     g.add_argument("--history", type=int, help="surprise: past generations h used by the prediction")
     g.add_argument("--lam", "--lambda", dest="lam", type=float, help="novelty-surprise weight lambda in [0, 1]")
+    g.add_argument("--n-lc", dest="n_lc", type=int, help="local competition: nearest neighbours n_LC")
+    g.add_argument("--moea", choices=("nsga2", "nsga3"),
+                   help="multi-objective replacement: steady-state NSGA-II (default) or NSGA-III survival")
     g.add_argument("--metric", choices=METRICS, help="behaviour distance (euclidean = thesis, mean_abs = original code)")
     g.add_argument("--archive-threshold", dest="archive_threshold", type=float, help="initial archive threshold")
     g.add_argument("--offspring-per-step", dest="offspring_per_step", type=int,
