@@ -1,0 +1,300 @@
+"""Multi-objective / quality-diversity search: Pareto ranks and crowding (pymoo) against brute force, local
+competition on hand-built neighbourhoods, the steady-state NSGA-II replacement, and seeded QD runs."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from ss_taichi.evo.algorithms import MULTI_OBJECTIVE, apply_overrides, build_policy, build_scorer, defaults_for
+from ss_taichi.evo.lockstep import LockstepRuns, WeightHashEvaluator
+from ss_taichi.evo.moo import (
+    ParetoReplacement,
+    SpeciesReplacement,
+    binary_tournament,
+    crowding_distances,
+    pareto_ranks,
+    rank_and_crowding,
+)
+from ss_taichi.evo.rtneat import SteadyStateRun
+from ss_taichi.evo.scorers import LocalCompetition, MultiObjectiveScorer, NoveltyScorer, ScoreBatch, local_competition
+
+# ----------------------------------------------------------------------------- brute-force references
+
+
+def dominates(a: np.ndarray, b: np.ndarray) -> bool:
+    """``a`` Pareto-dominates ``b`` (maximisation)."""
+    return bool(np.all(a >= b) and np.any(a > b))
+
+
+def brute_ranks(F: np.ndarray) -> np.ndarray:
+    """Peel fronts: rank r = the rows dominated by no row left after removing fronts < r."""
+    n = len(F)
+    rank = np.full(n, -1)
+    left = set(range(n))
+    r = 0
+    while left:
+        front = [i for i in left if not any(dominates(F[j], F[i]) for j in left if j != i)]
+        for i in front:
+            rank[i] = r
+        left -= set(front)
+        r += 1
+    return rank
+
+
+def brute_crowding(F: np.ndarray) -> np.ndarray:
+    """Deb et al.'s crowding distance with pymoo's conventions (maximised objectives): per objective, sort
+    stably; the first and last get inf; others the normalised gap between neighbours; a zero-range objective
+    contributes 0; the sum is divided by m; fronts of <= 2 points are all inf."""
+    n, m = F.shape
+    if n <= 2:
+        return np.full(n, np.inf)
+    cd = np.zeros(n)
+    G = -F  # pymoo sorts the minimised values
+    for k in range(m):
+        order = sorted(range(n), key=lambda i: (G[i, k], i))
+        span = G[order[-1], k] - G[order[0], k]
+        for pos, i in enumerate(order):
+            if span == 0:
+                continue
+            if pos == 0 or pos == n - 1:
+                cd[i] = np.inf
+                continue
+            cd[i] += (G[order[pos + 1], k] - G[order[pos - 1], k]) / span
+    return cd / m
+
+
+def random_front_cases():
+    rng = np.random.default_rng(2026)
+    for trial in range(40):
+        n = int(rng.integers(1, 40))
+        m = int(rng.choice([2, 3]))
+        hi = int(rng.choice([2, 4, 10]))  # small integer ranges give many ties and duplicate rows
+        F = rng.integers(0, hi, (n, m)).astype(float)
+        if trial % 3 == 0:
+            F[:, 0] += rng.random(n)  # one continuous objective (novelty) next to an integer one (LC)
+        if trial % 5 == 0 and n > 1:
+            F[-1] = F[0]  # exact duplicate rows
+        yield F
+
+
+@pytest.mark.parametrize("F", list(random_front_cases()))
+def test_ranks_and_crowding_match_brute_force(F):
+    rank = pareto_ranks(F)
+    np.testing.assert_array_equal(rank, brute_ranks(F))
+    for r in np.unique(rank):
+        idx = np.flatnonzero(rank == r)
+        np.testing.assert_allclose(crowding_distances(F[idx]), brute_crowding(F[idx]))
+    r2, c2 = rank_and_crowding(F)
+    np.testing.assert_array_equal(r2, rank)
+    assert c2.shape == (len(F),)
+
+
+def test_crowding_oracle_and_small_fronts():
+    # pymoo's own oracle, written as maximised objectives
+    np.testing.assert_allclose(crowding_distances(-np.array([[0, 0], [0.5, 50], [1, 100.0]])), [np.inf, 1, np.inf])
+    assert np.all(np.isinf(crowding_distances(np.array([[1.0, 2.0]]))))
+    assert np.all(np.isinf(crowding_distances(np.array([[1.0, 2.0], [1.0, 2.0]]))))
+    assert pareto_ranks(np.zeros((0, 2))).shape == (0,)
+
+
+def test_ranks_maximise():
+    F = np.array([[1.0, 1.0], [2.0, 2.0], [0.0, 3.0], [0.0, 0.0]])
+    assert pareto_ranks(F).tolist() == [1, 0, 0, 2]
+
+
+def test_binary_tournament():
+    rng = np.random.default_rng(0)
+    rank = np.array([0, 1, 0, 0])
+    crowd = {0: 1.0, 2: 5.0, 3: 5.0}
+    assert binary_tournament(0, 1, rank, crowd.get, rng) == 0
+    assert binary_tournament(1, 0, rank, crowd.get, rng) == 0
+    assert binary_tournament(0, 2, rank, crowd.get, rng) == 2
+    wins = {binary_tournament(2, 3, rank, crowd.get, rng) for _ in range(50)}
+    assert wins == {2, 3}  # equal rank and crowding: coin flip
+    assert {binary_tournament(0, 2, rank, None, rng) for _ in range(50)} == {0, 2}
+
+
+# ----------------------------------------------------------------------------------- local competition
+
+
+def test_local_competition_hand_built():
+    # a line of robots at x = 0, 1, 2, 10, 11; distance to the goal given explicitly
+    pop = np.array([[0.0, 0], [1, 0], [2, 0], [10, 0], [11, 0]])
+    dist = np.array([50.0, 40.0, 60.0, 5.0, 5.0])
+    # n = 3, neighbours of robot 0: itself, 1, 2 -> outperformed by 1 (40 < 50): lc = 2
+    # robot 1: itself, 0, 2 -> best of its niche: 3; robot 2: itself, 1, 0 -> worst: 1
+    # robot 3: itself, 4 (tie counts as outperformed), 2 -> 3; robot 4: itself, 3, 2 -> 3
+    lc = local_competition(pop, dist, pop, dist, 3)
+    assert lc.tolist() == [2.0, 3.0, 1.0, 3.0, 3.0]
+    # far better robots outside the neighbourhood do not count: robot 2 vs n = 2 -> itself, robot 1 (40 < 60)
+    assert local_competition(pop[2:3], dist[2:3], pop, dist, 2).tolist() == [1.0]
+    # fewer references than n: all of them, relative to n
+    assert local_competition(pop[:1], dist[:1], pop[:2], dist[:2], 5).tolist() == [4.0]
+    assert local_competition(pop[:1], dist[:1], pop[:0], dist[:0], 5).tolist() == [5.0]
+
+
+def test_local_competition_scorer_uses_archive_unless_population_only():
+    nov = NoveltyScorer(k=2)
+    pop = np.array([[0.0, 0.0], [50.0, 0.0], [np.inf, np.inf]])  # third slot free
+    dist = np.array([30.0, 30.0, 0.0])  # the free slot's stale distance must be ignored
+    with_archive = MultiObjectiveScorer(("novelty", "local_competition"), novelty=nov, lc=LocalCompetition(3, True))
+    st = with_archive.new_state(3)
+    # archive: two points next to robot 0, one better (10) and one worse (90)
+    st.novelty.archive.admission_pass(np.array([[1.0, 0.0], [0.0, 100.0]]), np.array([10.0, 90.0]))
+    assert st.novelty.archive.values.tolist() == [10.0, 90.0]
+    b = ScoreBatch(np.array([0]), pop[:1], dist[:1], pop, dist)
+    out = with_archive.score([st], [b], [np.random.default_rng(0)], rescore=False)[0]
+    assert out.shape == (1, 2)
+    # neighbours of robot 0 (n = 3): itself, archive (1, 0) [better], robot 1 at 50 (tie) -> lc = 2
+    assert out[0, 1] == 2.0
+    pop_only = MultiObjectiveScorer(("novelty", "local_competition"), novelty=nov, lc=LocalCompetition(3, False))
+    st2 = pop_only.new_state(3)
+    st2.novelty.archive.admission_pass(np.array([[1.0, 0.0]]), np.array([10.0]))
+    out2 = pop_only.score([st2], [b], [np.random.default_rng(0)], rescore=False)[0]
+    assert out2[0, 1] == 3.0  # itself and robot 1 (tie); the archive is ignored
+
+
+def test_archive_values_follow_admission():
+    sc = NoveltyScorer(k=2)
+    st = sc.new_state(4)
+    sc.update_model([st], [np.array([[0.0, 0.0], [100.0, 0.0], [100.5, 0.0]])], [None], initial=True,
+                    distances=[np.array([7.0, 8.0, 9.0])])
+    assert st.archive.points.tolist() == [[0.0, 0.0], [100.0, 0.0]]
+    assert st.archive.values.tolist() == [7.0, 8.0]
+
+
+# ------------------------------------------------------------------------- algorithms and replacement
+
+
+def test_algorithm_table_and_defaults():
+    for algo, objectives in MULTI_OBJECTIVE.items():
+        p = defaults_for("medium", algo)
+        sc = build_scorer(p)
+        assert isinstance(sc, MultiObjectiveScorer) and sc.objectives == objectives
+        assert sc.n_objectives == len(objectives)
+        assert isinstance(build_policy(p), ParetoReplacement)
+        # Tables A.4 / 6.2
+        assert (p.n_ns, p.k_ss, p.n_ss, p.history, p.lam) == (15, 200, 2, 2, 0.7)
+        assert p.n_lc == (10 if algo == "ss-lc" else 5)
+        assert (p.generations, p.episode_steps) == (300, 400)
+    assert defaults_for("generated", "ns-lc").generations == 600
+    assert isinstance(build_policy(defaults_for("medium", "ns")), SpeciesReplacement)
+    assert build_scorer(defaults_for("medium", "ss-lc")).novelty is None  # SS-LC keeps no archive
+    ssa = build_scorer(defaults_for("medium", "ssa-lc"))
+    assert ssa.novelty is not None and ssa.lc.use_archive  # SSA-LC keeps the archive without a novelty objective
+    with pytest.raises(Exception, match="moea"):
+        apply_overrides(defaults_for("medium", "ns"), {"moea": "nsga3"})
+
+
+def _run(algo="ns-lc", pop=20, seed=3, **kw):
+    p = apply_overrides(defaults_for("medium", algo), {"population_size": pop, "k_ss": 5, **kw})
+    run = SteadyStateRun(p, build_scorer(p), 0, np.random.SeedSequence(seed))
+    run.initial_genomes()
+    return run
+
+
+@pytest.mark.parametrize("trial", range(20))
+def test_insertion_never_removes_non_dominated_while_dominated_remain(trial):
+    rng = np.random.default_rng(trial)
+    run = _run(pop=12 + trial % 5, seed=trial)
+    order = list(run.order)
+    m = run.objectives.shape[1]
+    F = rng.integers(0, 3 + trial % 4, (len(order), m)).astype(float)
+    run.set_scores(order, F)
+    # one offspring joins, then the policy removes one individual
+    kid = run.propose(1)[0]
+    slot = run.place(kid)
+    run.set_scores([slot], rng.integers(0, 4, (1, m)).astype(float))
+    before = list(run.order)
+    Fb = run.objectives[before]
+    ranks = pareto_ranks(Fb)
+    victim = run.policy.worst(run, newborn=slot)
+    vrank = ranks[before.index(victim)]
+    assert vrank == ranks.max()
+    if ranks.max() > 0:
+        assert vrank > 0  # a dominated individual remained, so a non-dominated one must not go
+    run.insert(slot)
+    assert victim not in run.order and len(run.order) == len(before) - 1
+    # ranks of the survivors are unchanged by the removal (cached ranks stay valid)
+    after = list(run.order)
+    np.testing.assert_array_equal(pareto_ranks(run.objectives[after]),
+                                  ranks[[before.index(s) for s in after]])
+    np.testing.assert_array_equal(run.policy_state.rank[after], ranks[[before.index(s) for s in after]])
+
+
+def test_worst_is_smallest_crowding_and_offspring_rejected_when_worst():
+    run = _run(pop=6)
+    order = list(run.order)
+    # front 0: three points; front 1: (1, 1) [extreme -> inf], (2, 0.5), (0.5, 2) ... build explicitly
+    F = np.array([[5.0, 0.0], [0.0, 5.0], [3.0, 3.0], [1.0, 1.0], [2.0, 0.5], [0.5, 2.0]])
+    run.set_scores(order, F)
+    kid = run.place(run.propose(1)[0])
+    run.set_scores([kid], np.array([[0.0, 0.0]]))  # dominated by everything: the worst
+    assert run.policy.worst(run, newborn=kid) == kid
+    run.insert(kid)
+    assert kid not in run.order and run.order == order
+
+
+def test_nsga3_survival_runs_and_removes_last_front():
+    run = _run("ns-ss-lc", pop=15, moea="nsga3")
+    rng = np.random.default_rng(1)
+    run.set_scores(list(run.order), rng.random((len(run.order), 3)))
+    kid = run.place(run.propose(1)[0])
+    run.set_scores([kid], np.array([[-1.0, -1.0, -1.0]]))
+    assert run.policy.worst(run, newborn=kid) == kid
+
+
+def _digest(driver):
+    return [(r.evaluations, r.solved_at, float(r.objectives[r.order].sum()), r.rng.bit_generator.state["state"])
+            for r in driver.runs]
+
+
+@pytest.mark.parametrize("algo,extra", [("ns-lc", {}), ("ss-lc", {}), ("nss-lc", {}), ("ns-ss-lc", {}),
+                                        ("ns-ss", {}), ("ssa-lc", {}), ("ns-ss-lc", {"moea": "nsga3"})])
+def test_qd_runs_are_deterministic_and_seed_sensitive(algo, extra):
+    p = apply_overrides(defaults_for("medium", algo),
+                        {"population_size": 20, "generations": 5, "k_ss": 5, "n_ns": 5, **extra})
+    ev = dict(goal=(299.0, 1.0), radius=0.5)
+    a = LockstepRuns(p, WeightHashEvaluator(**ev), root_seed=11, n_runs=2)
+    a.run()
+    b = LockstepRuns(p, WeightHashEvaluator(**ev), root_seed=11, n_runs=2)
+    b.run()
+    c = LockstepRuns(p, WeightHashEvaluator(**ev), root_seed=12, n_runs=2)
+    c.run()
+    assert _digest(a) == _digest(b)
+    assert _digest(a) != _digest(c)
+    for r in a.runs:
+        assert len(r.order) == 20 and r.evaluations == 100
+        assert np.all(np.isfinite(r.objectives[r.order]))
+
+
+def test_qd_resume_equals_uninterrupted():
+    p = apply_overrides(defaults_for("medium", "nss-lc"), {"population_size": 20, "generations": 4, "k_ss": 5})
+    ev = dict(goal=(299.0, 1.0), radius=0.5)
+    full = LockstepRuns(p, WeightHashEvaluator(**ev), root_seed=5, n_runs=2)
+    full.run()
+    part = LockstepRuns(p, WeightHashEvaluator(**ev), root_seed=5, n_runs=2)
+    part.run(max_rounds=23)
+    resumed = LockstepRuns.from_state_dict(part.state_dict(), WeightHashEvaluator(**ev))
+    resumed.run()
+    assert _digest(full) == _digest(resumed)
+
+
+def test_lc_counts_are_integers_in_range_during_a_run():
+    p = apply_overrides(defaults_for("medium", "ns-lc"), {"population_size": 20, "generations": 3, "n_lc": 4})
+    d = LockstepRuns(p, WeightHashEvaluator(goal=(299.0, 1.0), radius=0.5), root_seed=1, n_runs=1)
+    d.run()
+    lc = d.runs[0].objectives[d.runs[0].order, 1]
+    assert set(np.unique(lc)) <= {1.0, 2.0, 3.0, 4.0}  # itself always counts (Algorithm 1)
+    assert d.runs[0].scorer.stats(d.runs[0].scorer_state)["archive_size"] > 0
+
+
+def test_all_pairs_of_small_fronts_exhaustive():
+    # every 2-objective population of 3 points on a {0, 1}^2 grid (duplicates included)
+    pts = [np.array(p, float) for p in itertools.product([0, 1], repeat=2)]
+    for combo in itertools.product(range(4), repeat=3):
+        F = np.array([pts[i] for i in combo])
+        np.testing.assert_array_equal(pareto_ranks(F), brute_ranks(F))
