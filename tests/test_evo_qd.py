@@ -84,6 +84,11 @@ def random_front_cases():
 def test_ranks_and_crowding_match_brute_force(F):
     rank = pareto_ranks(F)
     np.testing.assert_array_equal(rank, brute_ranks(F))
+    from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
+
+    fronts, pymoo_rank = NonDominatedSorting().do(-F, return_rank=True)
+    np.testing.assert_array_equal(rank, pymoo_rank)  # the direct moocore call = pymoo's sorting
+    assert [set(f.tolist()) for f in fronts] == [set(np.flatnonzero(rank == r).tolist()) for r in range(len(fronts))]
     for r in np.unique(rank):
         idx = np.flatnonzero(rank == r)
         np.testing.assert_allclose(crowding_distances(F[idx]), brute_crowding(F[idx]))
@@ -129,6 +134,10 @@ def test_local_competition_hand_built():
     # robot 3: itself, 4 (tie counts as outperformed), 2 -> 3; robot 4: itself, 3, 2 -> 3
     lc = local_competition(pop, dist, pop, dist, 3)
     assert lc.tolist() == [2.0, 3.0, 1.0, 3.0, 3.0]
+    # ties in behaviour distance at the neighbourhood border: the earlier reference is taken (stable)
+    refs = np.array([[0.0, 0.0], [1.0, 0.0], [-1.0, 0.0]])
+    assert local_competition(refs[:1], [50.0], refs, [50.0, 10.0, 90.0], 2).tolist() == [1.0]
+    assert local_competition(refs[:1], [50.0], refs[[0, 2, 1]], [50.0, 90.0, 10.0], 2).tolist() == [2.0]
     # far better robots outside the neighbourhood do not count: robot 2 vs n = 2 -> itself, robot 1 (40 < 60)
     assert local_competition(pop[2:3], dist[2:3], pop, dist, 2).tolist() == [1.0]
     # fewer references than n: all of them, relative to n
@@ -298,3 +307,18 @@ def test_all_pairs_of_small_fronts_exhaustive():
     for combo in itertools.product(range(4), repeat=3):
         F = np.array([pts[i] for i in combo])
         np.testing.assert_array_equal(pareto_ranks(F), brute_ranks(F))
+
+
+def test_local_competition_matches_sorted_reference():
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        m = int(rng.integers(1, 60))
+        refs = rng.integers(0, 6, (m, 2)).astype(float)  # many equal distances
+        rd = rng.integers(0, 5, m).astype(float)
+        q = rng.integers(0, 6, (7, 2)).astype(float)
+        qd = rng.integers(0, 5, 7).astype(float)
+        n = int(rng.integers(1, 12))
+        d = np.sqrt(((q[:, None] - refs[None]) ** 2).sum(axis=2))
+        near = np.argsort(d, axis=1, kind="stable")[:, :n]
+        expect = n - (rd[near] < qd[:, None]).sum(axis=1)
+        np.testing.assert_array_equal(local_competition(q, qd, refs, rd, n), expect)

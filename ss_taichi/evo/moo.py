@@ -14,8 +14,9 @@ run the same steady-state NEAT loop as the single-score ones (:mod:`ss_taichi.ev
   the individual that pymoo's NSGA-III reference-direction survival drops instead (thesis §7.1.3).
 
 Scores are maximised everywhere in this package; they are negated only at the pymoo calls below (pymoo
-minimises). Ranks come from pymoo's :class:`NonDominatedSorting` (moocore ``pareto_rank`` in pymoo 0.6.2; pin
-``moocore>=0.3.2`` for duplicate rows), crowding distances from pymoo's ``"cd"`` crowding function.
+minimises). Ranks come from pymoo's non-dominated sorting (in pymoo 0.6.2 ``NonDominatedSorting`` is
+``moocore.pareto_rank``, called directly here, see :func:`_pareto_rank`; pin ``moocore>=0.3.2`` for duplicate rows),
+crowding distances from pymoo's ``"cd"`` crowding function.
 
 Fronts after an insertion: the removed individual is in the last front, so it dominates nobody and the ranks of
 the others do not change; the ranks of ``P + 1`` individuals are therefore recomputed once per birth (a full sort,
@@ -55,13 +56,25 @@ def pareto_ranks(F: np.ndarray) -> np.ndarray:
 
     Calls pymoo's :class:`NonDominatedSorting` on ``-F``; equal rows get equal ranks. Returns ``(n,)`` int64.
     """
-    from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting  # noqa: PLC0415
-
     F = np.asarray(F, np.float64)
     if len(F) == 0:
         return np.zeros(0, np.int64)
-    _, rank = NonDominatedSorting().do(-F, return_rank=True)
-    return np.asarray(rank, np.int64)
+    return np.asarray(_pareto_rank()(-F), np.int64)
+
+
+def _pareto_rank():
+    """pymoo 0.6.2's ``NonDominatedSorting().do`` (no dominator) is ``moocore.pareto_rank`` followed by a Python
+    loop that turns ranks into fronts and back; the ranks are taken from ``moocore.pareto_rank`` directly (same
+    numbers, ~4x faster at P = 250; ``tests/test_evo_qd.py`` checks the two agree). Older pymoo without that
+    delegation falls back to ``NonDominatedSorting``."""
+    try:
+        from moocore import pareto_rank  # noqa: PLC0415
+
+        return pareto_rank
+    except ImportError:  # pragma: no cover
+        from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting  # noqa: PLC0415
+
+        return lambda G: NonDominatedSorting().do(G, return_rank=True)[1]
 
 
 def crowding_distances(F: np.ndarray) -> np.ndarray:
@@ -95,11 +108,12 @@ def binary_tournament(a: int, b: int, rank: np.ndarray, crowding, rng: np.random
     coin flip (pymoo's ``compare(..., return_random_if_equal=True)`` semantics)."""
     from pymoo.operators.selection.tournament import compare  # noqa: PLC0415
 
-    w = compare(a, rank[a], b, rank[b], method="smaller_is_better")
+    # random_state is passed although unused here: without it pymoo's decorator seeds a fresh generator per call
+    w = compare(a, rank[a], b, rank[b], method="smaller_is_better", random_state=rng)
     if w is not None:
         return int(w)
     if crowding is not None:
-        w = compare(a, crowding(a), b, crowding(b), method="larger_is_better")
+        w = compare(a, crowding(a), b, crowding(b), method="larger_is_better", random_state=rng)
         if w is not None:
             return int(w)
     return int(a if rng.random() < 0.5 else b)
@@ -209,7 +223,10 @@ class ParetoReplacement(ReplacementPolicy):
         rng = run.rng
         if len(order) == 1:
             return int(order[0])
-        i, j = rng.choice(len(order), size=2, replace=False)
+        n = len(order)
+        i = int(rng.integers(n))
+        j = int(rng.integers(n - 1))
+        j += j >= i  # two distinct competitors
         a, b = int(order[i]), int(order[j])
         crowding = None
         if self.survival == "nsga2":

@@ -360,9 +360,20 @@ def local_competition(queries: np.ndarray, query_distance: np.ndarray, refs: np.
         return np.full(q, float(n))
     kk = min(n, m)
     d = pairwise_distance(queries, refs, metric)
-    near = np.argsort(d, axis=1, kind="stable")[:, :kk]
-    better = np.asarray(ref_distance, np.float64)[near] < np.asarray(query_distance, np.float64)[:, None]
-    return float(n) - better.sum(axis=1).astype(np.float64)
+    better = np.asarray(ref_distance, np.float64)[None, :] < np.asarray(query_distance, np.float64)[:, None]
+    if kk == m:
+        return float(n) - better.sum(axis=1).astype(np.float64)
+    # the kk nearest with ties at the boundary taken in reference order (= a stable argsort's first kk), O(q m)
+    kth = np.partition(d, kk - 1, axis=1)[:, kk - 1: kk]
+    near = d < kth
+    eq = d == kth
+    need = kk - near.sum(axis=1, keepdims=True)
+    tie = (eq.sum(axis=1, keepdims=True) > need).ravel()  # more equal-distance candidates than places left
+    near |= eq
+    if tie.any():
+        e = eq[tie]
+        near[tie] = (d[tie] < kth[tie]) | (e & (np.cumsum(e, axis=1) <= need[tie]))
+    return float(n) - (near & better).sum(axis=1).astype(np.float64)
 
 
 @dataclass(frozen=True)
