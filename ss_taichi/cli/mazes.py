@@ -1,4 +1,4 @@
-"""``python -m ss_taichi.run mazes path|generate|show``: maze utilities."""
+"""``python -m ss_taichi.run mazes path|generate|show|select|tournament``: maze utilities."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import csv
 import json
 from pathlib import Path
 
-from ss_taichi.cli.common import parse_int_range, print_json
+from ss_taichi.cli.common import add_arch_flag, parse_int_range, print_json, require_positive, start_runtime
 from ss_taichi.errors import InputError
 
 __all__ = ["add_parser"]
@@ -33,6 +33,43 @@ def add_parser(subparsers) -> None:
     gen.add_argument("--out", type=Path, required=True, help="output folder (created)")
     gen.add_argument("--png", action="store_true", help="also draw each maze as PNG")
     gen.set_defaults(func=_generate)
+
+    sel = sub.add_parser("select", help="select deceptive generated mazes: objective search never solves them in R "
+                         "runs, vanilla NS-LC at least once (thesis section 6.1.2); resumable")
+    sel.add_argument("--candidates", type=int, default=800, help="candidate mazes generated (default 800)")
+    sel.add_argument("--keep", type=int, default=60, help="stop when this many mazes are kept (default 60)")
+    sel.add_argument("--seed", type=int, required=True, help="root seed (mazes and runs)")
+    sel.add_argument("--out", type=Path, required=True, help="output folder; rerun the same command to resume")
+    sel.add_argument("--runs", type=int, default=50, help="R: runs per algorithm and maze (default 50)")
+    sel.add_argument("--generations", type=int, default=600, help="budget in generations (default 600)")
+    sel.add_argument("--population", type=int, default=250, help="population size (default 250)")
+    sel.add_argument("--steps", type=int, default=300, help="simulation steps (default 300)")
+    sel.add_argument("--subdivisions", type=parse_int_range, default=(5, 12), help="range A-B (default 5-12)")
+    sel.add_argument("--n-lc", type=int, default=15, help="vanilla NS-LC n_LC (default 15)")
+    sel.add_argument("--n-ns", type=int, default=15, help="vanilla NS-LC n_NS (default 15)")
+    sel.add_argument("--batch-mazes", type=int, default=4,
+                     help="mazes whose runs advance together in one driver / kernel launch (default 4)")
+    sel.add_argument("--cell", type=float, default=25.0, help="generator cell size (default 25)")
+    sel.add_argument("--max-chunks", type=int, default=None, help="stop after this many chunks (resume later)")
+    sel.add_argument("--checkpoint-every", type=float, default=60.0, help="seconds between checkpoints")
+    sel.add_argument("--sensor-layout", choices=("lehman2011", "fixed"), default="lehman2011")
+    add_arch_flag(sel)
+    sel.set_defaults(func=_select)
+
+    tour = sub.add_parser("tournament", help="run algorithms on a maze set and tabulate thesis Table 6.3 (share of "
+                          "mazes where the row algorithm has strictly more successes); resumable")
+    tour.add_argument("mazes", type=Path, help="folder of maze files (e.g. a `mazes select` output)")
+    tour.add_argument("--algos", default="ns,ns-lc,nss-lc,ss-lc,ns-ss-lc",
+                      help="comma-separated algorithms (default ns,ns-lc,nss-lc,ss-lc,ns-ss-lc)")
+    tour.add_argument("--runs", type=int, default=50, help="runs per algorithm and maze (default 50)")
+    tour.add_argument("--seed", type=int, required=True, help="root seed")
+    tour.add_argument("--out", type=Path, required=True, help="output folder; rerun the same command to resume")
+    tour.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE",
+                      help="parameter override for every algorithm, e.g. --set generations=100 (repeatable)")
+    tour.add_argument("--checkpoint-every", type=float, default=60.0, help="seconds between checkpoints")
+    tour.add_argument("--sensor-layout", choices=("lehman2011", "fixed"), default="lehman2011")
+    add_arch_flag(tour)
+    tour.set_defaults(func=_tournament)
 
     show = sub.add_parser("show", help="draw a maze (with its A* path) as PNG")
     show.add_argument("maze", help="maze name or file")
@@ -101,4 +138,51 @@ def _show(args: argparse.Namespace) -> int:
     result = shortest_path(maze)
     save_maze_png(maze, args.out, path=result.path, title=f"{maze.name}: A* length {result.length:g}")
     print(f"wrote {args.out}")
+    return 0
+
+
+def _select(args: argparse.Namespace) -> int:
+    from ss_taichi.maze.selection import SelectionParams, select_mazes  # noqa: PLC0415
+
+    require_positive(args, "candidates", "keep", "runs", "generations", "population", "steps", "n_lc", "n_ns",
+                     "batch_mazes", "checkpoint_every")
+    if args.max_chunks is not None and args.max_chunks < 0:
+        raise InputError("--max-chunks", "", f"expected a non-negative integer, got {args.max_chunks}")
+    sel = SelectionParams(candidates=args.candidates, keep=args.keep, runs=args.runs, generations=args.generations,
+                          population_size=args.population, episode_steps=args.steps, subdivisions=args.subdivisions,
+                          n_lc=args.n_lc, n_ns=args.n_ns, batch_mazes=args.batch_mazes, cell=args.cell)
+    start_runtime(args)
+    try:
+        state = select_mazes(sel, args.seed, args.out, sensor_layout=args.sensor_layout,
+                             checkpoint_every=args.checkpoint_every, max_chunks=args.max_chunks)
+    except ValueError as error:
+        raise InputError(args.out, "", str(error)) from None
+    tested = sum(1 for v in state["mazes"].values() if "verdict" in v)
+    kept = sum(1 for v in state["mazes"].values() if v.get("verdict") == "kept")
+    print(f"{tested} mazes tested, {kept} kept ({state['seconds']:.0f} s of selection in all); "
+          f"{args.out}/selected.csv, summary.md, selection.json")
+    return 0
+
+
+def _tournament(args: argparse.Namespace) -> int:
+    from ss_taichi.cli.maze import _parse_overrides  # noqa: PLC0415
+    from ss_taichi.evo.algorithms import ALGORITHMS  # noqa: PLC0415
+    from ss_taichi.maze.selection import tournament  # noqa: PLC0415
+
+    require_positive(args, "runs", "checkpoint_every")
+    algos = [a.strip() for a in args.algos.split(",") if a.strip()]
+    bad = [a for a in algos if a not in ALGORITHMS]
+    if bad or len(algos) < 2:
+        raise InputError("--algos", "", f"expected >= 2 of {', '.join(ALGORITHMS)}, got {args.algos!r}")
+    files = sorted(p for p in args.mazes.glob("*.txt")) if args.mazes.is_dir() else []
+    if not files:
+        raise InputError(args.mazes, "", "no maze files (*.txt) in this folder")
+    start_runtime(args)
+    try:
+        tournament(algos, files, args.runs, args.seed, args.out, overrides=_parse_overrides(args.overrides),
+                   sensor_layout=args.sensor_layout, checkpoint_every=args.checkpoint_every)
+    except ValueError as error:
+        raise InputError(args.out, "", str(error)) from None
+    print((args.out / "tournament.md").read_text(), end="")
+    print(f"per-maze successes in {args.out}/successes.csv")
     return 0

@@ -192,8 +192,8 @@ def select_mazes(sel: SelectionParams, seed: int, out: Path, *, sensor_layout: s
 
     Writes each kept maze as ``out/<name>.txt`` and the table ``out/selected.csv`` (name, subdivisions, A* length,
     NS-LC successes; thesis Table 6.1 columns) and ``out/summary.md`` (Table 6.1 layout) when finished.
-    ``max_chunks`` stops after that many chunks (for benchmarks and tests); ``evaluator_factory(mazes, maze_of_run,
-    steps)`` overrides the kernel evaluator (tests).
+    ``max_chunks`` stops after that many chunks (for benchmarks and tests); ``evaluator_factory(algorithm, mazes,
+    maze_ids, runs, steps)`` overrides the kernel evaluator (tests).
     """
     from ss_taichi.maze.generator import GeneratorParams, generate_mazes  # noqa: PLC0415
 
@@ -210,10 +210,10 @@ def select_mazes(sel: SelectionParams, seed: int, out: Path, *, sensor_layout: s
     def kept() -> int:
         return sum(1 for v in state["mazes"].values() if v.get("verdict") == "kept")
 
-    def evaluator_for(chunk_mazes, ids, steps):
+    def evaluator_for(algorithm, chunk_mazes, ids, steps):
         if evaluator_factory is None:
             return None
-        return evaluator_factory(chunk_mazes, ids, runs, steps)
+        return evaluator_factory(algorithm, chunk_mazes, ids, runs, steps)
 
     while kept() < sel.keep:
         todo = [i for i in range(sel.candidates) if str(i) not in state["mazes"]
@@ -235,7 +235,7 @@ def select_mazes(sel: SelectionParams, seed: int, out: Path, *, sensor_layout: s
             res = run_on_mazes(p, [mazes[i] for i in need_os], need_os, runs, algorithm_seed(seed, "os"),
                                stop_maze_on_success=True, checkpoint=out / CHECKPOINT,
                                checkpoint_every=checkpoint_every, tag=f"os:{need_os}", sensor_layout=sensor_layout,
-                               evaluator=evaluator_for([mazes[i] for i in need_os], need_os, p.episode_steps))
+                               evaluator=evaluator_for("os", [mazes[i] for i in need_os], need_os, p.episode_steps))
             for i, r in res.items():
                 rec = state["mazes"][str(i)]
                 rec["os_successes"] = r["successes"]
@@ -250,7 +250,7 @@ def select_mazes(sel: SelectionParams, seed: int, out: Path, *, sensor_layout: s
             res = run_on_mazes(p, [mazes[i] for i in need_lc], need_lc, runs, algorithm_seed(seed, "ns-lc"),
                                checkpoint=out / CHECKPOINT, checkpoint_every=checkpoint_every,
                                tag=f"ns-lc:{need_lc}", sensor_layout=sensor_layout,
-                               evaluator=evaluator_for([mazes[i] for i in need_lc], need_lc, p.episode_steps))
+                               evaluator=evaluator_for("ns-lc", [mazes[i] for i in need_lc], need_lc, p.episode_steps))
             for i, r in res.items():
                 rec = state["mazes"][str(i)]
                 rec["nslc_successes"] = r["successes"]
@@ -324,7 +324,7 @@ def tournament(algorithms: Sequence[str], maze_files: Sequence[Path], runs: int,
         p = apply_overrides(defaults_for("generated", algo), {"stop_at_solution": True, "record_positions": False,
                                                               **(overrides or {})})
         t0 = time.perf_counter()
-        ev = None if evaluator_factory is None else evaluator_factory(mazes, ids, runs, p.episode_steps)
+        ev = None if evaluator_factory is None else evaluator_factory(algo, mazes, ids, runs, p.episode_steps)
         res = run_on_mazes(p, mazes, ids, runs, algorithm_seed(seed, algo), checkpoint=out / CHECKPOINT,
                            checkpoint_every=checkpoint_every, tag=f"tournament:{algo}", sensor_layout=sensor_layout,
                            evaluator=ev)

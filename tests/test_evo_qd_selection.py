@@ -1,0 +1,91 @@
+"""`mazes select` and the success tournament with a fake evaluator: verdicts, resuming without repeating finished
+mazes, seeds independent of chunking, and the Table 6.3 arithmetic."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from ss_taichi.evo.lockstep import Evaluation, WeightHashEvaluator
+from ss_taichi.maze.selection import SelectionParams, algorithm_seed, run_on_mazes, select_mazes, tournament_table
+
+OS_SOLVES = {1, 4}      # objective search solves these mazes
+LC_SOLVES = {0, 1, 3}   # NS-LC solves these (in its even-numbered runs)
+
+
+class FakeEvaluator:
+    """Positions from :class:`WeightHashEvaluator`; ``reached`` from the maze and the run (see the sets above)."""
+
+    def __init__(self, algorithm, ids, runs, calls):
+        self.algorithm, self.ids, self.runs, self.calls = algorithm, list(ids), runs, calls
+        self.base = WeightHashEvaluator(goal=(299.0, 1.0), radius=0.5)
+
+    def evaluate(self, networks, run_index):
+        ev = self.base.evaluate(networks, run_index)
+        maze = np.asarray(run_index) // self.runs
+        run = np.asarray(run_index) % self.runs
+        for m in set(maze.tolist()):
+            self.calls[(self.algorithm, m)] = self.calls.get((self.algorithm, m), 0) + 1
+        if self.algorithm == "os":
+            reached = np.isin(maze, list(OS_SOLVES))
+        else:
+            reached = np.isin(maze, list(LC_SOLVES)) & (run % 2 == 0)
+        return Evaluation(ev.behaviour, ev.distance_to_goal, reached)
+
+
+SEL = SelectionParams(candidates=6, keep=10, runs=3, generations=2, population_size=12, batch_mazes=2,
+                      subdivisions=(5, 6))
+
+
+def factory(calls):
+    return lambda algorithm, mazes, ids, runs, steps: FakeEvaluator(algorithm, ids, runs, calls)
+
+
+def test_selection_verdicts_tables_and_resume(tmp_path):
+    calls: dict = {}
+    out = tmp_path / "sel"
+    state = select_mazes(SEL, 5, out, max_chunks=1, evaluator_factory=factory(calls), log=lambda s: None)
+    assert sorted(int(k) for k, v in state["mazes"].items() if "verdict" in v) == [0, 1]
+    first = dict(calls)
+    # resumed: the finished mazes 0 and 1 are not simulated again
+    state = select_mazes(SEL, 5, out, evaluator_factory=factory(calls), log=lambda s: None)
+    for key, n in first.items():
+        assert calls[key] == n
+    verdicts = {int(k): v["verdict"] for k, v in state["mazes"].items()}
+    assert [k for k, v in sorted(verdicts.items()) if v == "kept"] == [0, 3]
+    assert verdicts[1].startswith("rejected: objective") and verdicts[4].startswith("rejected: objective")
+    assert verdicts[2].startswith("rejected: NS-LC") and verdicts[5].startswith("rejected: NS-LC")
+    assert state["mazes"]["0"]["nslc_successes"] == 2  # runs 0 and 2 of 3
+    assert ("ns-lc", 1) not in calls  # screened out by objective search first
+    rows = (out / "selected.csv").read_text().splitlines()
+    assert rows[0].startswith("name,file,subdivisions,astar_length,nslc_successes")
+    assert [r.split(",")[0] for r in rows[1:]] == ["maze_000", "maze_003"]
+    assert (out / "maze_000.txt").exists() and not (out / "maze_001.txt").exists()
+    assert "Subdivisions" in (out / "summary.md").read_text()
+    assert json.loads((out / "selection.json").read_text())["config"]["runs"] == 3
+
+
+def test_stop_at_keep_and_objective_screen_stops_all_runs(tmp_path):
+    calls: dict = {}
+    sel = SelectionParams(**{**SEL.__dict__, "keep": 1})
+    state = select_mazes(sel, 5, tmp_path / "s", evaluator_factory=factory(calls), log=lambda s: None)
+    assert sum(v.get("verdict") == "kept" for v in state["mazes"].values()) == 1
+    assert "2" not in state["mazes"]  # stopped after the chunk that reached --keep
+
+
+def test_runs_do_not_depend_on_chunking():
+    p = SEL.search_params("ns-lc")
+    calls: dict = {}
+    together = run_on_mazes(p, [None, None], [3, 4], 2, 9, evaluator=FakeEvaluator("x", [3, 4], 2, calls))
+    alone = run_on_mazes(p, [None], [4], 2, 9, evaluator=FakeEvaluator("x", [4], 2, calls))
+    assert together[4] == alone[4]
+    assert algorithm_seed(1, "os") != algorithm_seed(1, "ns-lc") and algorithm_seed(1, "os") == algorithm_seed(1, "os")
+
+
+def test_tournament_table():
+    table = tournament_table({"ns": [0, 1, 2, 0], "ns-lc": [1, 1, 3, 0]})
+    lines = table.splitlines()
+    assert lines[2] == "| NS | — | 0.0% | 0.0% |"
+    assert lines[3] == "| NS-LC | 50.0% | — | 50.0% |"
+    assert lines[4] == "| Average | 50.0% | 0.0% | — |"
