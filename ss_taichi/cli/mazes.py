@@ -154,7 +154,7 @@ def _select(args: argparse.Namespace) -> int:
     start_runtime(args)
     try:
         state = select_mazes(sel, args.seed, args.out, sensor_layout=args.sensor_layout,
-                             checkpoint_every=args.checkpoint_every, max_chunks=args.max_chunks)
+                             checkpoint_every=args.checkpoint_every, max_chunks=args.max_chunks, log=_log)
     except ValueError as error:
         raise InputError(args.out, "", str(error)) from None
     tested = sum(1 for v in state["mazes"].values() if "verdict" in v)
@@ -180,9 +180,13 @@ def _tournament(args: argparse.Namespace) -> int:
     start_runtime(args)
     try:
         tournament(algos, files, args.runs, args.seed, args.out, overrides=_parse_overrides(args.overrides),
-                   sensor_layout=args.sensor_layout, checkpoint_every=args.checkpoint_every)
+                   sensor_layout=args.sensor_layout, checkpoint_every=args.checkpoint_every, log=_log)
     except ValueError as error:
         raise InputError(args.out, "", str(error)) from None
     print((args.out / "tournament.md").read_text(), end="")
     print(f"per-maze successes in {args.out}/successes.csv")
     return 0
+
+
+def _log(line: str) -> None:
+    print(line, flush=True)
