@@ -89,3 +89,28 @@ def test_tournament_table():
     assert lines[2] == "| NS | — | 0.0% | 0.0% |"
     assert lines[3] == "| NS-LC | 50.0% | — | 50.0% |"
     assert lines[4] == "| Average | 50.0% | 0.0% | — |"
+
+
+# ----------------------------------------------------------------------------- command line (real kernel)
+
+def test_cli_qd_run_and_select_resume(taichi_cpu, tmp_path, capsys):
+    from ss_taichi.run import main
+
+    out = tmp_path / "nslc"
+    assert main(["maze", "--maze", "medium", "--algo", "ns-ss-lc", "--moea", "nsga3", "--runs", "2", "--population",
+                 "30", "--generations", "2", "--k-ss", "5", "--steps", "60", "--n-lc", "4", "--seed", "3",
+                 "--no-progress", "--out", str(out)]) == 0
+    config = json.loads((out / "config.json").read_text())
+    assert config["params"]["moea"] == "nsga3" and config["params"]["n_lc"] == 4
+    assert json.loads((out / "results.json").read_text())["summary"]["runs"] == 2
+    sel = ["mazes", "select", "--candidates", "2", "--keep", "2", "--seed", "1", "--runs", "1", "--generations",
+           "1", "--population", "12", "--steps", "40", "--batch-mazes", "1", "--out", str(tmp_path / "sel")]
+    assert main(sel + ["--max-chunks", "1"]) == 0
+    first = json.loads((tmp_path / "sel" / "selection.json").read_text())
+    assert len([v for v in first["mazes"].values() if "verdict" in v]) == 1
+    assert main(sel) == 0
+    state = json.loads((tmp_path / "sel" / "selection.json").read_text())
+    assert len([v for v in state["mazes"].values() if "verdict" in v]) == 2
+    assert state["mazes"]["0"] == first["mazes"]["0"]  # finished maze untouched by the resumed call
+    assert main(sel[:-2] + ["--out", str(tmp_path / "sel"), "--runs", "2"]) == 2  # other parameters: refused
+    assert "other parameters" in capsys.readouterr().err
