@@ -322,3 +322,17 @@ def test_local_competition_matches_sorted_reference():
         near = np.argsort(d, axis=1, kind="stable")[:, :n]
         expect = n - (rd[near] < qd[:, None]).sum(axis=1)
         np.testing.assert_array_equal(local_competition(q, qd, refs, rd, n), expect)
+
+
+def test_parallel_driver_equals_serial_for_qd():
+    from ss_taichi.evo.parallel import ParallelLockstepRuns
+
+    p = apply_overrides(defaults_for("medium", "nss-lc"), {"population_size": 20, "generations": 3, "k_ss": 5})
+    ev = WeightHashEvaluator(goal=(299.0, 1.0), radius=0.5)
+
+    def key(res):
+        return [(r.run_index, r.evaluations, r.champion.weight.tolist(), r.positions.tobytes()) for r in res]
+
+    serial = key(LockstepRuns(p, ev, root_seed=4, n_runs=3).run())
+    with ParallelLockstepRuns(p, ev, root_seed=4, n_runs=3, workers=2) as par:
+        assert key(par.run()) == serial
