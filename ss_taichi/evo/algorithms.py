@@ -118,10 +118,9 @@ class SearchParams:
     moea: str = "nsga2"                 # steady-state NSGA-II (§3.3); "nsga3" = pymoo NSGA-III survival (§7.1.3)
     moea_tie_break: str = "newborn"     # equally worst: remove the offspring if it is one of them, else the oldest
     nsga3_partitions: int = 12          # Das-Dennis partitions of the NSGA-III reference directions
-    #: Re-score the population every ``compat_period`` births as rtNEAT's novelty code does (None = algorithm
-    #: default: yes for the single-score algorithms; no for the multi-objective ones, which re-score at each
-    #: generation boundary only, thesis Fig. 3.2).
-    periodic_rescore: bool | None = None
+    #: Re-score the population every ``compat_period`` births, as the original rtNEAT novelty loop does (which the
+    #: thesis' software extends, Appendix A); False = only at generation boundaries (the minimum of Fig. 3.2).
+    periodic_rescore: bool = True
     #: Behaviour-space box ((x0, x1), (y0, y1)) for SS_r predictions (thesis maze sizes, §4.1.1).
     behaviour_bounds: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 300.0), (0.0, 150.0))
     #: None = algorithm default (objective search does not stop, maze-domain.md §7.1; all others stop).
@@ -138,12 +137,6 @@ class SearchParams:
     @property
     def stops_at_solution(self) -> bool:
         return (self.algorithm != "os") if self.stop_at_solution is None else bool(self.stop_at_solution)
-
-    @property
-    def periodic_rescore_enabled(self) -> bool:
-        if self.periodic_rescore is None:
-            return self.algorithm not in MULTI_OBJECTIVE
-        return bool(self.periodic_rescore)
 
     @property
     def archive(self) -> ArchiveParams:
@@ -258,8 +251,8 @@ def validate(p: SearchParams) -> SearchParams:
          "offspring_per_step", f"must be an integer in [1, population_size ({p.population_size})], "
          f"got {p.offspring_per_step!r}")
     need(isinstance(p.n_lc, int) and p.n_lc >= 1, "n_lc", f"must be an integer >= 1, got {p.n_lc!r}")
-    need(p.periodic_rescore in (None, True, False), "periodic_rescore",
-         f"must be true, false or null, got {p.periodic_rescore!r}")
+    need(p.periodic_rescore in (True, False), "periodic_rescore",
+         f"must be true or false, got {p.periodic_rescore!r}")
     need(p.lc_archive in (None, True, False), "lc_archive", f"must be true, false or null, got {p.lc_archive!r}")
     need(p.moea in SURVIVALS, "moea", f"expected one of {', '.join(SURVIVALS)}, got {p.moea!r}")
     need(p.moea == "nsga2" or p.algorithm in MULTI_OBJECTIVE, "moea",

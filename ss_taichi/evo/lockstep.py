@@ -176,7 +176,7 @@ class LockstepRuns:
                 self._rescore(up)
         rs = [r for r in runs if r.needs_rescore(r.births)]
         if rs:
-            self._rescore([r for r in rs if r.params.periodic_rescore_enabled])
+            self._rescore([r for r in rs if r.params.periodic_rescore])
             for r in rs:
                 r.adjust_and_respeciate()
 
