@@ -114,3 +114,30 @@ def test_cli_qd_run_and_select_resume(taichi_cpu, tmp_path, capsys):
     assert state["mazes"]["0"] == first["mazes"]["0"]  # finished maze untouched by the resumed call
     assert main(sel[:-2] + ["--out", str(tmp_path / "sel"), "--runs", "2"]) == 2  # other parameters: refused
     assert "other parameters" in capsys.readouterr().err
+
+
+def test_tournament_runs_each_algorithm_once_and_resumes(tmp_path):
+    from ss_taichi.maze.generator import generate_mazes
+    from ss_taichi.maze.selection import tournament
+
+    files = []
+    for m in generate_mazes(3, (5, 6), 1):
+        m.save(tmp_path / f"{m.name}.txt")
+        files.append(tmp_path / f"{m.name}.txt")
+    calls: dict = {}
+
+    def fac(algorithm, mazes, ids, runs, steps):
+        return FakeEvaluator("os" if algorithm == "ns" else "ns-lc", ids, runs, calls)
+
+    over = {"population_size": 12, "generations": 2}
+    out = tmp_path / "t"
+    state = tournament(["ns", "ns-lc"], files, 2, 3, out, overrides=over, evaluator_factory=fac, log=lambda s: None)
+    # fake: "ns" plays the objective pattern (solves mazes 1), "ns-lc" solves mazes 0 and 1 in even runs
+    assert [state["results"]["ns"][f"maze_00{i}"]["successes"] for i in range(3)] == [0, 2, 0]
+    assert [state["results"]["ns-lc"][f"maze_00{i}"]["successes"] for i in range(3)] == [1, 1, 0]
+    assert (out / "successes.csv").read_text().splitlines()[1] == "maze_000,0,1"
+    table = (out / "tournament.md").read_text()
+    assert "| NS | — | 33.3% | 33.3% |" in table and "| NS-LC | 33.3% | — | 33.3% |" in table
+    before = dict(calls)
+    tournament(["ns", "ns-lc"], files, 2, 3, out, overrides=over, evaluator_factory=fac, log=lambda s: None)
+    assert calls == before  # finished algorithms are not run again
