@@ -228,12 +228,11 @@ class ParetoReplacement(ReplacementPolicy):
         j = int(rng.integers(n - 1))
         j += j >= i  # two distinct competitors
         a, b = int(order[i]), int(order[j])
-        crowding = None
-        if self.survival == "nsga2":
-            def crowding(s: int) -> float:
-                slots, cd = self._crowding(run, st, order, int(st.rank[s]))
-                return float(cd[np.flatnonzero(slots == s)[0]])
-        return binary_tournament(a, b, st.rank, crowding, rng)
+        def crowding_of(s: int) -> float:
+            slots, cd = self._crowding(run, st, order, int(st.rank[s]))
+            return float(cd[np.flatnonzero(slots == s)[0]])
+
+        return binary_tournament(a, b, st.rank, crowding_of if self.survival == "nsga2" else None, rng)
 
     def parents(self, run) -> tuple[int, int]:
         """Two parent slots, each the winner of a binary tournament."""
