@@ -4,6 +4,8 @@ mazes, seeds independent of chunking, and the Table 6.3 arithmetic."""
 from __future__ import annotations
 
 import json
+import os
+import signal
 
 import numpy as np
 
@@ -141,3 +143,30 @@ def test_tournament_runs_each_algorithm_once_and_resumes(tmp_path):
     before = dict(calls)
     tournament(["ns", "ns-lc"], files, 2, 3, out, overrides=over, evaluator_factory=fac, log=lambda s: None)
     assert calls == before  # finished algorithms are not run again
+
+
+def test_phase_checkpoint_resumes_exactly(tmp_path):
+    p = SEL.search_params("ns-lc")
+    calls: dict = {}
+    whole = run_on_mazes(p, [None, None], [0, 3], 3, 8, evaluator=FakeEvaluator("x", [0, 3], 3, calls))
+
+    class Interrupting(FakeEvaluator):
+        def evaluate(self, networks, run_index):
+            self.n = getattr(self, "n", 0) + 1
+            if self.n == 6:
+                os.kill(os.getpid(), signal.SIGTERM)  # as a scheduler's kill: handled after this step
+            return super().evaluate(networks, run_index)
+
+    ck = tmp_path / "ck.pkl"
+    try:
+        run_on_mazes(p, [None, None], [0, 3], 3, 8, evaluator=Interrupting("x", [0, 3], 3, calls), checkpoint=ck,
+                     tag="t")
+    except KeyboardInterrupt:
+        pass
+    assert ck.exists()
+    calls_whole = {k: v for k, v in calls.items()}
+    again: dict = {}
+    resumed = run_on_mazes(p, [None, None], [0, 3], 3, 8, evaluator=FakeEvaluator("x", [0, 3], 3, again),
+                           checkpoint=ck, tag="t")
+    assert resumed == whole
+    assert again[("x", 3)] == calls_whole[("x", 3)] - 6 - 6  # continued after the 6 launches already done

@@ -18,8 +18,9 @@ Seeds: maze ``i`` is the generator's maze ``i`` of the root seed; run ``r`` of a
 so results do not depend on the chunk size or on interruptions.
 
 Resuming: ``selection.json`` records every finished maze (its phase results and verdict) after each phase of each
-chunk, and ``checkpoint.pkl`` holds the running phase's driver (written every ``checkpoint_every`` seconds and on
-SIGTERM / Ctrl-C); a restarted selection skips finished mazes and continues the running phase from its checkpoint.
+chunk, and ``checkpoint.pkl`` holds the running phase's driver (written every ``checkpoint_every`` seconds and, on
+SIGTERM / Ctrl-C, after the step in progress); a restarted selection skips finished mazes and continues the running
+phase exactly from its checkpoint.
 """
 
 from __future__ import annotations
@@ -144,20 +145,29 @@ def run_on_mazes(params: SearchParams, mazes: Sequence, maze_ids: Sequence[int],
             if maze_of[r.run_index] in solved:
                 r.stopped = True
 
-    previous = signal.signal(signal.SIGTERM, _terminate)
+    # SIGTERM / Ctrl-C only raise a flag: the checkpoint is written between two steps, never from a half-done
+    # step, so a resumed phase continues exactly where the interrupted one stopped.
+    stop = []
+    handlers = {}
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        try:
+            handlers[sig] = signal.signal(sig, lambda signum, frame: stop.append(signum))
+        except ValueError:  # not the main thread: signals stay as they are
+            pass
     last = time.monotonic()
     try:
         screen()
         while driver.step():
             screen()
+            if stop:
+                save()
+                raise KeyboardInterrupt
             if time.monotonic() - last >= checkpoint_every:
                 save()
                 last = time.monotonic()
-    except KeyboardInterrupt:
-        save()
-        raise
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
     out: dict[int, dict] = {}
     for m in ids:
         mine = [r for r in driver.runs if maze_of[r.run_index] == m]
@@ -165,10 +175,6 @@ def run_on_mazes(params: SearchParams, mazes: Sequence, maze_ids: Sequence[int],
         out[m] = {"successes": len(solved), "runs": runs, "evaluations": int(sum(r.evaluations for r in mine)),
                   "mean_evaluations_to_solve": float(np.mean(solved)) if solved else None}
     return out
-
-
-def _terminate(signum, frame):  # noqa: ARG001
-    raise KeyboardInterrupt
 
 
 def _load_state(out: Path, config: dict) -> dict:
