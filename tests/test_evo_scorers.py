@@ -173,7 +173,7 @@ def test_random_scorer_keeps_value_on_rescore(rng):
 
 
 def test_registry():
-    assert set(SCORERS) == {"objective", "random", "novelty", "surprise", "novelty-surprise"}
+    assert set(SCORERS) == {"objective", "random", "novelty", "surprise", "novelty-surprise", "multi-objective"}
     assert isinstance(make_scorer("novelty", k=3), NoveltyScorer)
     with pytest.raises(KeyError):
         make_scorer("nope")
