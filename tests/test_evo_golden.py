@@ -89,6 +89,25 @@ GOLDEN: dict[tuple[str, str], list[tuple]] = {
     ('batch', 'ss-r'): [(240, None, 6, 'cdf254f88a66449d9ee4'), (240, None, 7, '99cb404ef38259b0af02')],
     ('batch', 'ss-np'): [(240, None, 11, '3f011b840d80b9be82c5'), (240, None, 7, 'c2cc9a9a8c634e260817')],
     ('batch', 'nss'): [(240, None, 10, '860c70eb2ef875e0d75b'), (240, None, 11, '238a31e878dec4e51cf8')],
+    # multi-objective algorithms (issue 4): recorded when they were added
+    ('small', 'ns-ss'): [(239, 239, 14, '58eda4459863e848200c'), (360, None, 20, '35078eb3a39e5b24ecdc'), (360, None, 15, '19ab0f52e0e56b649ab7')],
+    ('small', 'ns-lc'): [(277, 277, 17, 'cf503f5c621dc41da3c3'), (133, 133, 3, '2a75bec4a08210751290'), (360, None, 15, '205d79015b16f3e7dc42')],
+    ('small', 'ss-lc'): [(360, None, 13, '66a753d6f46ea308da0d'), (135, 135, 4, '3b03898909b591ef4a3a'), (130, 130, 3, '69ee0d0e5fe7e9ce59cb')],
+    ('small', 'nss-lc'): [(360, None, 16, '191d49f394498a497488'), (83, 83, 2, 'df4f63a002b977a21df5'), (360, None, 15, '4cd25a2468a08cbcbfe8')],
+    ('small', 'ns-ss-lc'): [(360, None, 18, '9e95f61e3a90366ab840'), (360, None, 17, '4183e17ca8c308242bbd'), (360, None, 19, '3c4e8a905cfb905590fe')],
+    ('small', 'ssa-lc'): [(360, None, 15, '24b7d170131f86cc68fb'), (67, 67, 3, 'c8e239f0956c27de4fa2'), (204, 204, 3, '007f0931fc1b93b66344')],
+    ('full', 'ns-ss'): [(750, None, 20, 'cd4a23235977b581c4e6'), (750, None, 16, '461b5b66d0eb1b87736e')],
+    ('full', 'ns-lc'): [(750, None, 16, '6ad38a2a88e2a1dd7381'), (750, None, 14, '2e76d924fffd13cbb2f6')],
+    ('full', 'ss-lc'): [(750, None, 16, 'eb8ad0989352415fe7ed'), (750, None, 15, 'bfae48088fba981009d3')],
+    ('full', 'nss-lc'): [(750, None, 15, '2de75022854b2c8ae208'), (750, None, 16, 'f9700d03e81e096da2a7')],
+    ('full', 'ns-ss-lc'): [(750, None, 16, 'ed37d76d1944d27b75a2'), (750, None, 16, 'f58561b09ab5adad26a0')],
+    ('full', 'ssa-lc'): [(750, None, 16, '496ddc90b38777f195c7'), (750, None, 18, '450c95a7a6111286d932')],
+    ('batch', 'ns-ss'): [(240, None, 6, '3d7ddf90a20051312377'), (240, None, 8, '7f6548712156d00e3d9a')],
+    ('batch', 'ns-lc'): [(240, None, 5, '530e2536e533bef3eda4'), (240, None, 7, 'a82096a5da9b3652f2c7')],
+    ('batch', 'ss-lc'): [(240, None, 4, 'e49a8910c6f1b77c81e4'), (240, None, 12, '364d0b2506edc1fe2f7f')],
+    ('batch', 'nss-lc'): [(240, None, 7, 'c980090df6be334c8c23'), (240, None, 9, '2b71ea1ec5881084acf7')],
+    ('batch', 'ns-ss-lc'): [(240, None, 10, 'c260fa9986db71303ba5'), (240, None, 7, '61efa8edbcd0b1fe89f1')],
+    ('batch', 'ssa-lc'): [(240, None, 6, '851025a319d9b49e874a'), (240, None, 4, 'dfb7489744a9d88640c1')],
 }
 
 
