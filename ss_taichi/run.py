@@ -21,6 +21,7 @@ COMMANDS: dict[str, str] = {
     "mazes": "ss_taichi.cli.mazes",
     "replay": "ss_taichi.cli.replay",
     "simulate": "ss_taichi.cli.simulate",
+    "soft": "ss_taichi.cli.soft",
 }
 
 

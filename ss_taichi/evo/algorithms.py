@@ -47,6 +47,7 @@ __all__ = [
     "apply_overrides",
     "build_scorer",
     "validate",
+    "validate_neat",
 ]
 
 ALGORITHMS = ("os", "rs", "ns", "ss", "ss-r", "ss-np", "nss")
@@ -199,7 +200,17 @@ def validate(p: SearchParams) -> SearchParams:
     need(isinstance(p.offspring_per_step, int) and 1 <= p.offspring_per_step <= p.population_size,
          "offspring_per_step", f"must be an integer in [1, population_size ({p.population_size})], "
          f"got {p.offspring_per_step!r}")
-    n = p.neat
+    validate_neat(p.neat)
+    return p
+
+
+def validate_neat(n: NeatParams) -> NeatParams:
+    """Raise :class:`InputError` (source = the flag) for out-of-range NEAT genome parameters; return ``n``."""
+
+    def need(cond: bool, name: str, message: str) -> None:
+        if not cond:
+            raise InputError(_flag(name), "", message)
+
     for name in ("survival_thresh", "mutate_only_prob", "mutate_link_weights_prob", "mutate_toggle_enable_prob",
                  "mutate_gene_reenable_prob", "mutate_add_node_prob", "mutate_add_link_prob",
                  "interspecies_mate_rate", "mate_multipoint_prob", "mate_multipoint_avg_prob", "mate_only_prob",
@@ -218,22 +229,23 @@ def validate(p: SearchParams) -> SearchParams:
          f"must be an integer >= 1, got {n.newlink_tries!r}")
     need(isinstance(n.innovation_reset_births, int) and n.innovation_reset_births >= 0, "innovation_reset_births",
          f"must be an integer >= 0, got {n.innovation_reset_births!r}")
-    return p
+    return n
 
 
-_TOP_FIELDS = {f.name for f in dataclasses.fields(SearchParams)} - {"neat"}
-_NEAT_FIELDS = {f.name for f in dataclasses.fields(NeatParams)}
-
-
-def apply_overrides(params: SearchParams, overrides: Mapping[str, Any] | argparse.Namespace | None) -> SearchParams:
+def apply_overrides(params, overrides: Mapping[str, Any] | argparse.Namespace | None, validator=None):
     """Return ``params`` with ``overrides`` applied and validated.
 
+    ``params`` is a frozen parameter dataclass with a ``neat`` field (:class:`SearchParams`, or the soft-robot
+    :class:`ss_taichi.evo.soft.SoftSearchParams`); ``validator`` defaults to :func:`validate`.
     ``overrides`` maps field names (``n_ss`` or ``n-ss``; NEAT fields by their own name or as ``neat.<name>``)
     to values; ``None`` values are ignored so that an ``argparse.Namespace`` with unset flags can be passed
     directly. Unknown names raise :class:`InputError`.
     """
+    validator = validator or validate
     if overrides is None:
-        return validate(params)
+        return validator(params)
+    top_fields = {f.name for f in dataclasses.fields(params)} - {"neat"}
+    neat_fields = {f.name for f in dataclasses.fields(params.neat)}
     items = vars(overrides).items() if isinstance(overrides, argparse.Namespace) else overrides.items()
     top: dict[str, Any] = {}
     neat: dict[str, Any] = {}
@@ -244,10 +256,10 @@ def apply_overrides(params: SearchParams, overrides: Mapping[str, Any] | argpars
         name = raw.replace("-", "_")
         if name.startswith("neat."):
             name = name[5:]
-            target = neat if name in _NEAT_FIELDS else None
-        elif name in _TOP_FIELDS:
+            target = neat if name in neat_fields else None
+        elif name in top_fields:
             target = top
-        elif name in _NEAT_FIELDS:
+        elif name in neat_fields:
             target = neat
         else:
             target = None
@@ -258,7 +270,7 @@ def apply_overrides(params: SearchParams, overrides: Mapping[str, Any] | argpars
         target[name] = value
     if neat:
         top["neat"] = dataclasses.replace(params.neat, **neat)
-    return validate(dataclasses.replace(params, **top))
+    return validator(dataclasses.replace(params, **top))
 
 
 def build_scorer(p: SearchParams) -> Scorer:

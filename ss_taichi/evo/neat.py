@@ -102,6 +102,8 @@ class NeatParams:
     spawn_weight_range: float = 1.0
     #: Births after which the innovation memory is cleared; 0 = never (the real-time loop never clears it).
     innovation_reset_births: int = 0
+    #: Links touching an output count as recurrent (the maze code's rule); False for feed-forward CPPNs.
+    outputs_recurrent: bool = True
 
 
 class Genome:
@@ -376,18 +378,19 @@ def _is_recur(incoming: dict[int, list[int]], potin: int, potout: int) -> bool:
 
 
 def mutate_add_link(genome: Genome, tracker: InnovationTracker, rng: np.random.Generator,
-                    tries: int = 40, recur_only_prob: float = 0.2) -> bool:
+                    tries: int = 40, recur_only_prob: float = 0.2, outputs_recurrent: bool = True) -> bool:
     """Add a link (maze-domain.md §7.4 step 2, the original ``mutate_add_link``).
 
     With probability ``recur_only_prob`` look for a recurrent link (each try a self-loop w.p. 0.5), otherwise a
-    feed-forward one. Links touching an output count as recurrent, as in the original. A novel link gets weight
+    feed-forward one. Links touching an output count as recurrent, as in the original (``outputs_recurrent``;
+    with False only a real cycle makes a link recurrent, as a feed-forward CPPN needs). A novel link gets weight
     U[-1, 1] (mutnum = weight); a link matching a remembered innovation reuses its number and weight
     (mutnum 0), as the original does.
     """
     nodes = genome.node_ids()
     n_nodes = len(nodes)
     first_ns = genome.layout.n_sensors
-    outputs = set(genome.layout.output_ids)
+    outputs = set(genome.layout.output_ids) if outputs_recurrent else set()
     do_recur = rng.random() < recur_only_prob
     found = False
     n1 = n2 = 0
@@ -433,7 +436,7 @@ def mutate(genome: Genome, tracker: InnovationTracker, rng: np.random.Generator,
     if rng.random() < p.mutate_add_node_prob:
         mutate_add_node(genome, tracker, rng, p.add_node_tries)
     elif rng.random() < p.mutate_add_link_prob:
-        mutate_add_link(genome, tracker, rng, p.newlink_tries, p.recur_only_prob)
+        mutate_add_link(genome, tracker, rng, p.newlink_tries, p.recur_only_prob, p.outputs_recurrent)
     else:
         # Trait mutations (random/link/node trait) have no effect and draw nothing here.
         if rng.random() < p.mutate_link_weights_prob:

@@ -12,10 +12,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["METRICS", "squared_distances", "pairwise_distance", "knn_mean", "ArchiveParams", "NoveltyArchive"]
+__all__ = ["METRICS", "squared_distances", "pairwise_distance", "trajectory_distance", "knn_mean", "ArchiveParams", "NoveltyArchive"]
 
-#: ``euclidean`` (thesis §4.1.2) or ``mean_abs`` = (|dx| + |dy|) / 2, the original code's metric (§5).
-METRICS = ("euclidean", "mean_abs")
+#: ``euclidean`` (thesis §4.1.2) or ``mean_abs`` = (|dx| + |dy|) / 2, the original code's metric (§5);
+#: ``trajectory`` = thesis Eq. 4.1 for soft robots: behaviours are flattened ``(S, 2)`` ground-plane trajectories
+#: ``(x_0, y_0, x_1, y_1, ...)`` and the distance is the sum over samples of the Euclidean point distances.
+METRICS = ("euclidean", "mean_abs", "trajectory")
 
 
 def squared_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -44,10 +46,32 @@ def pairwise_distance(a: np.ndarray, b: np.ndarray, metric: str = "euclidean") -
     b = np.asarray(b, np.float64)
     if metric == "euclidean":
         return np.sqrt(squared_distances(a, b))
+    if metric == "trajectory":
+        return trajectory_distance(a, b)
     diff = a[:, None, :] - b[None, :, :]
     if metric == "mean_abs":
         return np.abs(diff).mean(axis=2)
     raise ValueError(f"unknown metric {metric!r}")
+
+
+def trajectory_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Thesis Eq. 4.1, ``dist(i, j) = sum_k ||t_ik - t_jk||``, between flattened trajectories.
+
+    Args:
+        a: ``(n, 2S)`` trajectories, ``S`` ground-plane points each, stored ``(x_0, y_0, x_1, y_1, ...)``.
+        b: ``(m, 2S)`` trajectories with the same ``S``.
+    Returns:
+        ``(n, m)`` float64 sums over the ``S`` samples of the point-wise Euclidean distances.
+    """
+    a = np.asarray(a, np.float64)
+    b = np.asarray(b, np.float64)
+    if a.shape[1] != b.shape[1] or a.shape[1] % 2:
+        raise ValueError(f"trajectories must have the same even width 2S, got {a.shape[1]} and {b.shape[1]}")
+    ax, ay = a[:, 0::2], a[:, 1::2]
+    bx, by = b[:, 0::2], b[:, 1::2]
+    dx = ax[:, None, :] - bx[None, :, :]
+    dy = ay[:, None, :] - by[None, :, :]
+    return np.sqrt(dx * dx + dy * dy).sum(axis=2)
 
 
 def knn_mean(queries: np.ndarray, refs: np.ndarray, k: int, metric: str = "euclidean") -> np.ndarray:
@@ -65,7 +89,7 @@ def knn_mean(queries: np.ndarray, refs: np.ndarray, k: int, metric: str = "eucli
     if m == 0 or q == 0:
         return np.zeros(q)
     kk = min(k, m)
-    if q * m <= 20000:
+    if q * m <= 20000 or metric not in ("euclidean", "mean_abs"):
         d = pairwise_distance(queries, refs, metric)
         if kk < m:
             d = np.partition(d, kk - 1, axis=1)[:, :kk]
@@ -114,6 +138,8 @@ class NoveltyArchive:
         return self._buf[: self.size]
 
     def _append(self, point: np.ndarray) -> None:
+        if self.size == 0 and self._buf.shape[1] != point.shape[0]:
+            self._buf = np.zeros((64, point.shape[0]))  # the first behaviour fixes the dimension
         if self.size == len(self._buf):
             self._buf = np.concatenate([self._buf, np.zeros_like(self._buf)])
         self._buf[self.size] = point

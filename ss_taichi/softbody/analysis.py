@@ -6,7 +6,7 @@ import numpy as np
 
 from ss_taichi.softbody.robot import body_length
 
-__all__ = ["ground_displacement", "displacement_body_lengths"]
+__all__ = ["ground_displacement", "displacement_body_lengths", "trajectory_behaviour", "rotate_to_x_axis"]
 
 
 def ground_displacement(com_trajectory: np.ndarray) -> np.ndarray:
@@ -27,3 +27,38 @@ def displacement_body_lengths(com_trajectory: np.ndarray, materials, voxel_size:
     """Ground-plane COM displacement (start → end) divided by the body length, i.e. the largest
     bounding-box dimension of the robot's filled voxels × voxel size (reference §4 pitfall 1)."""
     return float(ground_displacement(com_trajectory)) / body_length(materials, voxel_size)
+
+
+def rotate_to_x_axis(points: np.ndarray) -> np.ndarray:
+    """Rotate ground-plane trajectories about the origin so that the mean of their points lies on the +x axis.
+
+    Args:
+        points: ``(S, 2)`` or ``(B, S, 2)`` points (start at the origin).
+    Returns:
+        the rotated points, same shape (a trajectory whose mean is the origin is left as it is).
+        This is the rotation invariance of thesis §4.2.2 ("all points are rotated so that the average over all
+        path points fall on the x-axis").
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    mean = pts.mean(axis=-2)                                       # (..., 2)
+    angle = np.arctan2(mean[..., 1], mean[..., 0])
+    c, s = np.cos(-angle)[..., None], np.sin(-angle)[..., None]
+    x, y = pts[..., 0], pts[..., 1]
+    return np.stack([c * x - s * y, s * x + c * y], axis=-1)
+
+
+def trajectory_behaviour(com_trajectory: np.ndarray, lengths) -> np.ndarray:
+    """Soft-robot behaviour of thesis §4.2.2 / Fig. 4.11b: the rotation-invariant ground-plane COM trajectory.
+
+    Args:
+        com_trajectory: ``(B, S, 3)`` centre-of-mass samples (100 Hz, sample 0 = start) in m.
+        lengths: ``(B,)`` body lengths in m (the fitness normaliser).
+    Returns:
+        ``(B, 2S)`` float64 flattened ``(x_0, y_0, x_1, y_1, ...)`` trajectories in body lengths, relative to the
+        start point (all trajectories start at the same point) and rotated by :func:`rotate_to_x_axis`; the
+        distance between two of them is Eq. 4.1 (metric ``trajectory`` of :mod:`ss_taichi.evo.novelty`).
+    """
+    traj = np.asarray(com_trajectory, dtype=np.float64)
+    lengths = np.asarray(lengths, dtype=np.float64).reshape(-1, 1, 1)
+    xy = (traj[..., :2] - traj[..., :1, :2]) / lengths
+    return rotate_to_x_axis(xy).reshape(traj.shape[0], -1)

@@ -1,0 +1,249 @@
+"""``python -m ss_taichi.run soft``: evolve voxel soft robots with CPPN-NEAT (os, ns, ss, nss, ns-ss).
+
+Thesis defaults (§4.2, §5.2, Table A.5): lattice 10³, population 30, 1000 generations. ``--algo`` takes one
+algorithm or a comma-separated list; ``--runs`` runs of each are advanced together and every generation of all of
+them is simulated in one kernel launch. The run directory holds ``config.json`` (root seed and every parameter),
+``checkpoint.pkl`` (written atomically after every generation and on SIGTERM / Ctrl-C; ``--resume`` continues
+exactly where it stopped), and at the end ``results.json``, ``runs.csv`` and ``runs/<i>-<algo>/`` with
+``history.csv`` (per-generation best and mean fitness), ``best_robot.json`` (robot format ``ss_taichi.robot/1``),
+``best_cppn.json``, ``behaviours.npz`` (every generation's trajectories) and ``features.json`` (every 10th
+generation's filled fraction, stiff fraction and fitness: the feature maps of thesis §4.2.3).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import json
+import pickle
+import signal
+import sys
+import time
+from pathlib import Path
+
+from ss_taichi.cli.common import add_arch_flag, require_positive, start_runtime
+from ss_taichi.errors import InputError
+
+__all__ = ["add_parser"]
+
+CHECKPOINT = "checkpoint.pkl"
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("soft", help="evolve voxel soft robots with CPPN-NEAT (os, ns, ss, nss, ns-ss)",
+                              description=__doc__.splitlines()[0])
+    p.add_argument("--res", dest="resolution", type=int, default=10, help="lattice resolution n (n³ voxels; 10)")
+    p.add_argument("--algo", "--algorithm", dest="algorithms", default="ns-ss",
+                   help="os, ns, ss, nss, ns-ss or a comma-separated list (default ns-ss)")
+    p.add_argument("--runs", type=int, default=1, help="runs per algorithm, advanced together (default 1)")
+    p.add_argument("--seed", type=int, default=None, help="root seed (default: fresh entropy, recorded)")
+    p.add_argument("--out", type=Path, default=None, help="run directory (default runs/soft-<algos>-res<n>-seed<S>)")
+    p.add_argument("--resume", action="store_true", help="continue the run whose checkpoint is in --out")
+    p.add_argument("--model", choices=("mass-spring", "fem"), default="mass-spring", help="simulation model")
+    p.add_argument("--max-generations", type=int, default=None,
+                   help="stop after this many generations in this call, leaving a checkpoint (continue with --resume)")
+    g = p.add_argument_group("algorithm parameters (defaults: thesis Table A.5)")
+    g.add_argument("--population", dest="population_size", type=int, help="population size (30)")
+    g.add_argument("--generations", type=int, help="generations, the initial one included (1000)")
+    g.add_argument("--n-ns", dest="n_ns", type=int, help="novelty: nearest neighbours n_NS (10)")
+    g.add_argument("--k-ss", dest="k_ss", type=int, help="surprise: trajectory clusters k_SS (15)")
+    g.add_argument("--n-ss", dest="n_ss", type=int, help="surprise: nearest predictions n_SS (4)")
+    g.add_argument("--history", type=int, help="surprise: generations h of the prediction (2)")
+    g.add_argument("--lam", "--lambda", dest="lam", type=float, help="nss weight lambda in [0, 1] (0.6)")
+    g.add_argument("--archive-threshold", dest="archive_threshold", type=float,
+                   help="initial novelty-archive threshold, Eq. 4.1 units (20)")
+    g.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE",
+                   help="any other parameter, e.g. --set body_length=bbox or --set mutate_add_node_prob=0.05")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_arch_flag(p)
+    p.set_defaults(func=_run)
+
+
+def _algorithms(text: str) -> list[str]:
+    from ss_taichi.evo.soft import SOFT_ALGORITHMS  # noqa: PLC0415
+
+    names = [a.strip() for a in text.split(",") if a.strip()]
+    if not names:
+        raise InputError("--algo", "", f"expected one or more of {', '.join(SOFT_ALGORITHMS)}")
+    for name in names:
+        if name not in SOFT_ALGORITHMS:
+            raise InputError("--algo", "", f"expected one of {', '.join(SOFT_ALGORITHMS)}, got {name!r}")
+    if len(set(names)) != len(names):
+        raise InputError("--algo", "", f"an algorithm is listed twice: {text!r}")
+    return names
+
+
+def _params(args: argparse.Namespace, algorithm: str):
+    from ss_taichi.cli.maze import _parse_overrides  # noqa: PLC0415
+    from ss_taichi.evo.algorithms import apply_overrides  # noqa: PLC0415
+    from ss_taichi.evo.soft import SoftSearchParams, validate_soft  # noqa: PLC0415
+
+    params = SoftSearchParams(algorithm=algorithm)
+    flags = {k: getattr(args, k) for k in ("resolution", "population_size", "generations", "n_ns", "k_ss", "n_ss",
+                                           "history", "lam", "archive_threshold")}
+    params = apply_overrides(params, flags, validate_soft)
+    overrides = _parse_overrides(args.overrides)
+    if "algorithm" in overrides:
+        raise InputError("--set", "algorithm", "use --algo")
+    return apply_overrides(params, overrides, validate_soft)
+
+
+def _jsonable(obj) -> dict:
+    return json.loads(json.dumps(dataclasses.asdict(obj)))
+
+
+def _run(args: argparse.Namespace) -> int:
+    import numpy as np  # noqa: PLC0415
+
+    from ss_taichi import __version__  # noqa: PLC0415
+    from ss_taichi.cli.maze import _atomic_write  # noqa: PLC0415
+
+    require_positive(args, "runs", "resolution")
+    if args.max_generations is not None and args.max_generations < 0:
+        raise InputError("--max-generations", "", f"expected a non-negative integer, got {args.max_generations}")
+    algos = _algorithms(args.algorithms)
+    per_algo = [_params(args, a) for a in algos]
+    params_list = [p for p in per_algo for _ in range(args.runs)]
+    config_params = {p.algorithm: _jsonable(p) for p in per_algo}
+    if args.resume:
+        if args.out is None:
+            raise InputError("--resume", "", "needs --out DIR of the run to continue")
+        config_path, checkpoint = args.out / "config.json", args.out / CHECKPOINT
+        if not checkpoint.exists() or not config_path.exists():
+            raise InputError(args.out, "", f"no {CHECKPOINT} and config.json to resume from")
+        config = json.loads(config_path.read_text())
+        if config["params"] != config_params or config["runs"] != args.runs or config["model"] != args.model:
+            raise InputError(config_path, "params", "the resumed run was started with other parameters, --algo, "
+                             "--runs or --model; repeat the original command with --resume")
+        seed = int(config["seed"])
+    else:
+        seed = int(np.random.SeedSequence().entropy % 2**63) if args.seed is None else args.seed
+        if args.out is None:
+            args.out = Path("runs") / f"soft-{'+'.join(algos)}-res{args.resolution}-seed{seed}"
+        if (args.out / CHECKPOINT).exists() or (args.out / "results.json").exists():
+            raise InputError(args.out, "", "already holds a run: pass --resume to continue it, or another --out")
+        args.out.mkdir(parents=True, exist_ok=True)
+        config = {"command": "soft", "ss_taichi_version": __version__, "seed": seed, "runs": args.runs,
+                  "algorithms": algos, "model": args.model, "arch": args.arch, "params": config_params,
+                  "seeding": "run i (algorithm-major order) uses numpy SeedSequence(seed).spawn(n_runs)[i]",
+                  "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+        (args.out / "config.json").write_text(json.dumps(config, indent=1) + "\n")
+    start_runtime(args)
+    from ss_taichi.evo.soft import SoftSearch  # noqa: PLC0415
+    from ss_taichi.softbody.evaluate import RobotEvaluator  # noqa: PLC0415
+
+    if args.resume:
+        search = pickle.loads((args.out / CHECKPOINT).read_bytes())
+    else:
+        search = SoftSearch(params_list, seed)
+    evaluator = RobotEvaluator(args.model, body_length=per_algo[0].body_length)
+    return _drive(args, search, evaluator, _atomic_write)
+
+
+def _drive(args, search, evaluator, atomic_write) -> int:
+    total = max(r.params.generations for r in search.runs)
+    done = min(r.generation for r in search.runs)
+    bar = _progress(total, done, disable=args.no_progress, desc=f"soft res{args.resolution} {args.algorithms}")
+
+    def checkpoint() -> None:
+        atomic_write(args.out / CHECKPOINT, pickle.dumps(search, protocol=pickle.HIGHEST_PROTOCOL))
+
+    previous_term = signal.signal(signal.SIGTERM, _terminate)
+    steps = 0
+    began = time.perf_counter()
+    evals0 = search.evaluations
+    try:
+        while not search.done and (args.max_generations is None or steps < args.max_generations):
+            search.step(evaluator)
+            steps += 1
+            checkpoint()
+            rate = (search.evaluations - evals0) / max(time.perf_counter() - began, 1e-9)
+            best = max(r.best_fitness for r in search.runs)
+            bar.n = min(r.generation for r in search.runs)
+            bar.set_postfix_str(f"best {best:.2f} BL, {rate:.1f} eval/s", refresh=False)
+            bar.update(0)
+    except KeyboardInterrupt:
+        bar.close()
+        print(f"interrupted: checkpoint of generation {min(r.generation for r in search.runs)} saved; continue "
+              f"with the same command plus --resume --out {args.out}", file=sys.stderr)
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous_term)
+    bar.close()
+    summary = write_results(args.out, search, evaluator, time.perf_counter() - began)
+    if not search.done:
+        print(f"stopped after {steps} generations: checkpoint and partial results saved; continue with the same "
+              f"command plus --resume --out {args.out}", file=sys.stderr)
+    for algo, row in summary["by_algorithm"].items():
+        print(f"{algo}: mean best fitness {row['mean_best_fitness']:.2f} ± {row['ci95_best_fitness']:.2f} body "
+              f"lengths, explored bins {row['mean_explored_bins']:.1f} of {row['bins']} ({row['runs']} runs)")
+    print(f"results in {args.out}/ (results.json, runs.csv, runs/, config.json)")
+    return 0
+
+
+def summarise(search) -> dict:
+    """Per-algorithm mean (95 % CI, Student t) of the fittest robot's fitness and of the explored bins."""
+    import numpy as np  # noqa: PLC0415
+    from scipy import stats  # noqa: PLC0415
+
+    rows = [r.summary() for r in search.runs]
+    out = {}
+    for algo in dict.fromkeys(r["algorithm"] for r in rows):
+        sel = [r for r in rows if r["algorithm"] == algo]
+        fit = np.array([r["best_fitness"] for r in sel])
+        bins = np.array([r["explored_bins"] for r in sel], float)
+
+        def ci(x):
+            return float(stats.t.ppf(0.975, len(x) - 1) * x.std(ddof=1) / np.sqrt(len(x))) if len(x) > 1 else float("nan")
+
+        nb = search.runs[0].params.feature_bins ** 2
+        out[algo] = {"runs": len(sel), "mean_best_fitness": float(fit.mean()), "ci95_best_fitness": ci(fit),
+                     "mean_explored_bins": float(bins.mean()), "ci95_explored_bins": ci(bins), "bins": nb,
+                     "mean_explored_fraction": float(bins.mean() / nb),
+                     "generations": int(min(r["generations"] for r in sel))}
+    return {"runs": rows, "by_algorithm": out}
+
+
+def write_results(out: Path, search, evaluator, seconds: float) -> dict:
+    """Write ``results.json``, ``runs.csv`` and the per-run folders; returns the summary."""
+    import numpy as np  # noqa: PLC0415
+
+    from ss_taichi.softbody.robot import robot_to_dict  # noqa: PLC0415
+
+    summary = summarise(search)
+    summary.update(complete=bool(search.done), seconds=seconds, evaluations=search.evaluations, simulated=search.simulated,
+                   diverged=evaluator.diverged, simulation_seconds=search.wall_simulation,
+                   fitness="ground-plane COM displacement start->end / body length "
+                           f"({search.runs[0].params.body_length})")
+    (out / "results.json").write_text(json.dumps(summary, indent=1) + "\n")
+    with open(out / "runs.csv", "w", newline="") as handle:
+        w = csv.DictWriter(handle, fieldnames=list(summary["runs"][0]))
+        w.writeheader()
+        w.writerows(summary["runs"])
+    for run in search.runs:
+        d = out / "runs" / f"{run.index:03d}-{run.params.algorithm}"
+        d.mkdir(parents=True, exist_ok=True)
+        keys = sorted({k for h in run.history for k in h}, key=lambda k: (k != "generation", k))
+        with open(d / "history.csv", "w", newline="") as handle:
+            w = csv.DictWriter(handle, fieldnames=keys)
+            w.writeheader()
+            w.writerows(run.history)
+        if run.best_robot is not None and (run.best_robot > 0).any():
+            (d / "best_robot.json").write_text(json.dumps(robot_to_dict(run.best_robot)) + "\n")
+            (d / "best_cppn.json").write_text(json.dumps(run.best_genome) + "\n")
+        np.savez_compressed(d / "behaviours.npz", behaviours=np.stack(run.behaviours))
+        (d / "features.json").write_text(json.dumps({"bins": run.params.feature_bins, "samples": run.features,
+                                                     "explored_bins": run.explored_bins()}) + "\n")
+    return summary
+
+
+def _terminate(signum, frame):  # noqa: ARG001
+    raise KeyboardInterrupt  # SIGTERM (a scheduler's kill) saves a checkpoint like Ctrl-C
+
+
+def _progress(total: int, initial: int, *, disable: bool, desc: str):
+    from tqdm import tqdm  # noqa: PLC0415
+
+    return tqdm(total=total, initial=initial, disable=disable, desc=desc, unit="gen", dynamic_ncols=True,
+                mininterval=0.5, file=sys.stderr)
