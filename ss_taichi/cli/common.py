@@ -9,7 +9,7 @@ import sys
 from ss_taichi.runtime import ARCHES
 
 __all__ = ["OneLineErrorParser", "build_dispatcher", "dispatch", "add_arch_flag", "start_runtime", "print_json",
-           "parse_int_range", "require_positive"]
+           "parse_int_range", "require_positive", "open_run_dir"]
 
 
 class OneLineErrorParser(argparse.ArgumentParser):
@@ -90,3 +90,46 @@ def require_positive(args: argparse.Namespace, *names: str) -> None:
         if not value > 0:
             kind = "integer" if isinstance(value, int) else "number"
             raise InputError("--" + name.replace("_", "-"), "", f"expected a positive {kind}, got {value}")
+
+
+def open_run_dir(args: argparse.Namespace, checkpoint: str, default_out, same_run, config: dict) -> tuple[int, dict]:
+    """Resolve the root seed and ``config.json`` of a checkpointed run directory (``--out``, ``--resume``).
+
+    Args:
+        args: needs ``out`` (a Path or None), ``resume`` and ``seed``.
+        checkpoint: checkpoint file name inside the directory.
+        default_out: ``seed -> Path`` of the default directory when ``--out`` is not given.
+        same_run: ``stored config -> bool``; False when ``--resume`` was given other parameters.
+        config: the new run's ``config.json`` content (without ``seed``).
+    Returns:
+        ``(seed, config)``: the stored config when resuming, else the written one (``args.out`` is set).
+    Raises:
+        InputError: ``--resume`` without a run to continue or with other parameters, or ``--out`` holding a run.
+    """
+    from pathlib import Path  # noqa: PLC0415
+
+    import numpy as np  # noqa: PLC0415
+
+    from ss_taichi.errors import InputError  # noqa: PLC0415
+
+    if args.resume:
+        if args.out is None:
+            raise InputError("--resume", "", "needs --out DIR of the run to continue")
+        config_path, ckpt = Path(args.out) / "config.json", Path(args.out) / checkpoint
+        if not ckpt.exists() or not config_path.exists():
+            raise InputError(args.out, "", f"no {checkpoint} and config.json to resume from")
+        stored = json.loads(config_path.read_text())
+        if not same_run(stored):
+            raise InputError(config_path, "params", "the resumed run was started with other parameters; repeat "
+                             "the original command with --resume")
+        return int(stored["seed"]), stored
+    seed = int(np.random.SeedSequence().entropy % 2**63) if args.seed is None else args.seed
+    if args.out is None:
+        args.out = default_out(seed)
+    out = Path(args.out)
+    if (out / checkpoint).exists() or (out / "results.json").exists():
+        raise InputError(args.out, "", "already holds a run: pass --resume to continue it, or another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    config = {**config, "seed": seed}
+    (out / "config.json").write_text(json.dumps(config, indent=1) + "\n")
+    return seed, config

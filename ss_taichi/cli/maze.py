@@ -20,7 +20,7 @@ import sys
 import time
 from pathlib import Path
 
-from ss_taichi.cli.common import add_arch_flag, require_positive, start_runtime
+from ss_taichi.cli.common import add_arch_flag, open_run_dir, require_positive, start_runtime
 from ss_taichi.errors import InputError
 
 __all__ = ["add_parser"]
@@ -111,8 +111,6 @@ def _atomic_write(path: Path, data: bytes) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    import numpy as np  # noqa: PLC0415
-
     from ss_taichi import __version__  # noqa: PLC0415
     from ss_taichi.maze.mazes import resolve_maze  # noqa: PLC0415
     from ss_taichi.maze.search import KernelEvaluator  # noqa: PLC0415
@@ -122,29 +120,13 @@ def _run(args: argparse.Namespace) -> int:
     require_positive(args, "runs", "workers", "checkpoint_every")
     maze = resolve_maze(args.maze)
     params = _params(args, maze)
-    if args.resume:
-        if args.out is None:
-            raise InputError("--resume", "", "needs --out DIR of the run to continue")
-        config_path, checkpoint = args.out / "config.json", args.out / CHECKPOINT
-        if not checkpoint.exists() or not config_path.exists():
-            raise InputError(args.out, "", f"no {CHECKPOINT} and config.json to resume from")
-        config = json.loads(config_path.read_text())
-        seed = int(config["seed"])
-        if config["params"] != _jsonable(params) or config["runs"] != args.runs or config["maze"] != maze.name:
-            raise InputError(config_path, "params", "the resumed run was started with other parameters, maze "
-                             "or --runs; repeat the original command with --resume")
-    else:
-        seed = int(np.random.SeedSequence().entropy % 2**63) if args.seed is None else args.seed
-        if args.out is None:
-            args.out = Path("runs") / f"{maze.name}-{args.algorithm}-seed{seed}"
-        if (args.out / CHECKPOINT).exists() or (args.out / "results.json").exists():
-            raise InputError(args.out, "", "already holds a run: pass --resume to continue it, or another --out")
-        args.out.mkdir(parents=True, exist_ok=True)
-        config = {"command": "maze", "ss_taichi_version": __version__, "seed": seed, "runs": args.runs,
-                  "maze": maze.name, "maze_source": str(maze.source), "sensor_layout": args.sensor_layout,
-                  "round_weights": args.round_weights, "arch": args.arch, "params": _jsonable(params),
-                  "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
-        (args.out / "config.json").write_text(json.dumps(config, indent=1) + "\n")
+    config = {"command": "maze", "ss_taichi_version": __version__, "runs": args.runs,
+              "maze": maze.name, "maze_source": str(maze.source), "sensor_layout": args.sensor_layout,
+              "round_weights": args.round_weights, "arch": args.arch, "params": _jsonable(params),
+              "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    seed, config = open_run_dir(
+        args, CHECKPOINT, lambda s: Path("runs") / f"{maze.name}-{args.algorithm}-seed{s}",
+        lambda c: (c["params"], c["runs"], c["maze"]) == (_jsonable(params), args.runs, maze.name), config)
     start_runtime(args)
     evaluator = KernelEvaluator([maze], [params.episode_steps], sensor_layout=args.sensor_layout,
                                 round_weights=args.round_weights)

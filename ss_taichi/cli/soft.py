@@ -22,7 +22,7 @@ import sys
 import time
 from pathlib import Path
 
-from ss_taichi.cli.common import add_arch_flag, require_positive, start_runtime
+from ss_taichi.cli.common import add_arch_flag, open_run_dir, require_positive, start_runtime
 from ss_taichi.errors import InputError
 
 __all__ = ["add_parser"]
@@ -94,8 +94,6 @@ def _jsonable(obj) -> dict:
 
 
 def _run(args: argparse.Namespace) -> int:
-    import numpy as np  # noqa: PLC0415
-
     from ss_taichi import __version__  # noqa: PLC0415
     from ss_taichi.cli.maze import _atomic_write  # noqa: PLC0415
 
@@ -106,29 +104,13 @@ def _run(args: argparse.Namespace) -> int:
     per_algo = [_params(args, a) for a in algos]
     params_list = [p for p in per_algo for _ in range(args.runs)]
     config_params = {p.algorithm: _jsonable(p) for p in per_algo}
-    if args.resume:
-        if args.out is None:
-            raise InputError("--resume", "", "needs --out DIR of the run to continue")
-        config_path, checkpoint = args.out / "config.json", args.out / CHECKPOINT
-        if not checkpoint.exists() or not config_path.exists():
-            raise InputError(args.out, "", f"no {CHECKPOINT} and config.json to resume from")
-        config = json.loads(config_path.read_text())
-        if config["params"] != config_params or config["runs"] != args.runs or config["model"] != args.model:
-            raise InputError(config_path, "params", "the resumed run was started with other parameters, --algo, "
-                             "--runs or --model; repeat the original command with --resume")
-        seed = int(config["seed"])
-    else:
-        seed = int(np.random.SeedSequence().entropy % 2**63) if args.seed is None else args.seed
-        if args.out is None:
-            args.out = Path("runs") / f"soft-{'+'.join(algos)}-res{args.resolution}-seed{seed}"
-        if (args.out / CHECKPOINT).exists() or (args.out / "results.json").exists():
-            raise InputError(args.out, "", "already holds a run: pass --resume to continue it, or another --out")
-        args.out.mkdir(parents=True, exist_ok=True)
-        config = {"command": "soft", "ss_taichi_version": __version__, "seed": seed, "runs": args.runs,
-                  "algorithms": algos, "model": args.model, "arch": args.arch, "params": config_params,
-                  "seeding": "run i (algorithm-major order) uses numpy SeedSequence(seed).spawn(n_runs)[i]",
-                  "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
-        (args.out / "config.json").write_text(json.dumps(config, indent=1) + "\n")
+    config = {"command": "soft", "ss_taichi_version": __version__, "runs": args.runs, "algorithms": algos,
+              "model": args.model, "arch": args.arch, "params": config_params,
+              "seeding": "run i (algorithm-major order) uses numpy SeedSequence(seed).spawn(n_runs)[i]",
+              "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    seed, config = open_run_dir(
+        args, CHECKPOINT, lambda s: Path("runs") / f"soft-{'+'.join(algos)}-res{args.resolution}-seed{s}",
+        lambda c: (c["params"], c["runs"], c["model"]) == (config_params, args.runs, args.model), config)
     start_runtime(args)
     from ss_taichi.evo.soft import SoftSearch  # noqa: PLC0415
     from ss_taichi.softbody.evaluate import RobotEvaluator  # noqa: PLC0415
