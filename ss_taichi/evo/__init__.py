@@ -9,6 +9,8 @@ Modules (import them directly; this package imports nothing at import time):
 * ``algorithms``: ``os|rs|ns|ss|ss-r|ss-np|nss``, ``SearchParams``, per-maze defaults, overrides.
 * ``rtneat``: one steady-state NEAT run; ``lockstep``: many runs with one batched evaluator call per round;
   ``parallel``: the same with the runs in worker processes.
+* ``cppn``, ``generational``, ``nsga2``, ``soft``: CPPN-NEAT soft-robot evolution (generational NEAT, NSGA-II for
+  ns-ss; see ``docs/soft_evolution.md``).
 
 See ``docs/algorithms.md``.
 """
