@@ -36,7 +36,7 @@ from ss_taichi.errors import InputError
 from ss_taichi.evo import nsga2
 from ss_taichi.evo.cppn import ActivationTable, cppn_seed_genome, decode, genome_to_dict, lattice_inputs
 from ss_taichi.evo.generational import GenerationalNEAT, GenerationalParams, soft_neat_params
-from ss_taichi.evo.neat import NeatParams, crossover, mutate
+from ss_taichi.evo.neat import InnovationTracker, NeatParams, crossover, mutate, spawn_genome
 from ss_taichi.evo.novelty import ArchiveParams
 from ss_taichi.evo.scorers import (
     NoveltyScorer, NoveltySurpriseScorer, ObjectiveScorer, ScoreBatch, Scorer, SurpriseScorer,
@@ -199,12 +199,11 @@ class SoftRun:
                                            max_iter=p.kmeans_max_iter)
             self.nov_state = self.novelty.new_state(2 * p.population_size)
             self.sur_state = self.surprise.new_state(2 * p.population_size)
-            from ss_taichi.evo.neat import InnovationTracker, spawn_genome  # noqa: PLC0415
-
             self.tracker = InnovationTracker.for_seed(seed_genome)
             self.parents: list = []
             self.parent_behaviour = np.zeros((0, 0))
             self.parent_fitness = np.zeros(0)
+            self.parent_valid = np.zeros(0, bool)
             self.offspring = [spawn_genome(seed_genome, self.rng, p.neat.spawn_weight_range)
                               for _ in range(p.population_size)]
         else:
@@ -278,11 +277,10 @@ class SoftRun:
             scores = np.where(valid & np.isfinite(scores), np.maximum(scores, 0.0), 0.0)
             self._update(self.scorer, self.state, behaviour)
             self.history[-1]["mean_score"] = float(scores.mean())
-            self.history[-1]["species"] = len(self.neat.species)
             self.neat.reproduce(scores)
             self.history[-1]["species"] = len(self.neat.species)
             self.history[-1]["compat_threshold"] = self.neat.threshold
-            self.history[-1].update({k: v for k, v in self.scorer.stats(self.state).items()})
+            self.history[-1].update(self.scorer.stats(self.state))
         self.generation += 1
 
     def _tell_nsga(self, offspring: list, fitness: np.ndarray, behaviour: np.ndarray, valid: np.ndarray) -> None:
