@@ -9,7 +9,7 @@ import sys
 from ss_taichi.runtime import ARCHES
 
 __all__ = ["OneLineErrorParser", "build_dispatcher", "dispatch", "add_arch_flag", "start_runtime", "print_json",
-           "parse_int_range", "require_positive", "open_run_dir"]
+           "parse_int_range", "require_positive", "open_run_dir", "add_search_flags"]
 
 
 class OneLineErrorParser(argparse.ArgumentParser):
@@ -133,3 +133,22 @@ def open_run_dir(args: argparse.Namespace, checkpoint: str, default_out, same_ru
     config = {**config, "seed": seed}
     (out / "config.json").write_text(json.dumps(config, indent=1) + "\n")
     return seed, config
+
+
+def add_search_flags(group, defaults: dict[str, str] | None = None) -> None:
+    """The divergent-search parameter flags shared by the evolution commands (``--n-ns`` ... ``--lam``).
+
+    ``defaults`` maps a destination (``n_ns``, ``k_ss``, ``n_ss``, ``history``, ``lam``) to the text shown as its
+    default in ``--help``; the flags themselves default to None (= the algorithm's thesis value).
+    """
+    defaults = defaults or {}
+
+    def text(dest: str, what: str) -> str:
+        return f"{what} ({defaults[dest]})" if dest in defaults else what
+
+    group.add_argument("--n-ns", dest="n_ns", type=int, help=text("n_ns", "novelty: nearest neighbours n_NS"))
+    group.add_argument("--k-ss", dest="k_ss", type=int, help=text("k_ss", "surprise: clusters k_SS"))
+    group.add_argument("--n-ss", dest="n_ss", type=int, help=text("n_ss", "surprise: nearest predictions n_SS"))
+    group.add_argument("--history", type=int, help=text("history", "surprise: past generations h of the prediction"))
+    group.add_argument("--lam", "--lambda", dest="lam", type=float,
+                       help=text("lam", "novelty-surprise weight lambda in [0, 1]"))

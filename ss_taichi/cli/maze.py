@@ -20,7 +20,7 @@ import sys
 import time
 from pathlib import Path
 
-from ss_taichi.cli.common import add_arch_flag, open_run_dir, require_positive, start_runtime
+from ss_taichi.cli.common import add_arch_flag, add_search_flags, open_run_dir, require_positive, start_runtime
 from ss_taichi.errors import InputError
 
 __all__ = ["add_parser"]
@@ -52,12 +52,8 @@ def add_parser(subparsers) -> None:
     g.add_argument("--population", dest="population_size", type=int, help="population size (250)")
     g.add_argument("--generations", type=int, help="budget in generations of --population births")
     g.add_argument("--steps", dest="episode_steps", type=int, help="simulation steps per evaluation")
-    g.add_argument("--n-ns", dest="n_ns", type=int, help="novelty: nearest neighbours n_NS")
-    g.add_argument("--k-ss", dest="k_ss", type=int, help="surprise: clusters k_SS")
-    g.add_argument("--n-ss", dest="n_ss", type=int, help="surprise: nearest predictions n_SS")
-    g.add_argument("--history", type=int, help="surprise: past generations h used by the prediction")
-    g.add_argument("--lam", "--lambda", dest="lam", type=float, help="novelty-surprise weight lambda in [0, 1]")
-    g.add_argument("--metric", choices=METRICS, help="behaviour distance (euclidean = thesis, mean_abs = original code)")
+    add_search_flags(g)
+    g.add_argument("--metric", choices=METRICS[:2], help="behaviour distance (euclidean = thesis, mean_abs = original code)")
     g.add_argument("--archive-threshold", dest="archive_threshold", type=float, help="initial archive threshold")
     g.add_argument("--offspring-per-step", dest="offspring_per_step", type=int,
                    help="offspring per run per kernel launch (1 = exact steady state)")

@@ -22,7 +22,7 @@ import sys
 import time
 from pathlib import Path
 
-from ss_taichi.cli.common import add_arch_flag, open_run_dir, require_positive, start_runtime
+from ss_taichi.cli.common import add_arch_flag, add_search_flags, open_run_dir, require_positive, start_runtime
 from ss_taichi.errors import InputError
 
 __all__ = ["add_parser"]
@@ -46,11 +46,7 @@ def add_parser(subparsers) -> None:
     g = p.add_argument_group("algorithm parameters (defaults: thesis Table A.5)")
     g.add_argument("--population", dest="population_size", type=int, help="population size (30)")
     g.add_argument("--generations", type=int, help="generations, the initial one included (1000)")
-    g.add_argument("--n-ns", dest="n_ns", type=int, help="novelty: nearest neighbours n_NS (10)")
-    g.add_argument("--k-ss", dest="k_ss", type=int, help="surprise: trajectory clusters k_SS (15)")
-    g.add_argument("--n-ss", dest="n_ss", type=int, help="surprise: nearest predictions n_SS (4)")
-    g.add_argument("--history", type=int, help="surprise: generations h of the prediction (2)")
-    g.add_argument("--lam", "--lambda", dest="lam", type=float, help="nss weight lambda in [0, 1] (0.6)")
+    add_search_flags(g, {"n_ns": "10", "k_ss": "15", "n_ss": "4", "history": "2", "lam": "0.6"})
     g.add_argument("--archive-threshold", dest="archive_threshold", type=float,
                    help="initial novelty-archive threshold, Eq. 4.1 units (20)")
     g.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE",
