@@ -250,10 +250,7 @@ class SoftRun:
         return scorer.score([state], [batch], [self.rng], rescore=False)[0]
 
     def _update(self, scorer: Scorer, state, behaviour: np.ndarray) -> None:
-        if self.generation == 0:
-            scorer.update_model([state], [behaviour], [self.rng], initial=True)
-        else:
-            scorer.update_model([state], [behaviour], [self.rng], initial=False)
+        scorer.update_model([state], [behaviour], [self.rng], initial=self.generation == 0)
 
     def tell(self, genomes: list, robots: list[np.ndarray], fitness: np.ndarray, behaviour: np.ndarray) -> None:
         """Record the generation's results and breed the next one.
