@@ -17,6 +17,7 @@ __all__ = ["main", "COMMANDS"]
 
 #: command name -> module under ss_taichi.cli that implements it.
 COMMANDS: dict[str, str] = {
+    "experiment": "ss_taichi.cli.experiment",
     "maze": "ss_taichi.cli.maze",
     "mazes": "ss_taichi.cli.mazes",
     "replay": "ss_taichi.cli.replay",

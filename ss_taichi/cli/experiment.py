@@ -1,0 +1,96 @@
+"""``python -m ss_taichi.run experiment FILE --out DIR``: run a grid of runs described by a TOML experiment file.
+
+Every finished run is stored in ``DIR/results.sqlite`` (one transaction per run). Running the same command again
+skips the stored runs and redoes the interrupted ones, so a killed experiment is resumed by repeating it; raising
+``--runs`` adds runs to every cell. ``python -m ss_taichi.report DIR --out REPORT`` turns the store into figures
+and tables. File format, store schema and backends: ``docs/experiments.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from ss_taichi.cli.common import add_arch_flag
+from ss_taichi.errors import InputError
+
+__all__ = ["add_parser"]
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("experiment", help="run a TOML experiment file (grid of runs) into a results store",
+                              description=__doc__.splitlines()[0])
+    p.add_argument("file", type=Path, help="experiment file (see experiments/ and docs/experiments.md)")
+    p.add_argument("--out", type=Path, required=True, help="experiment directory (holds results.sqlite)")
+    p.add_argument("--runs", type=int, default=None, help="runs per cell (default: the file's runs)")
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="local (default): this process; ray: spread batches over a Ray cluster's workers")
+    p.add_argument("--address", default=None,
+                   help="Ray cluster address HOST:PORT (default: RAY_ADDRESS, else a local Ray instance)")
+    p.add_argument("--ray-workers", type=int, default=None, help="Ray actors (default: the cluster's CPUs)")
+    p.add_argument("--batch-runs", type=int, default=None,
+                   help="at most this many runs per batch (default: all pending runs of a cell in one batch)")
+    p.add_argument("--instances", default=None,
+                   help="comma-separated subset of the file's mazes / resolutions to run now (default all)")
+    p.add_argument("--algorithms", default=None, help="comma-separated subset of the file's algorithms (default all)")
+    p.add_argument("--variants", default=None, help="comma-separated subset of the file's variants (default all)")
+    p.add_argument("--dry-run", action="store_true", help="list the cells and pending runs, run nothing")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_arch_flag(p)
+    p.set_defaults(func=_run)
+
+
+def _subset(cells, attr: str, text: str | None, flag: str):
+    if text is None:
+        return cells
+    wanted = [t.strip() for t in text.split(",") if t.strip()]
+    known = list(dict.fromkeys(getattr(c, attr) for c in cells))
+    for w in wanted:
+        if w not in known:
+            raise InputError(flag, "", f"{w!r} is not in the experiment (expected some of {', '.join(known)})")
+    return [c for c in cells if getattr(c, attr) in wanted]
+
+
+def _run(args: argparse.Namespace) -> int:
+    from ss_taichi.experiment.config import load_experiment  # noqa: PLC0415
+    from ss_taichi.experiment.runner import plan_batches, run_experiment  # noqa: PLC0415
+    from ss_taichi.experiment.store import Store  # noqa: PLC0415
+
+    for name in ("batch_runs", "ray_workers"):
+        value = getattr(args, name)
+        if value is not None and value < 1:
+            raise InputError("--" + name.replace("_", "-"), "", f"expected a positive integer, got {value}")
+    exp = load_experiment(args.file, runs=args.runs)
+    cells = _subset(exp.cells, "instance", args.instances, "--instances")
+    cells = _subset(cells, "algorithm", args.algorithms, "--algorithms")
+    exp.cells = _subset(cells, "variant", args.variants, "--variants")
+    if args.dry_run:
+        with Store(args.out) as store:
+            batches = plan_batches(exp.cells, store, args.batch_runs)
+        pending = sum(len(b.run_indices) for b in batches)
+        for c in exp.cells:
+            print(f"{c.key}: seed {c.seed}, {c.runs} runs, budget {c.max_evaluations:,} evaluations")
+        print(f"{len(exp.cells)} cells, {pending} of {sum(c.runs for c in exp.cells)} runs pending "
+              f"in {len(batches)} batches")
+        return 0
+    summary = run_experiment(exp, args.out, backend=args.backend, address=args.address, batch_runs=args.batch_runs,
+                             arch=args.arch, threads=args.threads, progress=not args.no_progress,
+                             ray_workers=args.ray_workers)
+    _print_summary(exp, args.out)
+    rate = summary["evaluations_per_second"]
+    print(f"{summary['stored_now']} runs stored now, {summary['runs'] - summary['missing']}/{summary['runs']} done; "
+          f"{summary['seconds']:.0f} s, {rate:,.0f} evaluations/s" if math.isfinite(rate) else "")
+    print(f"results in {args.out}/results.sqlite; report: python -m ss_taichi.report {args.out} --out REPORT")
+    return 0 if summary["missing"] == 0 else 1
+
+
+def _print_summary(exp, out: Path) -> None:
+    from ss_taichi.experiment.store import Store  # noqa: PLC0415
+
+    with Store(out) as store:
+        rows = store.runs()
+    for c in exp.cells:
+        mine = [r for r in rows if r["cell"] == c.key and r["run_index"] < c.runs]
+        solved = sum(r["solved"] for r in mine)
+        print(f"  {c.key}: {solved}/{len(mine)} solved")

@@ -1,0 +1,319 @@
+"""Running the cells of an experiment: batches of runs, the local and the Ray backend, the progress bar.
+
+A *batch* is a set of pending runs of ONE cell (same algorithm, instance and parameters), advanced together by
+:class:`~ss_taichi.evo.lockstep.LockstepRuns`, so that each lockstep round simulates the offspring of every run of
+the batch in one kernel launch, exactly as ``run maze`` does. Each run is stored the moment it finishes (one
+transaction). Runs of a batch are independent (each owns its random stream), so a run's result does not depend
+on which batch, backend or process computed it.
+
+Backends:
+    ``local``: batches run one after the other in this process.
+    ``ray``: batches are spread over Ray actors (one per worker CPU), each initialising Taichi once; the driver
+    polls the actors for finished runs and writes them into the store (only the driver touches the database,
+    so workers on other machines need no access to it).
+"""
+
+from __future__ import annotations
+
+import socket
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+from ss_taichi.errors import InputError
+from ss_taichi.experiment.config import PLANNED_ALGORITHMS, Cell, Experiment
+from ss_taichi.experiment.store import RunRecord, Store
+
+__all__ = ["Batch", "plan_batches", "run_batch", "run_experiment", "resolve_instance"]
+
+
+@dataclass(frozen=True)
+class Batch:
+    cell: Cell
+    run_indices: tuple[int, ...]
+
+
+def plan_batches(cells: list[Cell], store: Store, batch_runs: int | None) -> list[Batch]:
+    """Pending runs (not in the store) of each cell, split into batches of at most ``batch_runs`` runs."""
+    out = []
+    for c in cells:
+        done = store.done(c.key)
+        pending = [i for i in range(c.runs) if i not in done]
+        size = len(pending) if not batch_runs else int(batch_runs)
+        for start in range(0, len(pending), max(size, 1)):
+            out.append(Batch(c, tuple(pending[start: start + size])))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------- the maze side
+@lru_cache(maxsize=8)
+def _generated(seed: int, count: int, lo: int, hi: int, cell: float, prefix: str):
+    from ss_taichi.maze.generator import GeneratorParams, generate_mazes  # noqa: PLC0415
+
+    return generate_mazes(count, (lo, hi), seed, GeneratorParams(cell=cell), prefix=prefix)
+
+
+def resolve_instance(cell_or_source: Cell | str, name: str | None = None):
+    """The :class:`~ss_taichi.maze.mazes.Maze` a maze cell plays (authored name, maze file or generated)."""
+    from ss_taichi.maze.mazes import resolve_maze  # noqa: PLC0415
+
+    source = cell_or_source.source if isinstance(cell_or_source, Cell) else cell_or_source
+    name = cell_or_source.instance if isinstance(cell_or_source, Cell) else name
+    if source.startswith("generated:"):
+        f = dict(part.split("=", 1) for part in source.split(":")[1:])
+        lo, hi = (int(x) for x in f["subdivisions"].split("-"))
+        prefix = name.rsplit("_", 1)[0]
+        return _generated(int(f["seed"]), int(f["count"]), lo, hi, float(f["cell"]), prefix)[int(f["index"])]
+    return resolve_maze(source)
+
+
+def _maze_record(cell: Cell, result, started: float, batch_runs: int, backend: str) -> RunRecord:
+    import dataclasses  # noqa: PLC0415
+
+    return RunRecord(
+        cell=cell.key, run_index=int(result.run_index), evaluations=int(result.evaluations),
+        solved=result.evaluations_to_solve is not None, evaluations_to_solve=result.evaluations_to_solve,
+        best=float(result.champion_distance), connections=float(result.connections),
+        hidden_nodes=float(result.hidden_nodes),
+        metrics={"champion_distance": float(result.champion_distance)},
+        arrays={"positions": result.positions.astype("float32"),
+                "generations": [dataclasses.asdict(s) for s in result.generations],
+                "champion": result.champion.to_network().to_dict()},
+        started=started, finished=time.time(), batch_runs=batch_runs, backend=backend)
+
+
+def run_batch(batch: Batch, on_record: Callable[[RunRecord], None], on_progress: Callable[[int], None] | None = None,
+              *, backend: str = "local") -> None:
+    """Run one batch; ``on_record(record)`` as each run finishes, ``on_progress(evaluations so far)`` per round."""
+    cell = batch.cell
+    if cell.algorithm in PLANNED_ALGORITHMS:
+        raise InputError(cell.key, "algorithm", f"{cell.algorithm!r} is not implemented in this version")
+    if cell.domain != "maze":
+        raise InputError(cell.key, "domain", "the soft-robot domain has no experiment runner in this version "
+                         "(it needs `run soft`, which has not landed); only maze experiments run")
+    from ss_taichi.evo.lockstep import LockstepRuns  # noqa: PLC0415
+    from ss_taichi.maze.search import KernelEvaluator  # noqa: PLC0415
+
+    maze = resolve_instance(cell)
+    evaluator = KernelEvaluator([maze], [cell.params.episode_steps], sensor_layout=cell.options["sensor_layout"],
+                                round_weights=cell.options["round_weights"])
+    driver = LockstepRuns(cell.params, evaluator, root_seed=cell.seed, run_indices=list(batch.run_indices))
+    started = time.time()
+    written: set[int] = set()
+    n = len(batch.run_indices)
+
+    def flush() -> None:
+        for r in driver.runs:
+            if not r.active and r.run_index not in written:
+                written.add(r.run_index)
+                on_record(_maze_record(cell, r.result(), started, n, backend))
+
+    while driver.step():
+        flush()
+        if on_progress is not None:
+            on_progress(driver.evaluations)
+    flush()
+    if on_progress is not None:
+        on_progress(driver.evaluations)
+
+
+# ---------------------------------------------------------------------------------------------- progress
+class Progress:
+    """One bar for the whole experiment: evaluations done of the (shrinking) budget left, runs, successes."""
+
+    def __init__(self, store: Store, cells: list[Cell], *, disable: bool, desc: str) -> None:
+        from tqdm import tqdm  # noqa: PLC0415
+
+        keys = {c.key for c in cells}
+        done = [r for r in store.runs() if r["cell"] in keys]
+        done_keys = {(r["cell"], r["run_index"]) for r in done}
+        self.total_runs = sum(c.runs for c in cells)
+        self.runs_done = len([1 for c in cells for i in range(c.runs) if (c.key, i) in done_keys])
+        self.solved = sum(r["solved"] for r in done if r["run_index"] < next(c.runs for c in cells
+                                                                             if c.key == r["cell"]))
+        self.base = self.initial = sum(r["evaluations"] for r in done)
+        budget = sum(c.max_evaluations for c in cells for i in range(c.runs) if (c.key, i) not in done_keys)
+        self.live: dict[object, int] = {}
+        self.bar = tqdm(total=self.base + budget, initial=self.base, disable=disable, desc=desc, unit="eval",
+                        unit_scale=True, dynamic_ncols=True, mininterval=0.5, file=sys.stderr, smoothing=0.05)
+        self.lock = threading.Lock()
+        self._show()
+
+    def batch_progress(self, token, evaluations: int) -> None:
+        with self.lock:
+            self.live[token] = evaluations
+            self._show()
+
+    def run_finished(self, rec: RunRecord, budget: int, stored: bool) -> None:
+        with self.lock:
+            if stored:
+                self.runs_done += 1
+                self.solved += bool(rec.solved)
+            self.bar.total -= budget - rec.evaluations   # a run that stopped early needs no more evaluations
+            self._show()
+
+    def batch_finished(self, token) -> None:
+        with self.lock:
+            self.base += self.live.pop(token, 0)
+            self._show()
+
+    def _show(self) -> None:
+        self.bar.n = self.base + sum(self.live.values())
+        self.bar.set_postfix_str(f"runs {self.runs_done}/{self.total_runs} solved {self.solved}", refresh=False)
+        self.bar.update(0)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+# ---------------------------------------------------------------------------------------------- backends
+def run_experiment(exp: Experiment, out: Path, *, backend: str = "local", address: str | None = None,
+                   batch_runs: int | None = None, arch: str = "cpu", threads: int | None = None,
+                   progress: bool = True, ray_workers: int | None = None) -> dict:
+    """Run every pending run of ``exp`` into ``out/results.sqlite``; returns counts and timings."""
+    from ss_taichi import __version__  # noqa: PLC0415
+
+    began = time.perf_counter()
+    with Store(out) as store:
+        conflicts = store.register_cells(exp.cells, exp.name)
+        if conflicts:
+            raise InputError(out, "", f"holds results of cell {conflicts[0]} with other parameters or seed "
+                             f"({len(conflicts)} such cells); use another --out")
+        meta = store.meta()
+        if "experiment" not in meta:
+            store.set_meta(experiment=exp.name, experiment_file=exp.path, experiment_text=exp.text,
+                           created=time.strftime("%Y-%m-%dT%H:%M:%S%z"), created_by_version=__version__)
+        if meta.get("experiment", exp.name) != exp.name:
+            raise InputError(out, "", f"holds experiment {meta['experiment']!r}, not {exp.name!r}; use another --out")
+        store.set_meta(**{f"experiment_text:{exp.name}": exp.text})
+        batches = plan_batches(exp.cells, store, batch_runs)
+        bar = Progress(store, exp.cells, disable=not progress, desc=exp.name)
+        budgets = {c.key: c.max_evaluations for c in exp.cells}
+        counts = {"stored": 0, "batches": len(batches)}
+
+        def record(rec: RunRecord) -> None:
+            stored = store.write_run(rec)
+            counts["stored"] += stored
+            bar.run_finished(rec, budgets[rec.cell], stored)
+
+        try:
+            if backend == "local":
+                _run_local(batches, record, bar, arch, threads)
+            elif backend == "ray":
+                _run_ray(batches, record, bar, address, arch, threads, ray_workers)
+            else:
+                raise InputError("--backend", "", f"expected local or ray, got {backend!r}")
+        finally:
+            bar.close()
+        missing = [(c.key, i) for c in exp.cells for i in range(c.runs) if i not in store.done(c.key)]
+    seconds = time.perf_counter() - began
+    return {"runs": sum(c.runs for c in exp.cells), "stored_now": counts["stored"], "missing": len(missing),
+            "evaluations": bar.base - bar.initial, "seconds": seconds,
+            "evaluations_per_second": (bar.base - bar.initial) / max(seconds, 1e-9)}
+
+
+def _run_local(batches: list[Batch], record, bar: Progress, arch: str, threads: int | None) -> None:
+    if not batches:
+        return
+    from ss_taichi import runtime  # noqa: PLC0415
+
+    runtime.init(arch, threads=threads)
+    for k, b in enumerate(batches):
+        run_batch(b, record, lambda ev, k=k: bar.batch_progress(k, ev), backend="local")
+        bar.batch_finished(k)
+
+
+class _Worker:
+    """Body of a Ray actor: initialises Taichi once, runs batches, hands finished runs out through :meth:`poll`."""
+
+    def __init__(self, arch: str, threads: int | None) -> None:
+        from ss_taichi import runtime  # noqa: PLC0415
+
+        runtime.init(arch, threads=threads)
+        self.host = socket.gethostname()
+        self.lock = threading.Lock()
+        self.finished: list[RunRecord] = []
+        self.evaluations = 0
+
+    def run(self, batch: Batch) -> int:
+        def rec(r: RunRecord) -> None:
+            with self.lock:
+                self.finished.append(r)
+
+        def prog(ev: int) -> None:
+            self.evaluations = ev
+
+        self.evaluations = 0
+        run_batch(batch, rec, prog, backend="ray")
+        return len(batch.run_indices)
+
+    def poll(self) -> tuple[int, list[RunRecord]]:
+        with self.lock:
+            out, self.finished = self.finished, []
+        return self.evaluations, out
+
+
+def _run_ray(batches: list[Batch], record, bar: Progress, address: str | None, arch: str, threads: int | None,
+             workers: int | None) -> None:
+    try:
+        import ray  # noqa: PLC0415
+    except ImportError:
+        raise InputError("--backend", "", "ray is not installed (pip install 'ss_taichi[ray]')") from None
+    if not batches:
+        return
+    import ss_taichi  # noqa: PLC0415
+
+    package_dir = str(Path(ss_taichi.__file__).resolve().parent)
+    owns = not ray.is_initialized()
+    if owns:
+        try:
+            ray.init(address=address, runtime_env={"py_modules": [package_dir],
+                                                   "env_vars": {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+                                                                "MKL_NUM_THREADS": "1"}},
+                     log_to_driver=False, configure_logging=False, include_dashboard=False)
+        except (ConnectionError, RuntimeError, ValueError) as error:
+            raise InputError("--address", "", f"cannot connect to a Ray cluster at {address!r} ({error})") from None
+    try:
+        cpus = int(ray.cluster_resources().get("CPU", 1))
+        n = max(1, min(workers or cpus, len(batches)))
+        actor_cls = ray.remote(num_cpus=1, max_concurrency=2)(_Worker)
+        actors = [actor_cls.remote(arch, threads if threads is not None else 1) for _ in range(n)]
+        queue = list(batches)
+        inflight: dict = {}   # ObjectRef of run() -> (actor, token)
+        token = 0
+
+        def submit(actor) -> None:
+            nonlocal token
+            if queue:
+                b = queue.pop(0)
+                inflight[actor.run.remote(b)] = (actor, token)
+                token += 1
+
+        for a in actors:
+            submit(a)
+        while inflight:
+            ready, _ = ray.wait(list(inflight), num_returns=1, timeout=1.0)
+            for ref, (actor, tok) in list(inflight.items()):
+                ev, recs = ray.get(actor.poll.remote())
+                for r in recs:
+                    record(r)
+                bar.batch_progress(tok, ev)
+            for ref in ready:
+                actor, tok = inflight.pop(ref)
+                ray.get(ref)  # re-raises a worker's error
+                ev, recs = ray.get(actor.poll.remote())
+                for r in recs:
+                    record(r)
+                bar.batch_progress(tok, ev)
+                bar.batch_finished(tok)
+                submit(actor)
+        for a in actors:
+            ray.kill(a)
+    finally:
+        if owns:
+            ray.shutdown()
+

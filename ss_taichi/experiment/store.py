@@ -1,0 +1,257 @@
+"""The results store of an experiment directory: one SQLite database, ``DIR/results.sqlite``.
+
+* One transaction per finished run (``runs`` row + its ``arrays`` rows), so a run is either wholly stored or
+  absent, whenever the writing process dies (SQLite's atomic commit, WAL journal, ``synchronous=FULL``).
+* Several writers may share the file (WAL mode, ``busy_timeout``); a run stored twice keeps the first copy
+  (``INSERT OR IGNORE`` on the primary key ``(cell, run_index)``: runs are deterministic, so both are equal).
+* Domain-generic: ``runs`` holds the columns every domain has; domain-specific numbers go into ``metrics``
+  (JSON) and per-run arrays into ``arrays`` (NumPy ``.npy`` bytes or JSON, zlib-compressed).
+
+Schema (``SCHEMA_VERSION`` in ``meta``) is documented in ``docs/experiments.md``.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+import socket
+import sqlite3
+import time
+import zlib
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["Store", "RunRecord", "STORE_NAME", "SCHEMA_VERSION", "encode_array", "decode_array"]
+
+STORE_NAME = "results.sqlite"
+SCHEMA_VERSION = 1
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS cells (
+    cell TEXT PRIMARY KEY, domain TEXT NOT NULL, instance TEXT NOT NULL, algorithm TEXT NOT NULL,
+    variant TEXT NOT NULL, seed INTEGER NOT NULL, source TEXT NOT NULL, params TEXT NOT NULL,
+    max_evaluations INTEGER NOT NULL, experiment TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS runs (
+    cell TEXT NOT NULL REFERENCES cells(cell), run_index INTEGER NOT NULL,
+    domain TEXT NOT NULL, instance TEXT NOT NULL, algorithm TEXT NOT NULL, variant TEXT NOT NULL,
+    seed INTEGER NOT NULL, params TEXT NOT NULL, version TEXT NOT NULL,
+    evaluations INTEGER NOT NULL, max_evaluations INTEGER NOT NULL, solved INTEGER NOT NULL,
+    evaluations_to_solve INTEGER, best REAL, connections REAL, hidden_nodes REAL, metrics TEXT NOT NULL,
+    backend TEXT NOT NULL, host TEXT NOT NULL, pid INTEGER NOT NULL, batch_runs INTEGER NOT NULL,
+    started REAL NOT NULL, finished REAL NOT NULL, seconds REAL NOT NULL, stored REAL NOT NULL,
+    PRIMARY KEY (cell, run_index));
+CREATE TABLE IF NOT EXISTS arrays (
+    cell TEXT NOT NULL, run_index INTEGER NOT NULL, name TEXT NOT NULL, format TEXT NOT NULL,
+    data BLOB NOT NULL, PRIMARY KEY (cell, run_index, name));
+"""
+
+#: Columns that depend on when and where a run was computed, not on its result.
+TIMING_COLUMNS = ("backend", "host", "pid", "batch_runs", "started", "finished", "seconds", "stored", "version")
+
+
+def encode_array(value: Any) -> tuple[str, bytes]:
+    """``(format, blob)``: NumPy arrays as zlib-compressed ``.npy``, anything else as zlib-compressed JSON."""
+    if isinstance(value, np.ndarray):
+        buf = io.BytesIO()
+        np.save(buf, value, allow_pickle=False)
+        return "npy+zlib", zlib.compress(buf.getvalue(), 6)
+    return "json+zlib", zlib.compress(json.dumps(value, default=_json_default).encode(), 6)
+
+
+def decode_array(fmt: str, blob: bytes) -> Any:
+    raw = zlib.decompress(blob)
+    if fmt == "npy+zlib":
+        return np.load(io.BytesIO(raw), allow_pickle=False)
+    if fmt == "json+zlib":
+        return json.loads(raw)
+    raise ValueError(f"unknown array format {fmt!r}")
+
+
+def _json_default(obj):
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.floating):
+        return float(obj)
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def _finite(x):
+    return None if x is None or (isinstance(x, float) and not math.isfinite(x)) else x
+
+
+@dataclass
+class RunRecord:
+    """One finished run, as a backend hands it to the store (plain data: it crosses process boundaries)."""
+
+    cell: str
+    run_index: int
+    evaluations: int
+    solved: bool
+    evaluations_to_solve: int | None
+    best: float | None                    # maze: champion's final distance to the goal; soft: best fitness
+    connections: float | None
+    hidden_nodes: float | None
+    metrics: dict = field(default_factory=dict)
+    arrays: dict = field(default_factory=dict)   # name -> np.ndarray or JSON-able value
+    started: float = 0.0
+    finished: float = 0.0
+    batch_runs: int = 1
+    backend: str = "local"
+    host: str = field(default_factory=socket.gethostname)
+    pid: int = field(default_factory=os.getpid)
+
+
+class Store:
+    """Open (creating if needed) ``DIR/results.sqlite``. Use as a context manager or call :meth:`close`."""
+
+    def __init__(self, directory: str | Path, *, create: bool = True, timeout: float = 120.0) -> None:
+        self.directory = Path(directory)
+        self.path = self.directory / STORE_NAME
+        if not create and not self.path.exists():
+            from ss_taichi.errors import InputError  # noqa: PLC0415
+
+            raise InputError(self.directory, "", f"no {STORE_NAME} here (not an experiment directory)")
+        self.directory.mkdir(parents=True, exist_ok=True)
+        self.db = sqlite3.connect(self.path, timeout=timeout, isolation_level=None)
+        self.db.execute(f"PRAGMA busy_timeout = {int(timeout * 1000)}")
+        self.db.execute("PRAGMA journal_mode = WAL")
+        self.db.execute("PRAGMA synchronous = FULL")
+        self.db.execute("PRAGMA foreign_keys = ON")
+        with self.transaction():
+            for stmt in _SCHEMA.strip().split(";"):
+                if stmt.strip():
+                    self.db.execute(stmt)
+            self.db.execute("INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),))
+        version = int(self.meta().get("schema_version", SCHEMA_VERSION))
+        if version != SCHEMA_VERSION:
+            raise RuntimeError(f"{self.path}: store schema {version}, this version reads {SCHEMA_VERSION}")
+
+    # ------------------------------------------------------------------------------------------ basics
+    def transaction(self):
+        return _Transaction(self.db)
+
+    def close(self) -> None:
+        self.db.close()
+
+    def __enter__(self) -> Store:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def meta(self) -> dict[str, str]:
+        return dict(self.db.execute("SELECT key, value FROM meta").fetchall())
+
+    def set_meta(self, **values: str) -> None:
+        with self.transaction():
+            for k, v in values.items():
+                self.db.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (k, str(v)))
+
+    # ------------------------------------------------------------------------------------------ cells
+    def register_cells(self, cells: Iterable, experiment: str) -> list[str]:
+        """Record the cells (idempotent). Returns the keys of cells already stored with OTHER parameters."""
+        conflicts = []
+        with self.transaction():
+            for c in cells:
+                pj = c.params_json()
+                row = self.db.execute("SELECT params, seed FROM cells WHERE cell = ?", (c.key,)).fetchone()
+                if row is None:
+                    self.db.execute("INSERT INTO cells VALUES (?,?,?,?,?,?,?,?,?,?)",
+                                    (c.key, c.domain, c.instance, c.algorithm, c.variant, c.seed, c.source, pj,
+                                     c.max_evaluations, experiment))
+                elif row[0] != pj or int(row[1]) != c.seed:
+                    conflicts.append(c.key)
+        return conflicts
+
+    def cells(self) -> list[dict]:
+        cur = self.db.execute("SELECT * FROM cells ORDER BY rowid")
+        names = [d[0] for d in cur.description]
+        return [dict(zip(names, row)) for row in cur.fetchall()]
+
+    def done(self, cell: str | None = None) -> set[tuple[str, int]] | set[int]:
+        """Finished runs: ``{(cell, run_index)}``, or ``{run_index}`` of one cell."""
+        if cell is None:
+            return {(c, int(i)) for c, i in self.db.execute("SELECT cell, run_index FROM runs")}
+        return {int(i) for (i,) in self.db.execute("SELECT run_index FROM runs WHERE cell = ?", (cell,))}
+
+    # ------------------------------------------------------------------------------------------ runs
+    def write_run(self, rec: RunRecord, cell_row: dict | None = None) -> bool:
+        """Store one finished run and its arrays in ONE transaction; False if it was already stored."""
+        from ss_taichi import __version__  # noqa: PLC0415
+
+        with self.transaction():
+            c = self.db.execute("SELECT domain, instance, algorithm, variant, seed, params, max_evaluations "
+                                "FROM cells WHERE cell = ?", (rec.cell,)).fetchone()
+            if c is None:
+                raise KeyError(f"cell {rec.cell!r} is not registered in {self.path}")
+            cur = self.db.execute(
+                "INSERT OR IGNORE INTO runs VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
+                (rec.cell, int(rec.run_index), c[0], c[1], c[2], c[3], c[4], c[5], __version__,
+                 int(rec.evaluations), int(c[6]), int(bool(rec.solved)),
+                 None if rec.evaluations_to_solve is None else int(rec.evaluations_to_solve),
+                 _finite(None if rec.best is None else float(rec.best)),
+                 _finite(None if rec.connections is None else float(rec.connections)),
+                 _finite(None if rec.hidden_nodes is None else float(rec.hidden_nodes)),
+                 json.dumps(rec.metrics, sort_keys=True, default=_json_default),
+                 rec.backend, rec.host, int(rec.pid), int(rec.batch_runs), float(rec.started),
+                 float(rec.finished), float(rec.finished - rec.started), time.time()))
+            if cur.rowcount == 0:
+                return False
+            for name, value in rec.arrays.items():
+                fmt, blob = encode_array(value)
+                self.db.execute("INSERT INTO arrays VALUES (?,?,?,?,?)", (rec.cell, int(rec.run_index), name, fmt,
+                                                                        sqlite3.Binary(blob)))
+        return True
+
+    def runs(self, **where) -> list[dict]:
+        """Run rows (dicts), optionally filtered by column equality, ordered by cell registration and run."""
+        sql = "SELECT runs.* FROM runs JOIN cells USING (cell)"
+        args = []
+        if where:
+            sql += " WHERE " + " AND ".join(f"runs.{k} = ?" for k in where)
+            args = list(where.values())
+        cur = self.db.execute(sql + " ORDER BY cells.rowid, runs.run_index", args)
+        names = [d[0] for d in cur.description]
+        out = []
+        for row in cur.fetchall():
+            d = dict(zip(names, row))
+            d["metrics"] = json.loads(d["metrics"])
+            d["solved"] = bool(d["solved"])
+            out.append(d)
+        return out
+
+    def array(self, cell: str, run_index: int, name: str) -> Any:
+        row = self.db.execute("SELECT format, data FROM arrays WHERE cell = ? AND run_index = ? AND name = ?",
+                              (cell, int(run_index), name)).fetchone()
+        return None if row is None else decode_array(row[0], bytes(row[1]))
+
+    def array_names(self, cell: str, run_index: int) -> list[str]:
+        return [n for (n,) in self.db.execute("SELECT name FROM arrays WHERE cell = ? AND run_index = ? ORDER BY "
+                                              "name", (cell, int(run_index)))]
+
+
+class _Transaction:
+    """``BEGIN IMMEDIATE`` … ``COMMIT`` (``ROLLBACK`` on error): takes the write lock up front, so concurrent
+    writers queue on ``busy_timeout`` instead of failing with 'database is locked' at commit."""
+
+    def __init__(self, db: sqlite3.Connection) -> None:
+        self.db = db
+
+    def __enter__(self):
+        self.db.execute("BEGIN IMMEDIATE")
+        return self.db
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.db.execute("COMMIT")
+        else:
+            self.db.execute("ROLLBACK")
