@@ -228,27 +228,53 @@ def _run_local(batches: list[Batch], record, bar: Progress, arch: str, threads: 
 
 
 class _Worker:
-    """Body of a Ray actor: initialises Taichi once, runs batches, hands finished runs out through :meth:`poll`."""
+    """Body of a Ray actor: one thread owns Taichi (initialised once, and Taichi must stay on the thread that
+    initialised it) and runs the batches; :meth:`poll` (answered concurrently) hands out finished runs."""
 
     def __init__(self, arch: str, threads: int | None) -> None:
-        from ss_taichi import runtime  # noqa: PLC0415
+        import queue  # noqa: PLC0415
 
-        runtime.init(arch, threads=threads)
         self.host = socket.gethostname()
         self.lock = threading.Lock()
         self.finished: list[RunRecord] = []
         self.evaluations = 0
+        self.jobs: queue.Queue = queue.Queue()
+        started, box = threading.Event(), {}
+        threading.Thread(target=self._loop, args=(arch, threads, started, box), daemon=True).start()
+        started.wait()
+        if "error" in box:
+            raise box["error"]
+
+    def _loop(self, arch: str, threads: int | None, started: threading.Event, box: dict) -> None:
+        from ss_taichi import runtime  # noqa: PLC0415
+
+        try:
+            runtime.init(arch, threads=threads)
+        except Exception as error:  # noqa: BLE001  (re-raised by __init__)
+            box["error"] = error
+        started.set()
+        while True:
+            batch, done, out = self.jobs.get()
+            try:
+                run_batch(batch, self._record, self._progress, backend="ray")
+            except BaseException as error:  # noqa: BLE001  (re-raised by run)
+                out["error"] = error
+            done.set()
+
+    def _record(self, r: RunRecord) -> None:
+        with self.lock:
+            self.finished.append(r)
+
+    def _progress(self, evaluations: int) -> None:
+        self.evaluations = evaluations
 
     def run(self, batch: Batch) -> int:
-        def rec(r: RunRecord) -> None:
-            with self.lock:
-                self.finished.append(r)
-
-        def prog(ev: int) -> None:
-            self.evaluations = ev
-
         self.evaluations = 0
-        run_batch(batch, rec, prog, backend="ray")
+        done, out = threading.Event(), {}
+        self.jobs.put((batch, done, out))
+        done.wait()
+        if "error" in out:
+            raise out["error"]
         return len(batch.run_indices)
 
     def poll(self) -> tuple[int, list[RunRecord]]:

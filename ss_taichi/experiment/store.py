@@ -27,7 +27,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Store", "RunRecord", "STORE_NAME", "SCHEMA_VERSION", "encode_array", "decode_array"]
+__all__ = ["Store", "RunRecord", "STORE_NAME", "SCHEMA_VERSION", "TIMING_COLUMNS", "encode_array", "decode_array",
+           "result_snapshot", "snapshots_equal"]
 
 STORE_NAME = "results.sqlite"
 SCHEMA_VERSION = 1
@@ -255,3 +256,33 @@ class _Transaction:
             self.db.execute("COMMIT")
         else:
             self.db.execute("ROLLBACK")
+
+
+def result_snapshot(store: Store) -> dict:
+    """Everything a store holds about its runs except where and when they were computed (timing columns):
+    ``{(cell, run_index): (row, {array name: value})}``. Two stores with equal snapshots hold the same results."""
+    out = {}
+    for row in store.runs():
+        key = (row["cell"], row["run_index"])
+        clean = {k: v for k, v in row.items() if k not in TIMING_COLUMNS}
+        out[key] = (clean, {n: store.array(*key, n) for n in store.array_names(*key)})
+    return out
+
+
+def snapshots_equal(a: dict, b: dict) -> bool:
+    """Whether two :func:`result_snapshot` values are equal (arrays compared exactly)."""
+    if a.keys() != b.keys():
+        return False
+    for key in a:
+        (ra, xa), (rb, xb) = a[key], b[key]
+        if ra != rb or xa.keys() != xb.keys():
+            return False
+        for name in xa:
+            va, vb = xa[name], xb[name]
+            if isinstance(va, np.ndarray) or isinstance(vb, np.ndarray):
+                if not (isinstance(va, np.ndarray) and isinstance(vb, np.ndarray) and va.dtype == vb.dtype
+                        and np.array_equal(va, vb)):
+                    return False
+            elif json.dumps(va, sort_keys=True) != json.dumps(vb, sort_keys=True):
+                return False
+    return True
