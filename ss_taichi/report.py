@@ -1,0 +1,448 @@
+"""``python -m ss_taichi.report DIR --out REPORT``: figures (PNG) and tables (Markdown, CSV) from an experiment store.
+
+Reads ``DIR/results.sqlite`` (written by ``python -m ss_taichi.run experiment``) and writes, for the maze runs:
+efficiency (mean evaluations to solve, 95 % CI; Fig. 4.5), robustness (successes over evaluations; Fig. 4.6),
+the tournament table (Tables 4.3 / 5.2 / 6.3), Tukey's HSD between algorithms, heatmaps of final positions of a
+typical run with their entropy H (Table 4.1) and the entropy of every run, and genomic complexity (Table 4.2).
+``REPORT/index.md`` links everything. Soft-robot runs are counted and listed; their analyses need ``run soft``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import sys
+from collections import defaultdict
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ss_taichi.cli.common import OneLineErrorParser
+from ss_taichi.errors import InputError
+
+__all__ = ["main", "write_report"]
+
+#: Above this many instances the per-instance figures are replaced by figures pooled over all instances.
+MAX_PANELS = 8
+COLOURS = {"os": "tab:gray", "rs": "tab:olive", "ns": "tab:blue", "ss": "tab:red", "ss-r": "tab:purple",
+           "ss-np": "tab:orange", "nss": "tab:green", "ns-ss": "tab:cyan"}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = OneLineErrorParser(prog="python -m ss_taichi.report", description=__doc__.splitlines()[0])
+    parser.add_argument("dir", type=Path, help="experiment directory (holds results.sqlite)")
+    parser.add_argument("--out", type=Path, required=True, help="report folder (created)")
+    parser.add_argument("--cell", type=float, default=5.0,
+                        help="grid cell side for heatmaps and entropy, in maze units (default 5)")
+    parser.add_argument("--no-heatmaps", action="store_true", help="skip heatmaps and entropies (faster)")
+    args = parser.parse_args(argv)
+    try:
+        if not args.cell > 0:
+            raise InputError("--cell", "", f"expected a positive number, got {args.cell}")
+        index = write_report(args.dir, args.out, cell=args.cell, heatmaps=not args.no_heatmaps)
+    except InputError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    print(f"report in {index}")
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------- helpers
+def _fmt(x: float, ci: float | None = None, *, k: bool = True) -> str:
+    if x is None or not math.isfinite(x):
+        return "–"
+    text = f"{x / 1000:.1f}k" if k else f"{x:.1f}"
+    if ci is not None and math.isfinite(ci):
+        text += f" ± {ci / 1000:.1f}k" if k else f" ± {ci:.1f}"
+    return text
+
+
+def _md_table(header: list[str], rows: list[list]) -> str:
+    out = ["| " + " | ".join(header) + " |", "| " + " | ".join("---" for _ in header) + " |"]
+    out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(out) + "\n"
+
+
+def _write_csv(path: Path, header: list[str], rows: list[list]) -> None:
+    with open(path, "w", newline="") as handle:
+        w = csv.writer(handle)
+        w.writerow(header)
+        w.writerows(rows)
+
+
+class _Series:
+    """One line / bar of the figures: an algorithm, with its variant when the experiment has several."""
+
+    def __init__(self, algorithm: str, variant: str, many_variants: bool) -> None:
+        from ss_taichi.experiment.analysis import label  # noqa: PLC0415
+
+        self.algorithm, self.variant = algorithm, variant
+        self.name = label(algorithm) + (f" [{variant}]" if many_variants else "")
+        self.key = (algorithm, variant)
+
+
+def _plt():
+    import matplotlib  # noqa: PLC0415
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    plt.rcParams.update({"font.size": 10, "axes.titlesize": 11, "axes.labelsize": 10, "legend.fontsize": 8.5})
+    return plt
+
+
+def _grid(n: int) -> tuple[int, int]:
+    cols = min(n, 2 if n <= 4 else 4)
+    return math.ceil(n / cols), cols
+
+
+# ---------------------------------------------------------------------------------------------- report
+def write_report(directory: Path, out: Path, *, cell: float = 5.0, heatmaps: bool = True) -> Path:
+    """Write the report of the store in ``directory`` into ``out``; returns the index file."""
+    from ss_taichi.experiment.store import Store  # noqa: PLC0415
+
+    with Store(directory, create=False) as store:
+        meta = store.meta()
+        cells = store.cells()
+        rows = store.runs()
+        out.mkdir(parents=True, exist_ok=True)
+        sections = [f"# Report: {meta.get('experiment', directory.name)}\n",
+                    f"Store: `{directory / 'results.sqlite'}` — {len(rows)} finished runs in {len(cells)} cells "
+                    f"(experiment file `{meta.get('experiment_file', '?')}`).\n"]
+        if rows:
+            sections.append(f"Computed by ss_taichi {', '.join(sorted({r['version'] for r in rows}))}; "
+                            f"{sum(r['evaluations'] for r in rows):,} evaluations.\n")
+        _write_runs_csv(out / "runs.csv", rows)
+        sections.append("All runs, one row each: [runs.csv](runs.csv).\n")
+        maze_rows = [r for r in rows if r["domain"] == "maze"]
+        if maze_rows:
+            sections += _maze_report(store, cells, maze_rows, out, cell, heatmaps)
+        soft_rows = [r for r in rows if r["domain"] == "soft"]
+        if soft_rows:
+            sections.append("## Soft robots\n")
+            sections.append(f"{len(soft_rows)} soft-robot runs are stored. Their analyses (efficiency per resolution, "
+                            "robustness over 5-15 body lengths, feature maps, Table 4.5 trajectory statistics) are "
+                            "not written by this version: the soft domain's runner (`run soft`) has not landed.\n")
+        if not rows:
+            sections.append("No finished runs yet.\n")
+    index = out / "index.md"
+    index.write_text("\n".join(sections))
+    return index
+
+
+def _write_runs_csv(path: Path, rows: list[dict]) -> None:
+    cols = ["cell", "domain", "instance", "algorithm", "variant", "run_index", "seed", "evaluations",
+            "max_evaluations", "solved", "evaluations_to_solve", "best", "connections", "hidden_nodes", "seconds",
+            "backend", "host", "version"]
+    _write_csv(path, cols, [[r[c] for c in cols] for r in rows])
+
+
+def _maze_report(store, cells: list[dict], rows: list[dict], out: Path, cell: float, heatmaps: bool) -> list[str]:
+    from ss_taichi.experiment import analysis as A  # noqa: PLC0415
+
+    cells = [c for c in cells if c["domain"] == "maze"]
+    instances = list(dict.fromkeys(c["instance"] for c in cells if any(r["instance"] == c["instance"] for r in rows)))
+    variants = list(dict.fromkeys(c["variant"] for c in cells))
+    many = len(variants) > 1
+    series = []
+    for c in cells:
+        s = _Series(c["algorithm"], c["variant"], many)
+        if s.key not in [x.key for x in series]:
+            series.append(s)
+    by = defaultdict(list)   # (instance, algorithm, variant) -> rows
+    for r in rows:
+        by[r["instance"], r["algorithm"], r["variant"]].append(r)
+    budgets = {c["instance"]: c["max_evaluations"] for c in cells}
+    sec = ["## Maze navigation\n"]
+
+    # -- efficiency ------------------------------------------------------------------------------------------
+    header = ["maze", "algorithm", "runs", "successes", "evaluations to solve (solved runs)",
+              "evaluations, unsolved at budget", "budget"]
+    table, csv_rows = [], []
+    for inst in instances:
+        for s in series:
+            rr = by.get((inst, *s.key), [])
+            if not rr:
+                continue
+            e = A.efficiency(rr)
+            table.append([inst, s.name, e["runs"], e["successes"],
+                          _fmt(e["mean_evaluations_to_solve"], e["ci95_evaluations_to_solve"]),
+                          _fmt(e["mean_evaluations_unsolved_at_budget"], e["ci95_evaluations_unsolved_at_budget"]),
+                          f"{e['max_evaluations']:,}"])
+            csv_rows.append([inst, s.algorithm, s.variant, e["runs"], e["successes"], e["mean_evaluations_to_solve"],
+                             e["ci95_evaluations_to_solve"], e["mean_evaluations_unsolved_at_budget"],
+                             e["ci95_evaluations_unsolved_at_budget"], e["max_evaluations"]])
+    _write_csv(out / "efficiency.csv", ["maze", "algorithm", "variant", "runs", "successes", "mean_solved",
+                                        "ci95_solved", "mean_at_budget", "ci95_at_budget", "budget"], csv_rows)
+    (out / "efficiency.md").write_text(_md_table(header, table))
+    _efficiency_figure(out / "efficiency.png", instances, series, by)
+    sec += ["### Efficiency\n",
+            "Mean evaluations to solve with 95 % confidence intervals (Student t); the thesis' measure (Fig. 4.5) "
+            "counts runs without a solution at the budget. Table: [efficiency.md](efficiency.md), "
+            "[efficiency.csv](efficiency.csv).\n", _md_table(header, table), "![efficiency](efficiency.png)\n"]
+
+    # -- robustness ------------------------------------------------------------------------------------------
+    _robustness_figure(out / "robustness.png", instances, series, by, budgets)
+    sec += ["### Robustness\n", "Successes (runs that found the goal) within a number of evaluations (Fig. 4.6).\n",
+            "![robustness](robustness.png)\n"]
+
+    # -- tournament --------------------------------------------------------------------------------------------
+    if len(series) >= 2:
+        succ = {inst: {s.name: sum(r["solved"] for r in by[(inst, *s.key)]) for s in series if by.get((inst, *s.key))}
+                for inst in instances}
+        names = [s.name for s in series]
+        t = A.tournament(succ, names)
+        n_inst = sum(all(n in succ[i] for n in names) for i in instances)
+        head = ["row beats column (% of mazes)"] + names + ["average"]
+        trows = [[name] + [("–" if not math.isfinite(v) else f"{v:.0f}%") for v in t[i]] for i, name in
+                 enumerate(names + ["average"])]
+        (out / "tournament.md").write_text(_md_table(head, trows))
+        _write_csv(out / "tournament.csv", ["row"] + names + ["average"],
+                   [[name] + [None if not math.isfinite(v) else round(v, 2) for v in t[i]]
+                    for i, name in enumerate(names + ["average"])])
+        sec += ["### Tournament\n",
+                f"Percentage of the {n_inst} mazes for which the algorithm in a row has strictly more successes than "
+                "the algorithm in a column; last row and last column: averages of each column and each row "
+                "(form of Tables 4.3, 5.2, 6.3). [tournament.md](tournament.md), [tournament.csv](tournament.csv).\n",
+                _md_table(head, trows)]
+
+    # -- Tukey HSD ---------------------------------------------------------------------------------------------
+    head = ["maze", "A", "B", "mean A − B (evaluations)", "95 % CI", "p (Tukey HSD)", "significant (p < 0.05)"]
+    trows, crows = [], []
+    scopes = [(inst, [inst]) for inst in instances] + ([("all mazes", instances)] if len(instances) > 1 else [])
+    for scope, insts in scopes:
+        groups = {s.name: A.at_budget([r for i in insts for r in by.get((i, *s.key), [])]) for s in series}
+        for t in A.tukey(groups):
+            trows.append([scope, t["a"], t["b"], _fmt(t["diff"]), f"[{_fmt(t['low'])}, {_fmt(t['high'])}]",
+                          f"{t['p']:.3g}", "yes" if t["p"] < 0.05 else "no"])
+            crows.append([scope, t["a"], t["b"], t["diff"], t["low"], t["high"], t["p"]])
+    if trows:
+        (out / "tukey.md").write_text(_md_table(head, trows))
+        _write_csv(out / "tukey.csv", ["maze", "a", "b", "diff", "ci_low", "ci_high", "p"], crows)
+        sec += ["### Pairwise significance (Tukey's HSD)\n",
+                "On evaluations to solve with unsolved runs counted at the budget, per maze and pooled. "
+                "[tukey.md](tukey.md), [tukey.csv](tukey.csv).\n", _md_table(head, trows)]
+
+    # -- heatmaps and entropy ----------------------------------------------------------------------------------
+    if heatmaps:
+        sec += _heatmaps(store, cells, instances, series, by, out, cell)
+
+    # -- genomic complexity ------------------------------------------------------------------------------------
+    head = ["maze", "algorithm", "solved runs", "connections", "hidden nodes"]
+    crow, ccsv = [], []
+    for inst in instances:
+        for s in series:
+            rr = by.get((inst, *s.key), [])
+            if not rr:
+                continue
+            c = A.complexity(rr)
+            crow.append([inst, s.name, c["n"], _fmt(c["connections"], c["connections_ci"], k=False),
+                         _fmt(c["hidden_nodes"], c["hidden_nodes_ci"], k=False)])
+            ccsv.append([inst, s.algorithm, s.variant, c["n"], c["connections"], c["connections_ci"],
+                         c["hidden_nodes"], c["hidden_nodes_ci"]])
+    (out / "complexity.md").write_text(_md_table(head, crow))
+    _write_csv(out / "complexity.csv", ["maze", "algorithm", "variant", "solved_runs", "connections",
+                                        "connections_ci95", "hidden_nodes", "hidden_nodes_ci95"], ccsv)
+    _complexity_figure(out / "complexity.png", instances, series, by)
+    sec += ["### Genomic complexity\n",
+            "Enabled connections and hidden nodes of the solution networks (solved runs; mean ± 95 % CI; "
+            "Table 4.2). [complexity.md](complexity.md), [complexity.csv](complexity.csv).\n",
+            _md_table(head, crow), "![complexity](complexity.png)\n"]
+    return sec
+
+
+def _panels(instances: list[str]) -> list[tuple[str, list[str]]]:
+    if len(instances) <= MAX_PANELS:
+        return [(i.replace("_", " "), [i]) for i in instances]
+    return [(f"all {len(instances)} mazes pooled", instances)]
+
+
+def _efficiency_figure(path: Path, instances, series, by) -> None:
+    from ss_taichi.experiment import analysis as A  # noqa: PLC0415
+    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415
+
+    plt = _plt()
+    panels = _panels(instances)
+    nr, nc = _grid(len(panels))
+    fig, axes = plt.subplots(nr, nc, figsize=(4.6 * nc, 3.4 * nr), squeeze=False)
+    for ax, (title, insts) in zip(axes.flat, panels):
+        names, means, cis, colours, budget = [], [], [], [], 0
+        for s in series:
+            rr = [r for i in insts for r in by.get((i, *s.key), [])]
+            if not rr:
+                continue
+            m, ci = mean_with_ci(A.at_budget(rr))
+            names.append(s.name)
+            means.append(m / 1000)
+            cis.append(0 if not math.isfinite(ci) else ci / 1000)
+            colours.append(COLOURS.get(s.algorithm, "tab:brown"))
+            budget = max(budget, max(r["max_evaluations"] for r in rr))
+        x = np.arange(len(names))
+        ax.bar(x, means, yerr=cis, color=colours, capsize=4, edgecolor="black", lw=0.5)
+        ax.axhline(budget / 1000, color="black", ls=":", lw=1, label=f"budget ({budget / 1000:.0f}k)")
+        ax.set_xticks(x, names, rotation=30 if len(names) > 4 else 0, ha="right" if len(names) > 4 else "center")
+        ax.set_ylabel("evaluations to solve (×1000)")
+        ax.set_ylim(0, budget / 1000 * 1.08)
+        ax.set_title(f"{title} maze" if len(insts) == 1 else title)
+        ax.legend(loc="upper left")
+    for ax in list(axes.flat)[len(panels):]:
+        ax.set_visible(False)
+    fig.suptitle("Efficiency: mean evaluations to solve (unsolved runs at the budget), 95 % CI", fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _robustness_figure(path: Path, instances, series, by, budgets) -> None:
+    from ss_taichi.experiment import analysis as A  # noqa: PLC0415
+
+    plt = _plt()
+    panels = _panels(instances)
+    nr, nc = _grid(len(panels))
+    fig, axes = plt.subplots(nr, nc, figsize=(4.6 * nc, 3.4 * nr), squeeze=False)
+    for ax, (title, insts) in zip(axes.flat, panels):
+        budget = max(budgets.get(i, 0) for i in insts)
+        grid = np.linspace(0, budget, 401)
+        n_runs = 0
+        for s in series:
+            rr = [r for i in insts for r in by.get((i, *s.key), [])]
+            if not rr:
+                continue
+            n_runs = max(n_runs, len(rr))
+            ax.step(grid / 1000, A.robustness_curve(rr, grid), where="post", color=COLOURS.get(s.algorithm),
+                    lw=1.6, label=f"{s.name} ({sum(r['solved'] for r in rr)}/{len(rr)})")
+        ax.set_xlabel("evaluations (×1000)")
+        ax.set_ylabel(f"successes (of {n_runs} runs)")
+        ax.set_xlim(0, budget / 1000)
+        ax.set_ylim(0, max(n_runs, 1) * 1.05)
+        ax.grid(alpha=0.3)
+        ax.set_title(f"{title} maze" if len(insts) == 1 else title)
+        ax.legend(loc="upper left")
+    for ax in list(axes.flat)[len(panels):]:
+        ax.set_visible(False)
+    fig.suptitle("Robustness: successes over evaluations", fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _complexity_figure(path: Path, instances, series, by) -> None:
+    from ss_taichi.experiment import analysis as A  # noqa: PLC0415
+
+    plt = _plt()
+    panels = _panels(instances)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), squeeze=False)
+    width = 0.8 / max(len(series), 1)
+    for k, (what, ylabel) in enumerate((("connections", "enabled connections"), ("hidden_nodes", "hidden nodes"))):
+        ax = axes[0, k]
+        for j, s in enumerate(series):
+            means, cis = [], []
+            for _, insts in panels:
+                c = A.complexity([r for i in insts for r in by.get((i, *s.key), [])])
+                means.append(c[what] if math.isfinite(c[what]) else 0)
+                cis.append(c[what + "_ci"] if math.isfinite(c[what + "_ci"]) else 0)
+            x = np.arange(len(panels)) + (j - (len(series) - 1) / 2) * width
+            ax.bar(x, means, width, yerr=cis, capsize=2, color=COLOURS.get(s.algorithm), edgecolor="black", lw=0.4,
+                   label=s.name)
+        ax.set_xticks(np.arange(len(panels)), [t for t, _ in panels])
+        ax.set_ylabel(f"{ylabel} (solution networks)")
+        ax.set_title(f"Genomic complexity: {ylabel}")
+        ax.legend(ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _heatmaps(store, cells, instances, series, by, out: Path, cell: float) -> list[str]:
+    from matplotlib.colors import LogNorm  # noqa: PLC0415
+
+    from ss_taichi.experiment import analysis as A  # noqa: PLC0415
+    from ss_taichi.experiment.runner import resolve_instance  # noqa: PLC0415
+    from ss_taichi.maze.plot import draw_maze  # noqa: PLC0415
+    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415
+
+    plt = _plt()
+    sources = {c["instance"]: c["source"] for c in cells}
+    head = ["maze", "algorithm", "runs", "H (mean ± 95 % CI, all runs)", "H (solved runs)", "H (unsolved runs)"]
+    trows, crows, figs = [], [], []
+    for inst in instances:
+        maze = resolve_instance(sources[inst], inst)
+        bounds = maze.bounds()
+        typical = []
+        for s in series:
+            rr = by.get((inst, *s.key), [])
+            if not rr:
+                continue
+            hs = {}
+            for r in rr:
+                pos = store.array(r["cell"], r["run_index"], "positions")
+                if pos is not None and len(pos):
+                    hs[r["run_index"]] = A.position_entropy(A.visit_grid(pos, bounds, cell))
+            if not hs:
+                continue
+            solved = [r for r in rr if r["solved"] and r["run_index"] in hs]
+            unsolved = [r for r in rr if not r["solved"] and r["run_index"] in hs]
+            m, ci = mean_with_ci(list(hs.values()))
+            ms = mean_with_ci([hs[r["run_index"]] for r in solved])
+            mu = mean_with_ci([hs[r["run_index"]] for r in unsolved])
+            trows.append([inst, s.name, len(hs), _h(m, ci), _h(*ms), _h(*mu)])
+            crows.append([inst, s.algorithm, s.variant, len(hs), m, ci, ms[0], mu[0]])
+            # typical run: the solved run with the median evaluations to solve, else the median-distance run
+            pool = sorted(solved, key=lambda r: r["evaluations_to_solve"]) or sorted(
+                [r for r in rr if r["run_index"] in hs], key=lambda r: r["best"] if r["best"] is not None else 0)
+            pick = pool[(len(pool) - 1) // 2]
+            typical.append((s, pick, hs[pick["run_index"]]))
+        if not typical:
+            continue
+        n = len(typical)
+        nc = min(n, 3)
+        nr = math.ceil(n / nc)
+        xmin, ymin, xmax, ymax = bounds
+        aspect = (ymax - ymin) / max(xmax - xmin, 1e-9)
+        fig, axes = plt.subplots(nr, nc, figsize=(4.4 * nc, 4.4 * nc / nc * max(aspect, 0.45) * nr + 0.9),
+                                 squeeze=False)
+        im = None
+        for ax, (s, r, h) in zip(axes.flat, typical):
+            pos = store.array(r["cell"], r["run_index"], "positions")
+            grid = A.visit_grid(pos, bounds, cell).astype(float)
+            grid[grid == 0] = np.nan   # white: no robot ended there
+            im = ax.imshow(grid, extent=(xmin, xmin + grid.shape[1] * cell, ymin + grid.shape[0] * cell, ymin),
+                           cmap="viridis", norm=LogNorm(vmin=1, vmax=np.nanmax(grid)), interpolation="nearest")
+            draw_maze(ax, maze)
+            when = (f"solved at E = {r['evaluations_to_solve']:,}" if r["solved"]
+                    else f"unsolved, {r['evaluations']:,} evaluations")
+            ax.set_title(f"{s.name}, run {r['run_index']}: {when}\nH = {h:.2f}", fontsize=9.5)
+            fig.colorbar(im, ax=ax, fraction=0.046, pad=0.03, label="final positions per cell")
+        for ax in list(axes.flat)[n:]:
+            ax.set_visible(False)
+        fig.suptitle(f"{inst.replace('_', ' ')} maze: final positions of every evaluation of a typical run "
+                     f"({cell:g} × {cell:g} unit cells)", fontsize=10.5)
+        fig.tight_layout()
+        name = f"heatmap_{inst}.png"
+        fig.savefig(out / name, dpi=110)
+        plt.close(fig)
+        figs.append(name)
+    if not trows:
+        return []
+    (out / "entropy.md").write_text(_md_table(head, trows))
+    _write_csv(out / "entropy.csv", ["maze", "algorithm", "variant", "runs", "h_mean", "h_ci95", "h_solved",
+                                     "h_unsolved"], crows)
+    sec = ["### Behavioural space: heatmaps and entropy\n",
+           f"Heatmaps aggregate the final positions of all evaluations of a typical run (the solved run with the "
+           f"median evaluations to solve; Table 4.1). Entropy H = −(1/log C) Σ (v_i/V) log(v_i/V) over the C "
+           f"cells of a {cell:g}-unit grid covering the maze. [entropy.md](entropy.md), "
+           "[entropy.csv](entropy.csv).\n", _md_table(head, trows)]
+    sec += [f"![{f}]({f})\n" for f in figs]
+    return sec
+
+
+def _h(m: float, ci: float) -> str:
+    if not math.isfinite(m):
+        return "–"
+    return f"{m:.3f}" + (f" ± {ci:.3f}" if math.isfinite(ci) else "")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,218 @@
+"""``run experiment``: experiment files, the results store, resume after SIGKILL, equality with ``run maze``."""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ss_taichi.experiment.config import load_experiment, parse_experiment
+from ss_taichi.experiment.store import RunRecord, Store, result_snapshot, snapshots_equal
+from ss_taichi.run import main
+
+REPO = Path(__file__).resolve().parents[1]
+FULL = os.environ.get("SS_TAICHI_FULL", "0") == "1"
+
+TINY = """
+name = "tiny"
+seed = 7
+runs = 3
+algorithms = ["ss", "ns"]
+[maze]
+mazes = ["medium"]
+[params]
+population_size = 40
+generations = 4
+episode_steps = 120
+k_ss = 10
+"""
+
+
+def write(tmp_path: Path, text: str, name: str = "exp.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def run_exp(path: Path, out: Path, *extra: str) -> int:
+    return main(["experiment", str(path), "--out", str(out), "--no-progress", *extra])
+
+
+def test_every_shipped_experiment_file_parses():
+    files = sorted((REPO / "experiments").glob("*.toml"))
+    assert len(files) >= 10
+    for f in files:
+        exp = load_experiment(f, allow_planned=True)
+        assert exp.cells and all(c.runs >= 1 for c in exp.cells), f
+        keys = [c.key for c in exp.cells]
+        assert len(set(keys)) == len(keys), f
+        assert len({c.seed for c in exp.cells}) == len(keys), f
+
+
+def test_ch4_file_has_the_thesis_parameters():
+    exp = load_experiment(REPO / "experiments" / "ch4_authored.toml")
+    cells = {(c.instance, c.algorithm): c.params for c in exp.cells}
+    assert len(cells) == 24 and exp.runs == 100
+    assert cells["medium", "ss"].k_ss == 200 and cells["hard", "ss"].k_ss == 100
+    assert cells["very_hard", "ss"].n_ss == 2 and cells["extremely_hard", "ns"].n_ns == 10
+    assert cells["hard", "ns"].max_evaluations == 75_000 and cells["very_hard", "os"].max_evaluations == 250_000
+    assert cells["extremely_hard", "ss"].episode_steps == 1000 and all(p.stops_at_solution for p in cells.values())
+
+
+def test_grid_layers_and_sweep():
+    text = TINY + """
+[instance_params.medium]
+n_ns = 7
+[algorithm_params.ss]
+k_ss = 12
+[sweep]
+history = [1, 3]
+"""
+    exp = parse_experiment(text)
+    assert [c.key for c in exp.cells] == ["maze/medium/ss/history=1", "maze/medium/ss/history=3",
+                                          "maze/medium/ns/history=1", "maze/medium/ns/history=3"]
+    ss = exp.cells[1].params
+    assert ss.k_ss == 12 and ss.n_ns == 7 and ss.history == 3 and ss.population_size == 40
+    assert exp.cells[2].params.k_ss == 10
+    assert parse_experiment(TINY, runs=5).cells[0].runs == 5
+    # the seed of a cell depends on the experiment seed and the cell's key only
+    other = parse_experiment(TINY.replace('["ss", "ns"]', '["ns"]'))
+    assert other.cells[0].seed == parse_experiment(TINY).cells[1].seed
+
+
+@pytest.mark.parametrize("change, key", [
+    (("[maze]", "colour = 3\n[maze]"), "colour"),
+    (('algorithms = ["ss", "ns"]', 'algorithms = ["ss", "xs"]'), "algorithms"),
+    (('algorithms = ["ss", "ns"]', 'algorithms = ["ss", "ns-lc"]'), "algorithms"),
+    (("runs = 3", "runs = 0"), "runs"),
+    (("seed = 7", "seed = -1"), "seed"),
+    (("k_ss = 10", "k_ss = 10\nn_ss = 11"), "params.n_ss"),
+    (("k_ss = 10", "k_ss = 10\nlam = 1.5"), "params.lam"),
+    (("k_ss = 10", "k_ss = 10\nno_such_parameter = 1"), "params.no_such_parameter"),
+    (('mazes = ["medium"]', 'mazes = ["nowhere"]'), "maze.mazes"),
+    (('mazes = ["medium"]', 'mazes = ["medium"]\nsensor_layout = "x"'), "maze.sensor_layout"),
+    (("k_ss = 10", "k_ss = 10\n[sweep]\nn_ns = []"), "sweep.n_ns"),
+    (("seed = 7", "seed = 7 7"), ""),
+])
+def test_bad_experiment_files_are_one_line_errors_naming_the_key(tmp_path, capsys, change, key):
+    path = write(tmp_path, TINY.replace(*change))
+    assert run_exp(path, tmp_path / "out") == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"error: {path}: {key}"), err
+
+
+def test_tiny_experiment_store_contents_rerun_and_more_runs(taichi_cpu, tmp_path):
+    path = write(tmp_path, TINY)
+    out = tmp_path / "out"
+    assert run_exp(path, out) == 0
+    exp = load_experiment(path)
+    with Store(out) as store:
+        rows = store.runs()
+        assert [(r["algorithm"], r["run_index"]) for r in rows] == [("ss", 0), ("ss", 1), ("ss", 2), ("ns", 0),
+                                                                    ("ns", 1), ("ns", 2)]
+        for r in rows:
+            cell = next(c for c in exp.cells if c.key == r["cell"])
+            assert r["seed"] == cell.seed and r["version"] == "0.1.0" and r["max_evaluations"] == 160
+            assert json.loads(r["params"])["params"]["k_ss"] == 10 and r["seconds"] >= 0
+            assert r["solved"] == (r["evaluations_to_solve"] is not None)
+            assert store.array_names(r["cell"], r["run_index"]) == ["champion", "generations", "positions"]
+            assert store.array(r["cell"], r["run_index"], "positions").shape == (r["evaluations"], 2)
+        first = result_snapshot(store)
+    assert run_exp(path, out) == 0          # everything is stored: nothing is recomputed
+    with Store(out) as store:
+        assert [r["stored"] for r in store.runs()] == [r["stored"] for r in rows]
+    assert run_exp(path, out, "--runs", "4") == 0
+    with Store(out) as store:
+        snap = result_snapshot(store)
+    assert len(snap) == 8 and snapshots_equal({k: v for k, v in snap.items() if k[1] < 3}, first)
+    # another experiment with other parameters for the same cells is refused
+    assert run_exp(write(tmp_path, TINY.replace("k_ss = 10", "k_ss = 11"), "b.toml"), out) == 2
+
+
+def test_a_run_equals_run_maze_with_the_cell_seed(taichi_cpu, tmp_path):
+    path = write(tmp_path, TINY)
+    assert run_exp(path, tmp_path / "exp") == 0
+    cell = load_experiment(path).cells[0]
+    assert main(["maze", "--maze", "medium", "--algo", "ss", "--runs", "3", "--population", "40", "--generations",
+                 "4", "--k-ss", "10", "--steps", "120", "--no-progress", "--seed", str(cell.seed),
+                 "--out", str(tmp_path / "maze")]) == 0
+    positions = np.load(tmp_path / "maze" / "positions.npz")
+    runs = json.loads((tmp_path / "maze" / "results.json").read_text())["runs"]
+    with Store(tmp_path / "exp") as store:
+        for i in range(3):
+            np.testing.assert_array_equal(store.array(cell.key, i, "positions"), positions[f"run_{i:03d}"])
+            row = store.runs(cell=cell.key, run_index=i)[0]
+            assert row["evaluations_to_solve"] == runs[i]["evaluations_to_solve"]
+            assert row["connections"] == runs[i]["champion_connections"]
+
+
+def _writer(path: str, start: int) -> None:
+    with Store(path) as store:
+        for i in range(start, start + 40):
+            store.write_run(RunRecord("c", i, 10, False, None, 1.0, 2.0, 0.0, arrays={"x": np.arange(i)}))
+
+
+class _FakeCell:
+    key, domain, instance, algorithm, variant, seed, source, max_evaluations = "c", "maze", "m", "ss", "d", 1, "", 10
+
+    def params_json(self):
+        return "{}"
+
+
+def test_concurrent_writers_lose_nothing(tmp_path):
+    import multiprocessing as mp
+
+    with Store(tmp_path) as store:
+        store.register_cells([_FakeCell()], "x")
+    ctx = mp.get_context("spawn")
+    procs = [ctx.Process(target=_writer, args=(str(tmp_path), k * 20)) for k in range(3)]  # overlapping indices
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(60)
+        assert p.exitcode == 0
+    with Store(tmp_path) as store:
+        assert sorted(store.done("c")) == list(range(80))
+        assert all(len(store.array("c", i, "x")) == i for i in range(80))
+        assert sqlite3.connect(store.path).execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+
+
+KILLABLE = TINY.replace("generations = 4", "generations = 12").replace("runs = 3", "runs = 4")
+
+
+def _kill_and_resume(path: Path, out: Path, kills: int, seed: int) -> int:
+    """Start the experiment in a subprocess, SIGKILL it at random moments ``kills`` times, then let it finish."""
+    rng = random.Random(seed)
+    cmd = [sys.executable, "-m", "ss_taichi.run", "experiment", str(path), "--out", str(out), "--no-progress",
+           "--batch-runs", "2"]
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    killed = 0
+    for _ in range(kills):
+        proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(rng.uniform(1.5, 3.5))
+        if proc.poll() is None:
+            os.kill(proc.pid, signal.SIGKILL)
+            killed += 1
+        proc.wait()
+    assert subprocess.run(cmd, cwd=REPO, env=env, capture_output=True).returncode == 0
+    return killed
+
+
+@pytest.mark.parametrize("kills", [2, pytest.param(6, marks=[pytest.mark.slow, pytest.mark.skipif(
+    not FULL, reason="six kills only with SS_TAICHI_FULL=1")])])
+def test_killed_at_random_moments_and_resumed_equals_uninterrupted(taichi_cpu, tmp_path, kills):
+    path = write(tmp_path, KILLABLE)
+    assert run_exp(path, tmp_path / "straight") == 0
+    assert _kill_and_resume(path, tmp_path / "killed", kills, seed=kills) >= 1
+    with Store(tmp_path / "straight") as a, Store(tmp_path / "killed") as b:
+        sa, sb = result_snapshot(a), result_snapshot(b)
+    assert len(sa) == 8 and snapshots_equal(sa, sb)
