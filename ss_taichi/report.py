@@ -296,6 +296,8 @@ def _efficiency_figure(path: Path, instances, series, by) -> None:
 
 
 def _robustness_figure(path: Path, instances, series, by, budgets) -> None:
+    from matplotlib.ticker import MaxNLocator  # noqa: PLC0415
+
     from ss_taichi.experiment import analysis as A  # noqa: PLC0415
 
     plt = _plt()
@@ -315,6 +317,7 @@ def _robustness_figure(path: Path, instances, series, by, budgets) -> None:
                     lw=1.6, label=f"{s.name} ({sum(r['solved'] for r in rr)}/{len(rr)})")
         ax.set_xlabel("evaluations (×1000)")
         ax.set_ylabel(f"successes (of {n_runs} runs)")
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_xlim(0, budget / 1000)
         ax.set_ylim(0, max(n_runs, 1) * 1.05)
         ax.grid(alpha=0.3)
@@ -401,7 +404,7 @@ def _heatmaps(store, cells, instances, series, by, out: Path, cell: float) -> li
         nr = math.ceil(n / nc)
         xmin, ymin, xmax, ymax = bounds
         aspect = (ymax - ymin) / max(xmax - xmin, 1e-9)
-        fig, axes = plt.subplots(nr, nc, figsize=(4.4 * nc, 4.4 * nc / nc * max(aspect, 0.45) * nr + 0.9),
+        fig, axes = plt.subplots(nr, nc, figsize=(4.6 * nc, (3.6 * max(aspect, 0.45) + 1.0) * nr + 0.6),
                                  squeeze=False)
         im = None
         for ax, (s, r, h) in zip(axes.flat, typical):
@@ -417,8 +420,8 @@ def _heatmaps(store, cells, instances, series, by, out: Path, cell: float) -> li
             fig.colorbar(im, ax=ax, fraction=0.046, pad=0.03, label="final positions per cell")
         for ax in list(axes.flat)[n:]:
             ax.set_visible(False)
-        fig.suptitle(f"{inst.replace('_', ' ')} maze: final positions of every evaluation of a typical run "
-                     f"({cell:g} × {cell:g} unit cells)", fontsize=10.5)
+        fig.suptitle(f"{inst.replace('_', ' ')} maze: final positions of all evaluations\nof a typical run "
+                     f"({cell:g} × {cell:g} unit cells; white = never)", fontsize=10.5)
         fig.tight_layout()
         name = f"heatmap_{inst}.png"
         fig.savefig(out / name, dpi=110)
