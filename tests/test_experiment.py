@@ -193,7 +193,7 @@ def _kill_and_resume(path: Path, out: Path, kills: int, seed: int) -> int:
     """Start the experiment in a subprocess, SIGKILL it at random moments ``kills`` times, then let it finish."""
     rng = random.Random(seed)
     cmd = [sys.executable, "-m", "ss_taichi.run", "experiment", str(path), "--out", str(out), "--no-progress",
-           "--batch-runs", "2"]
+           "--batch-runs", "2", "--checkpoint-every", "0.3"]
     env = dict(os.environ, PYTHONPATH=str(REPO))
     killed = 0
     for _ in range(kills):
@@ -216,3 +216,36 @@ def test_killed_at_random_moments_and_resumed_equals_uninterrupted(taichi_cpu, t
     with Store(tmp_path / "straight") as a, Store(tmp_path / "killed") as b:
         sa, sb = result_snapshot(a), result_snapshot(b)
     assert len(sa) == 8 and snapshots_equal(sa, sb)
+
+
+class _Stop(Exception):
+    pass
+
+
+def test_an_interrupted_batch_continues_from_its_checkpoint(taichi_cpu, tmp_path):
+    from ss_taichi.experiment.runner import Batch, plan_batches, run_batch, run_experiment
+
+    path = write(tmp_path, KILLABLE)
+    assert run_exp(path, tmp_path / "straight") == 0
+    exp = load_experiment(path)
+    cell = exp.cells[0]
+    with Store(tmp_path / "cp") as store:
+        store.register_cells(exp.cells, exp.name)
+        saves = []
+
+        def checkpoint(blob, evaluations):
+            store.save_checkpoint(cell.key, (1, 3), blob, evaluations)
+            saves.append(evaluations)
+            if len(saves) == 3:
+                raise _Stop  # "killed" after the third checkpoint
+
+        with pytest.raises(_Stop):
+            run_batch(Batch(cell, (1, 3)), store.write_run, checkpoint=checkpoint, checkpoint_every=0.0)
+        assert store.checkpoints(cell.key) == [((1, 3), saves[-1])] and 0 < saves[-1] < 2 * 480
+        batches = plan_batches(exp.cells, store, 2)
+        assert batches[0].run_indices == (1, 3) and batches[1].run_indices == (0, 2)
+        run_experiment(exp, tmp_path / "cp", batch_runs=2, progress=False)
+        assert store.checkpoints(cell.key) == []
+        resumed = result_snapshot(store)
+    with Store(tmp_path / "straight") as straight:
+        assert snapshots_equal(result_snapshot(straight), resumed)

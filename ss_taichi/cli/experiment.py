@@ -35,6 +35,8 @@ def add_parser(subparsers) -> None:
                    help="comma-separated subset of the file's mazes / resolutions to run now (default all)")
     p.add_argument("--algorithms", default=None, help="comma-separated subset of the file's algorithms (default all)")
     p.add_argument("--variants", default=None, help="comma-separated subset of the file's variants (default all)")
+    p.add_argument("--checkpoint-every", type=float, default=300.0,
+                   help="seconds between checkpoints of a running batch in the store (local backend; default 300)")
     p.add_argument("--dry-run", action="store_true", help="list the cells and pending runs, run nothing")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_arch_flag(p)
@@ -55,19 +57,21 @@ def _subset(cells, attr: str, text: str | None, flag: str):
 def _run(args: argparse.Namespace) -> int:
     from ss_taichi.experiment.config import load_experiment  # noqa: PLC0415
     from ss_taichi.experiment.runner import plan_batches, run_experiment  # noqa: PLC0415
-    from ss_taichi.experiment.store import Store  # noqa: PLC0415
+    from ss_taichi.experiment.store import STORE_NAME, Store  # noqa: PLC0415
 
-    for name in ("batch_runs", "ray_workers"):
+    for name in ("batch_runs", "ray_workers", "checkpoint_every"):
         value = getattr(args, name)
-        if value is not None and value < 1:
-            raise InputError("--" + name.replace("_", "-"), "", f"expected a positive integer, got {value}")
+        if value is not None and not value > 0:
+            raise InputError("--" + name.replace("_", "-"), "", f"expected a positive number, got {value}")
     exp = load_experiment(args.file, runs=args.runs)
     cells = _subset(exp.cells, "instance", args.instances, "--instances")
     cells = _subset(cells, "algorithm", args.algorithms, "--algorithms")
     exp.cells = _subset(cells, "variant", args.variants, "--variants")
     if args.dry_run:
-        with Store(args.out) as store:
-            batches = plan_batches(exp.cells, store, args.batch_runs)
+        store = Store(args.out) if (args.out / STORE_NAME).exists() else None
+        batches = plan_batches(exp.cells, store, args.batch_runs)
+        if store is not None:
+            store.close()
         pending = sum(len(b.run_indices) for b in batches)
         for c in exp.cells:
             print(f"{c.key}: seed {c.seed}, {c.runs} runs, budget {c.max_evaluations:,} evaluations")
@@ -76,7 +80,7 @@ def _run(args: argparse.Namespace) -> int:
         return 0
     summary = run_experiment(exp, args.out, backend=args.backend, address=args.address, batch_runs=args.batch_runs,
                              arch=args.arch, threads=args.threads, progress=not args.no_progress,
-                             ray_workers=args.ray_workers)
+                             ray_workers=args.ray_workers, checkpoint_every=args.checkpoint_every)
     _print_summary(exp, args.out)
     rate = summary["evaluations_per_second"]
     print(f"{summary['stored_now']} runs stored now, {summary['runs'] - summary['missing']}/{summary['runs']} done; "

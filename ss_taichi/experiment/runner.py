@@ -37,12 +37,21 @@ class Batch:
     run_indices: tuple[int, ...]
 
 
-def plan_batches(cells: list[Cell], store: Store, batch_runs: int | None) -> list[Batch]:
-    """Pending runs (not in the store) of each cell, split into batches of at most ``batch_runs`` runs."""
+def plan_batches(cells: list[Cell], store: Store | None, batch_runs: int | None) -> list[Batch]:
+    """Pending runs (not in the store) of each cell, split into batches of at most ``batch_runs`` runs.
+
+    A checkpointed batch (interrupted, see :func:`run_batch`) whose runs are all within the cell's ``runs`` comes
+    first, as it was, so that it continues from its checkpoint."""
     out = []
     for c in cells:
-        done = store.done(c.key)
+        done = store.done(c.key) if store is not None else set()
         pending = [i for i in range(c.runs) if i not in done]
+        for indices, _ in (store.checkpoints(c.key) if store is not None else []):
+            # (runs of the batch stored after the checkpoint finish again, equal, and are not stored twice)
+            if all(i < c.runs for i in indices) and all(i in pending or i in done for i in indices) \
+                    and any(i in pending for i in indices):
+                out.append(Batch(c, tuple(indices)))
+                pending = [i for i in pending if i not in set(indices)]
         size = len(pending) if not batch_runs else int(batch_runs)
         for start in range(0, len(pending), max(size, 1)):
             out.append(Batch(c, tuple(pending[start: start + size])))
@@ -87,8 +96,13 @@ def _maze_record(cell: Cell, result, started: float, batch_runs: int, backend: s
 
 
 def run_batch(batch: Batch, on_record: Callable[[RunRecord], None], on_progress: Callable[[int], None] | None = None,
-              *, backend: str = "local") -> None:
-    """Run one batch; ``on_record(record)`` as each run finishes, ``on_progress(evaluations so far)`` per round."""
+              *, backend: str = "local", checkpoint: Callable[[bytes, int], None] | None = None,
+              checkpoint_every: float = 300.0, resume: bytes | None = None) -> None:
+    """Run one batch; ``on_record(record)`` as each run finishes, ``on_progress(evaluations so far)`` per round.
+
+    With ``checkpoint``, ``checkpoint(state, evaluations)`` is called every ``checkpoint_every`` seconds with the
+    pickled driver state; ``resume`` (such a state) continues the batch from it instead of starting afresh.
+    Runs are deterministic, so a continued batch ends with the results of an uninterrupted one."""
     cell = batch.cell
     if cell.algorithm in PLANNED_ALGORITHMS:
         raise InputError(cell.key, "algorithm", f"{cell.algorithm!r} is not implemented in this version")
@@ -101,8 +115,16 @@ def run_batch(batch: Batch, on_record: Callable[[RunRecord], None], on_progress:
     maze = resolve_instance(cell)
     evaluator = KernelEvaluator([maze], [cell.params.episode_steps], sensor_layout=cell.options["sensor_layout"],
                                 round_weights=cell.options["round_weights"])
-    driver = LockstepRuns(cell.params, evaluator, root_seed=cell.seed, run_indices=list(batch.run_indices))
+    if resume is not None:
+        import pickle  # noqa: PLC0415
+
+        driver = LockstepRuns.from_state_dict(pickle.loads(resume), evaluator)
+        if sorted(r.run_index for r in driver.runs) != sorted(batch.run_indices):
+            raise ValueError(f"checkpoint of {cell.key} holds other runs than the batch {batch.run_indices}")
+    else:
+        driver = LockstepRuns(cell.params, evaluator, root_seed=cell.seed, run_indices=list(batch.run_indices))
     started = time.time()
+    last = time.monotonic()
     written: set[int] = set()
     n = len(batch.run_indices)
 
@@ -116,6 +138,11 @@ def run_batch(batch: Batch, on_record: Callable[[RunRecord], None], on_progress:
         flush()
         if on_progress is not None:
             on_progress(driver.evaluations)
+        if checkpoint is not None and time.monotonic() - last >= checkpoint_every:
+            import pickle  # noqa: PLC0415
+
+            checkpoint(pickle.dumps(driver.state_dict(), protocol=pickle.HIGHEST_PROTOCOL), driver.evaluations)
+            last = time.monotonic()
     flush()
     if on_progress is not None:
         on_progress(driver.evaluations)
@@ -153,7 +180,7 @@ class Progress:
             if stored:
                 self.runs_done += 1
                 self.solved += bool(rec.solved)
-            self.bar.total -= budget - rec.evaluations   # a run that stopped early needs no more evaluations
+                self.bar.total -= budget - rec.evaluations   # a run that stopped early needs no more evaluations
             self._show()
 
     def batch_finished(self, token) -> None:
@@ -173,7 +200,7 @@ class Progress:
 # ---------------------------------------------------------------------------------------------- backends
 def run_experiment(exp: Experiment, out: Path, *, backend: str = "local", address: str | None = None,
                    batch_runs: int | None = None, arch: str = "cpu", threads: int | None = None,
-                   progress: bool = True, ray_workers: int | None = None) -> dict:
+                   progress: bool = True, ray_workers: int | None = None, checkpoint_every: float = 300.0) -> dict:
     """Run every pending run of ``exp`` into ``out/results.sqlite``; returns counts and timings."""
     from ss_taichi import __version__  # noqa: PLC0415
 
@@ -202,7 +229,7 @@ def run_experiment(exp: Experiment, out: Path, *, backend: str = "local", addres
 
         try:
             if backend == "local":
-                _run_local(batches, record, bar, arch, threads)
+                _run_local(batches, record, bar, arch, threads, store, checkpoint_every)
             elif backend == "ray":
                 _run_ray(batches, record, bar, address, arch, threads, ray_workers)
             else:
@@ -216,14 +243,20 @@ def run_experiment(exp: Experiment, out: Path, *, backend: str = "local", addres
             "evaluations_per_second": (bar.base - bar.initial) / max(seconds, 1e-9)}
 
 
-def _run_local(batches: list[Batch], record, bar: Progress, arch: str, threads: int | None) -> None:
+def _run_local(batches: list[Batch], record, bar: Progress, arch: str, threads: int | None, store: Store,
+               checkpoint_every: float) -> None:
     if not batches:
         return
     from ss_taichi import runtime  # noqa: PLC0415
 
     runtime.init(arch, threads=threads)
     for k, b in enumerate(batches):
-        run_batch(b, record, lambda ev, k=k: bar.batch_progress(k, ev), backend="local")
+        key, runs = b.cell.key, b.run_indices
+        state = store.load_checkpoint(key, runs)
+        run_batch(b, record, lambda ev, k=k: bar.batch_progress(k, ev), backend="local",
+                  checkpoint=lambda blob, ev: store.save_checkpoint(key, runs, blob, ev),
+                  checkpoint_every=checkpoint_every, resume=state)
+        store.drop_checkpoint(key, runs)
         bar.batch_finished(k)
 
 

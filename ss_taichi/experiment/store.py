@@ -48,6 +48,9 @@ CREATE TABLE IF NOT EXISTS runs (
     backend TEXT NOT NULL, host TEXT NOT NULL, pid INTEGER NOT NULL, batch_runs INTEGER NOT NULL,
     started REAL NOT NULL, finished REAL NOT NULL, seconds REAL NOT NULL, stored REAL NOT NULL,
     PRIMARY KEY (cell, run_index));
+CREATE TABLE IF NOT EXISTS checkpoints (
+    cell TEXT NOT NULL, runs TEXT NOT NULL, state BLOB NOT NULL, evaluations INTEGER NOT NULL, saved REAL NOT NULL,
+    PRIMARY KEY (cell, runs));
 CREATE TABLE IF NOT EXISTS arrays (
     cell TEXT NOT NULL, run_index INTEGER NOT NULL, name TEXT NOT NULL, format TEXT NOT NULL,
     data BLOB NOT NULL, PRIMARY KEY (cell, run_index, name));
@@ -213,6 +216,30 @@ class Store:
                                                                         sqlite3.Binary(blob)))
         return True
 
+    # ------------------------------------------------------------------------------------------ checkpoints
+    def save_checkpoint(self, cell: str, runs: Iterable[int], state: bytes, evaluations: int) -> None:
+        """Replace the checkpoint of the batch ``runs`` of ``cell`` (one transaction)."""
+        key = json.dumps(sorted(int(i) for i in runs))
+        with self.transaction():
+            self.db.execute("INSERT OR REPLACE INTO checkpoints VALUES (?,?,?,?,?)",
+                            (cell, key, sqlite3.Binary(zlib.compress(state, 1)), int(evaluations), time.time()))
+
+    def checkpoints(self, cell: str) -> list[tuple[tuple[int, ...], int]]:
+        """``(run indices, evaluations)`` of the stored checkpoints of ``cell``."""
+        return [(tuple(json.loads(k)), int(e)) for k, e in
+                self.db.execute("SELECT runs, evaluations FROM checkpoints WHERE cell = ? ORDER BY saved", (cell,))]
+
+    def load_checkpoint(self, cell: str, runs: Iterable[int]) -> bytes | None:
+        key = json.dumps(sorted(int(i) for i in runs))
+        row = self.db.execute("SELECT state FROM checkpoints WHERE cell = ? AND runs = ?", (cell, key)).fetchone()
+        return None if row is None else zlib.decompress(bytes(row[0]))
+
+    def drop_checkpoint(self, cell: str, runs: Iterable[int]) -> None:
+        key = json.dumps(sorted(int(i) for i in runs))
+        with self.transaction():
+            self.db.execute("DELETE FROM checkpoints WHERE cell = ? AND runs = ?", (cell, key))
+
+    # ------------------------------------------------------------------------------------------ reading
     def runs(self, **where) -> list[dict]:
         """Run rows (dicts), optionally filtered by column equality, ordered by cell registration and run."""
         sql = "SELECT runs.* FROM runs JOIN cells USING (cell)"
