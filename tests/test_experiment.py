@@ -189,6 +189,16 @@ def test_concurrent_writers_lose_nothing(tmp_path):
 KILLABLE = TINY.replace("generations = 4", "generations = 12").replace("runs = 3", "runs = 4")
 
 
+@pytest.fixture(scope="module")
+def straight(taichi_cpu, tmp_path_factory):
+    """The uninterrupted KILLABLE experiment: ``(experiment file, its result snapshot)``."""
+    tmp = tmp_path_factory.mktemp("straight")
+    path = write(tmp, KILLABLE)
+    assert run_exp(path, tmp / "out") == 0
+    with Store(tmp / "out") as store:
+        return path, result_snapshot(store)
+
+
 def _kill_and_resume(path: Path, out: Path, kills: int, seed: int) -> int:
     """Start the experiment in a subprocess, SIGKILL it at random moments ``kills`` times, then let it finish."""
     rng = random.Random(seed)
@@ -209,12 +219,11 @@ def _kill_and_resume(path: Path, out: Path, kills: int, seed: int) -> int:
 
 @pytest.mark.parametrize("kills", [2, pytest.param(6, marks=[pytest.mark.slow, pytest.mark.skipif(
     not FULL, reason="six kills only with SS_TAICHI_FULL=1")])])
-def test_killed_at_random_moments_and_resumed_equals_uninterrupted(taichi_cpu, tmp_path, kills):
-    path = write(tmp_path, KILLABLE)
-    assert run_exp(path, tmp_path / "straight") == 0
+def test_killed_at_random_moments_and_resumed_equals_uninterrupted(straight, tmp_path, kills):
+    path, sa = straight
     assert _kill_and_resume(path, tmp_path / "killed", kills, seed=kills) >= 1
-    with Store(tmp_path / "straight") as a, Store(tmp_path / "killed") as b:
-        sa, sb = result_snapshot(a), result_snapshot(b)
+    with Store(tmp_path / "killed") as b:
+        sb = result_snapshot(b)
     assert len(sa) == 8 and snapshots_equal(sa, sb)
 
 
@@ -222,11 +231,10 @@ class _Stop(Exception):
     pass
 
 
-def test_an_interrupted_batch_continues_from_its_checkpoint(taichi_cpu, tmp_path):
+def test_an_interrupted_batch_continues_from_its_checkpoint(straight, tmp_path):
     from ss_taichi.experiment.runner import Batch, plan_batches, run_batch, run_experiment
 
-    path = write(tmp_path, KILLABLE)
-    assert run_exp(path, tmp_path / "straight") == 0
+    path, reference = straight
     exp = load_experiment(path)
     cell = exp.cells[0]
     with Store(tmp_path / "cp") as store:
@@ -246,6 +254,21 @@ def test_an_interrupted_batch_continues_from_its_checkpoint(taichi_cpu, tmp_path
         assert batches[0].run_indices == (1, 3) and batches[1].run_indices == (0, 2)
         run_experiment(exp, tmp_path / "cp", batch_runs=2, progress=False)
         assert store.checkpoints(cell.key) == []
-        resumed = result_snapshot(store)
-    with Store(tmp_path / "straight") as straight:
-        assert snapshots_equal(result_snapshot(straight), resumed)
+        assert snapshots_equal(reference, result_snapshot(store))
+
+
+def test_sigterm_checkpoints_the_running_batch_and_exits_130(taichi_cpu, tmp_path):
+    path = write(tmp_path, KILLABLE.replace("generations = 12", "generations = 80"))
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "ss_taichi.run", "experiment", str(path), "--out", str(out), "--no-progress"]
+    proc = subprocess.Popen(cmd, cwd=REPO, env=dict(os.environ, PYTHONPATH=str(REPO)), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    end = time.monotonic() + 60
+    while not (out / "results.sqlite").exists() and time.monotonic() < end:  # the handler is installed by then
+        time.sleep(0.1)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "resume" in err
+    with Store(out) as store:
+        assert store.checkpoints(load_experiment(path).cells[0].key)

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import argparse
 import math
+import signal
+import sys
 from pathlib import Path
 
 from ss_taichi.cli.common import add_arch_flag
@@ -78,15 +80,36 @@ def _run(args: argparse.Namespace) -> int:
         print(f"{len(exp.cells)} cells, {pending} of {sum(c.runs for c in exp.cells)} runs pending "
               f"in {len(batches)} batches")
         return 0
-    summary = run_experiment(exp, args.out, backend=args.backend, address=args.address, batch_runs=args.batch_runs,
-                             arch=args.arch, threads=args.threads, progress=not args.no_progress,
-                             ray_workers=args.ray_workers, checkpoint_every=args.checkpoint_every)
+    from ss_taichi.experiment.runner import STOP  # noqa: PLC0415
+
+    STOP.clear()
+    # Ctrl-C or SIGTERM: the running batch checkpoints after its current round and the command stops (exit 130);
+    # a second signal stops at once (finished runs are stored either way).
+    previous = {sig: signal.signal(sig, _stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        summary = run_experiment(exp, args.out, backend=args.backend, address=args.address, batch_runs=args.batch_runs,
+                                 arch=args.arch, threads=args.threads, progress=not args.no_progress,
+                                 ray_workers=args.ray_workers, checkpoint_every=args.checkpoint_every)
+    except KeyboardInterrupt:
+        print(f"interrupted: finished runs are stored; repeat the command to resume ({args.out})", file=sys.stderr)
+        return 130
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     _print_summary(exp, args.out)
     rate = summary["evaluations_per_second"]
     print(f"{summary['stored_now']} runs stored now, {summary['runs'] - summary['missing']}/{summary['runs']} done; "
           f"{summary['seconds']:.0f} s, {rate:,.0f} evaluations/s" if math.isfinite(rate) else "")
     print(f"results in {args.out}/results.sqlite; report: python -m ss_taichi.report {args.out} --out REPORT")
     return 0 if summary["missing"] == 0 else 1
+
+
+def _stop(signum, frame):  # noqa: ARG001
+    from ss_taichi.experiment.runner import STOP, request_stop  # noqa: PLC0415
+
+    if STOP.is_set():
+        raise KeyboardInterrupt
+    request_stop()
 
 
 def _print_summary(exp, out: Path) -> None:

@@ -31,6 +31,14 @@ from ss_taichi.experiment.store import RunRecord, Store
 __all__ = ["Batch", "plan_batches", "run_batch", "run_experiment", "resolve_instance"]
 
 
+#: Set by :func:`request_stop`: the running batch checkpoints after its current round and raises KeyboardInterrupt.
+STOP = threading.Event()
+
+
+def request_stop() -> None:
+    STOP.set()
+
+
 @dataclass(frozen=True)
 class Batch:
     cell: Cell
@@ -134,14 +142,21 @@ def run_batch(batch: Batch, on_record: Callable[[RunRecord], None], on_progress:
                 written.add(r.run_index)
                 on_record(_maze_record(cell, r.result(), started, n, backend))
 
+    def save() -> None:
+        import pickle  # noqa: PLC0415
+
+        checkpoint(pickle.dumps(driver.state_dict(), protocol=pickle.HIGHEST_PROTOCOL), driver.evaluations)
+
     while driver.step():
         flush()
         if on_progress is not None:
             on_progress(driver.evaluations)
+        if STOP.is_set():  # Ctrl-C / SIGTERM (see request_stop): keep the batch's progress, then stop
+            if checkpoint is not None:
+                save()
+            raise KeyboardInterrupt
         if checkpoint is not None and time.monotonic() - last >= checkpoint_every:
-            import pickle  # noqa: PLC0415
-
-            checkpoint(pickle.dumps(driver.state_dict(), protocol=pickle.HIGHEST_PROTOCOL), driver.evaluations)
+            save()
             last = time.monotonic()
     flush()
     if on_progress is not None:

@@ -1,0 +1,63 @@
+"""``python -m ss_taichi.report``: the analyses (entropy, robustness, tournament, Tukey HSD) and the written report."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ss_taichi.experiment import analysis as A
+from ss_taichi.report import main as report_main
+from ss_taichi.run import main
+
+
+def test_entropy_follows_table_4_1():
+    assert A.position_entropy(np.ones((10, 20))) == pytest.approx(1.0)
+    one = np.zeros((10, 20))
+    one[3, 4] = 50
+    assert A.position_entropy(one) == 0.0
+    two = np.zeros(8)
+    two[:2] = 5
+    assert A.position_entropy(two) == pytest.approx(math.log(2) / math.log(8))
+    grid = A.visit_grid(np.array([[0.5, 0.5], [9.9, 4.9], [9.9, 4.9], [-3.0, 100.0]]), (0, 0, 10, 5), 5.0)
+    assert grid.shape == (1, 2) and grid.tolist() == [[2, 2]]
+
+
+def _row(solved_at, budget=100):
+    return {"evaluations_to_solve": solved_at, "max_evaluations": budget, "solved": solved_at is not None,
+            "connections": 10.0, "hidden_nodes": 1.0}
+
+
+def test_robustness_efficiency_and_tournament():
+    rows = [_row(10), _row(50), _row(None), _row(50)]
+    assert A.robustness_curve(rows, [0, 10, 49, 50, 100]).tolist() == [0, 1, 1, 3, 3]
+    e = A.efficiency(rows)
+    assert e["successes"] == 3 and e["mean_evaluations_unsolved_at_budget"] == pytest.approx(52.5)
+    assert e["mean_evaluations_to_solve"] == pytest.approx(110 / 3)
+    t = A.tournament({"m1": {"a": 5, "b": 3, "c": 3}, "m2": {"a": 1, "b": 2, "c": 0}}, ["a", "b", "c"])
+    assert t[0, 1] == 50 and t[1, 0] == 50 and t[0, 2] == 100 and t[2, 0] == 0 and t[1, 2] == 50
+    assert t[0, 3] == pytest.approx(75) and t[3, 0] == pytest.approx(25) and math.isnan(t[0, 0])
+
+
+def test_tukey_separates_clearly_different_groups():
+    rng = np.random.default_rng(0)
+    out = A.tukey({"x": rng.normal(0, 1, 30), "y": rng.normal(0.1, 1, 30), "z": rng.normal(5, 1, 30)})
+    p = {(r["a"], r["b"]): r["p"] for r in out}
+    assert p["x", "z"] < 1e-6 and p["y", "z"] < 1e-6 and p["x", "y"] > 0.05
+
+
+def test_report_of_a_tiny_experiment(taichi_cpu, tmp_path):
+    exp = tmp_path / "e.toml"
+    exp.write_text('name = "r"\nseed = 3\nruns = 3\nalgorithms = ["ns", "os"]\n[maze]\nmazes = ["medium"]\n'
+                   "[params]\npopulation_size = 30\ngenerations = 3\nepisode_steps = 100\n")
+    assert main(["experiment", str(exp), "--out", str(tmp_path / "d"), "--no-progress"]) == 0
+    assert report_main([str(tmp_path / "d"), "--out", str(tmp_path / "rep")]) == 0
+    rep = tmp_path / "rep"
+    index = (rep / "index.md").read_text()
+    for name in ("efficiency.png", "robustness.png", "heatmap_medium.png", "complexity.png", "tournament.md",
+                 "tukey.md", "entropy.csv", "runs.csv"):
+        assert (rep / name).stat().st_size > 0, name
+        assert name in index, name
+    assert len((rep / "runs.csv").read_text().strip().splitlines()) == 7
+    assert report_main([str(tmp_path / "nothing"), "--out", str(rep)]) == 2
