@@ -93,6 +93,8 @@ history = [1, 3]
     (("[maze]", "colour = 3\n[maze]"), "colour"),
     (('algorithms = ["ss", "ns"]', 'algorithms = ["ss", "xs"]'), "algorithms"),
     (('algorithms = ["ss", "ns"]', 'algorithms = ["ss", "ns-lc"]'), "algorithms"),
+    (('algorithms = ["ss", "ns"]', 'algorithms = ["ss", "ns-ss"]'), "algorithms"),
+    (('[maze]\nmazes = ["medium"]', 'domain = "soft"\n[soft]\nresolutions = [3]'), "domain"),
     (("runs = 3", "runs = 0"), "runs"),
     (("seed = 7", "seed = -1"), "seed"),
     (("k_ss = 10", "k_ss = 10\nn_ss = 11"), "params.n_ss"),
