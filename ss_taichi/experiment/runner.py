@@ -175,8 +175,8 @@ class Progress:
         done_keys = {(r["cell"], r["run_index"]) for r in done}
         self.total_runs = sum(c.runs for c in cells)
         self.runs_done = len([1 for c in cells for i in range(c.runs) if (c.key, i) in done_keys])
-        self.solved = sum(r["solved"] for r in done if r["run_index"] < next(c.runs for c in cells
-                                                                             if c.key == r["cell"]))
+        runs_of = {c.key: c.runs for c in cells}
+        self.solved = sum(r["solved"] for r in done if r["run_index"] < runs_of[r["cell"]])
         self.base = self.initial = sum(r["evaluations"] for r in done)
         budget = sum(c.max_evaluations for c in cells for i in range(c.runs) if (c.key, i) not in done_keys)
         self.live: dict[object, int] = {}
@@ -251,7 +251,8 @@ def run_experiment(exp: Experiment, out: Path, *, backend: str = "local", addres
                 raise InputError("--backend", "", f"expected local or ray, got {backend!r}")
         finally:
             bar.close()
-        missing = [(c.key, i) for c in exp.cells for i in range(c.runs) if i not in store.done(c.key)]
+        finished = store.done()
+        missing = [(c.key, i) for c in exp.cells for i in range(c.runs) if (c.key, i) not in finished]
     seconds = time.perf_counter() - began
     return {"runs": sum(c.runs for c in exp.cells), "stored_now": counts["stored"], "missing": len(missing),
             "evaluations": bar.base - bar.initial, "seconds": seconds,
