@@ -268,7 +268,7 @@ def _efficiency_figure(path: Path, instances, series, by) -> None:
     nr, nc = _grid(len(panels))
     fig, axes = plt.subplots(nr, nc, figsize=(4.6 * nc, 3.4 * nr), squeeze=False)
     for ax, (title, insts) in zip(axes.flat, panels):
-        names, means, cis, colours, budget = [], [], [], [], 0
+        names, means, cis, colours, solved, budget = [], [], [], [], [], 0
         for s in series:
             rr = [r for i in insts for r in by.get((i, *s.key), [])]
             if not rr:
@@ -278,18 +278,22 @@ def _efficiency_figure(path: Path, instances, series, by) -> None:
             means.append(m / 1000)
             cis.append(0 if not math.isfinite(ci) else ci / 1000)
             colours.append(COLOURS.get(s.algorithm, "tab:brown"))
+            solved.append(f"{sum(r['solved'] for r in rr)}/{len(rr)}")
             budget = max(budget, max(r["max_evaluations"] for r in rr))
         x = np.arange(len(names))
         ax.bar(x, means, yerr=cis, color=colours, capsize=4, edgecolor="black", lw=0.5)
-        ax.axhline(budget / 1000, color="black", ls=":", lw=1, label=f"budget ({budget / 1000:.0f}k)")
+        for xi, m, ci, sv in zip(x, means, cis, solved):
+            ax.text(xi, m + ci + budget / 1000 * 0.02, sv, ha="center", va="bottom", fontsize=8)
+        ax.axhline(budget / 1000, color="black", ls=":", lw=1, label=f"budget ({budget / 1000:.0f}k evaluations)")
         ax.set_xticks(x, names, rotation=30 if len(names) > 4 else 0, ha="right" if len(names) > 4 else "center")
         ax.set_ylabel("evaluations to solve (×1000)")
-        ax.set_ylim(0, budget / 1000 * 1.08)
+        ax.set_ylim(0, max([budget / 1000] + [m + c for m, c in zip(means, cis)]) * 1.25)
         ax.set_title(f"{title} maze" if len(insts) == 1 else title)
-        ax.legend(loc="upper left")
+        ax.legend(loc="upper right", framealpha=0.9)
     for ax in list(axes.flat)[len(panels):]:
         ax.set_visible(False)
-    fig.suptitle("Efficiency: mean evaluations to solve (unsolved runs at the budget), 95 % CI", fontsize=11)
+    fig.suptitle("Efficiency: mean evaluations to solve, 95 % CI\n(unsolved runs counted at the budget; "
+                 "labels: solved/runs)", fontsize=10.5)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -337,6 +341,7 @@ def _complexity_figure(path: Path, instances, series, by) -> None:
     plt = _plt()
     panels = _panels(instances)
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), squeeze=False)
+    series = [s for s in series if any(r["solved"] for _, insts in panels for i in insts for r in by.get((i, *s.key), []))]
     width = 0.8 / max(len(series), 1)
     for k, (what, ylabel) in enumerate((("connections", "enabled connections"), ("hidden_nodes", "hidden nodes"))):
         ax = axes[0, k]

@@ -274,3 +274,18 @@ def test_sigterm_checkpoints_the_running_batch_and_exits_130(taichi_cpu, tmp_pat
     assert proc.returncode == 130 and "resume" in err
     with Store(out) as store:
         assert store.checkpoints(load_experiment(path).cells[0].key)
+
+
+def test_subsets_and_dry_run(taichi_cpu, tmp_path, capsys):
+    path = write(tmp_path, TINY.replace('mazes = ["medium"]', 'mazes = ["medium", "hard"]'))
+    out = tmp_path / "out"
+    assert run_exp(path, out, "--dry-run") == 0
+    assert "4 cells, 12 of 12 runs pending" in capsys.readouterr().out and not out.exists()
+    assert run_exp(path, out, "--instances", "hard", "--algorithms", "ns", "--runs", "1") == 0
+    with Store(out) as store:
+        assert [r["cell"] for r in store.runs()] == ["maze/hard/ns/default"]
+    capsys.readouterr()
+    assert run_exp(path, out, "--dry-run", "--runs", "1") == 0
+    assert "4 cells, 3 of 4 runs pending" in capsys.readouterr().out
+    assert run_exp(path, out, "--instances", "very_hard") == 2
+    assert capsys.readouterr().err.startswith("error: --instances: 'very_hard' is not in the experiment")
