@@ -357,7 +357,10 @@ def _complexity_figure(path: Path, instances, series, by) -> None:
         ax.set_xticks(np.arange(len(panels)), [t for t, _ in panels])
         ax.set_ylabel(f"{ylabel} (solution networks)")
         ax.set_title(f"Genomic complexity: {ylabel}")
-        ax.legend(ncol=2)
+        if series:
+            ax.legend(ncol=2)
+        else:
+            ax.text(0.5, 0.5, "no solved runs", ha="center", va="center", transform=ax.transAxes)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
