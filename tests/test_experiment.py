@@ -202,15 +202,26 @@ def straight(taichi_cpu, tmp_path_factory):
 
 
 def _kill_and_resume(path: Path, out: Path, kills: int, seed: int) -> int:
-    """Start the experiment in a subprocess, SIGKILL it at random moments ``kills`` times, then let it finish."""
+    """Start the experiment in a subprocess, SIGKILL it at random moments ``kills`` times, then let it finish.
+
+    The moments are random fractions of the time an uninterrupted subprocess takes on this machine, so that the
+    first kill always lands before the end however fast or slow the machine is."""
     rng = random.Random(seed)
-    cmd = [sys.executable, "-m", "ss_taichi.run", "experiment", str(path), "--out", str(out), "--no-progress",
-           "--batch-runs", "2", "--checkpoint-every", "0.3"]
+
+    def command(target: Path) -> list[str]:
+        return [sys.executable, "-m", "ss_taichi.run", "experiment", str(path), "--out", str(target),
+                "--no-progress", "--batch-runs", "2", "--checkpoint-every", "0.3"]
+
     env = dict(os.environ, PYTHONPATH=str(REPO))
+    start = time.perf_counter()
+    assert subprocess.run(command(out.parent / f"{out.name}-timing"), cwd=REPO, env=env,
+                          capture_output=True).returncode == 0
+    duration = time.perf_counter() - start
+    cmd = command(out)
     killed = 0
     for _ in range(kills):
         proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        time.sleep(rng.uniform(1.5, 3.5))
+        time.sleep(rng.uniform(0.3, 0.8) * duration)
         if proc.poll() is None:
             os.kill(proc.pid, signal.SIGKILL)
             killed += 1
