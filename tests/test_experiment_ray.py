@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import secrets
 import shutil
 import signal
 import socket
@@ -53,8 +54,13 @@ def _wait_for_port(port: int, proc: subprocess.Popen, timeout: float = 90.0) -> 
 
 
 @pytest.fixture
-def ray_head():
-    """A Ray head (2 CPUs, 100 MB object store) in its own process group, stopped by that group's id."""
+def ray_head(monkeypatch):
+    """A Ray head (2 CPUs, 100 MB object store) in its own process group, stopped by that group's id.
+
+    Ray >= 2.61 requires token authentication on every cluster (older versions ignore these variables): the head
+    and this test's driver share a fresh token through ``RAY_AUTH_MODE``/``RAY_AUTH_TOKEN``."""
+    monkeypatch.setenv("RAY_AUTH_MODE", "token")
+    monkeypatch.setenv("RAY_AUTH_TOKEN", secrets.token_hex(16))
     ray_bin = Path(sys.executable).with_name("ray")
     if not ray_bin.exists():
         pytest.skip(f"no ray executable next to {sys.executable}")
@@ -62,7 +68,7 @@ def ray_head():
     temp = tempfile.mkdtemp(prefix="ssray", dir="/tmp")  # short: Ray's socket paths must stay < 108 characters
     cmd = [str(ray_bin), "start", "--head", f"--port={port}", "--node-ip-address=127.0.0.1", "--num-cpus=2",
            "--object-store-memory=100000000", "--include-dashboard=false", "--disable-usage-stats",
-           f"--ray-client-server-port={_free_port()}", f"--dashboard-agent-listen-port={_free_port()}",
+           f"--dashboard-agent-listen-port={_free_port()}",
            f"--temp-dir={temp}", "--block"]
     env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0")
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
