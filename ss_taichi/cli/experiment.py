@@ -57,7 +57,7 @@ def _subset(cells, attr: str, text: str | None, flag: str):
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ss_taichi.experiment.config import PLANNED_ALGORITHMS, load_experiment  # noqa: PLC0415
+    from ss_taichi.experiment.config import load_experiment  # noqa: PLC0415
     from ss_taichi.experiment.runner import plan_batches, run_experiment  # noqa: PLC0415
     from ss_taichi.experiment.store import STORE_NAME, Store  # noqa: PLC0415
 
@@ -65,7 +65,7 @@ def _run(args: argparse.Namespace) -> int:
         value = getattr(args, name)
         if value is not None and not value > 0:
             raise InputError("--" + name.replace("_", "-"), "", f"expected a positive number, got {value}")
-    exp = load_experiment(args.file, runs=args.runs, allow_planned=True)
+    exp = load_experiment(args.file, runs=args.runs)
     cells = _subset(exp.cells, "instance", args.instances, "--instances")
     cells = _subset(cells, "algorithm", args.algorithms, "--algorithms")
     exp.cells = _subset(cells, "variant", args.variants, "--variants")
@@ -80,14 +80,6 @@ def _run(args: argparse.Namespace) -> int:
         print(f"{len(exp.cells)} cells, {pending} of {sum(c.runs for c in exp.cells)} runs pending "
               f"in {len(batches)} batches")
         return 0
-    planned = list(dict.fromkeys(c.algorithm for c in exp.cells if c.algorithm in PLANNED_ALGORITHMS))
-    if planned:
-        runnable = [a for a in exp.algorithms if a not in PLANNED_ALGORITHMS]
-        raise InputError(args.file, "algorithms", f"{', '.join(map(repr, planned))} not implemented in this version "
-                         f"of ss_taichi; run the rest with --algorithms {','.join(runnable) or '...'}")
-    if exp.domain == "soft":
-        raise InputError(args.file, "domain", "soft-robot experiments need the soft domain's runner (`run soft`), "
-                         "which this version does not have; only maze experiments run")
     from ss_taichi.experiment.runner import STOP  # noqa: PLC0415
 
     STOP.clear()
@@ -125,7 +117,13 @@ def _print_summary(exp, out: Path) -> None:
 
     with Store(out) as store:
         rows = store.runs()
+    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415
+
     for c in exp.cells:
         mine = [r for r in rows if r["cell"] == c.key and r["run_index"] < c.runs]
-        solved = sum(r["solved"] for r in mine)
-        print(f"  {c.key}: {solved}/{len(mine)} solved")
+        if c.domain == "soft":
+            mean, ci = mean_with_ci([r["best"] for r in mine if r["best"] is not None])
+            best = "–" if not math.isfinite(mean) else f"{mean:.2f}" + (f" ± {ci:.2f}" if math.isfinite(ci) else "")
+            print(f"  {c.key}: {len(mine)} runs, mean best fitness {best} body lengths")
+        else:
+            print(f"  {c.key}: {sum(r['solved'] for r in mine)}/{len(mine)} solved")

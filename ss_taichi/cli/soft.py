@@ -162,23 +162,18 @@ def _drive(args, search, evaluator, atomic_write) -> int:
 
 def summarise(search) -> dict:
     """Per-algorithm mean (95 % CI, Student t) of the fittest robot's fitness and of the explored bins."""
-    import numpy as np  # noqa: PLC0415
-    from scipy import stats  # noqa: PLC0415
+    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415
 
     rows = [r.summary() for r in search.runs]
     out = {}
     for algo in dict.fromkeys(r["algorithm"] for r in rows):
         sel = [r for r in rows if r["algorithm"] == algo]
-        fit = np.array([r["best_fitness"] for r in sel])
-        bins = np.array([r["explored_bins"] for r in sel], float)
-
-        def ci(x):
-            return float(stats.t.ppf(0.975, len(x) - 1) * x.std(ddof=1) / np.sqrt(len(x))) if len(x) > 1 else float("nan")
-
+        fit, fit_ci = mean_with_ci([r["best_fitness"] for r in sel])
+        bins, bins_ci = mean_with_ci([r["explored_bins"] for r in sel])
         nb = search.runs[0].params.feature_bins ** 2
-        out[algo] = {"runs": len(sel), "mean_best_fitness": float(fit.mean()), "ci95_best_fitness": ci(fit),
-                     "mean_explored_bins": float(bins.mean()), "ci95_explored_bins": ci(bins), "bins": nb,
-                     "mean_explored_fraction": float(bins.mean() / nb),
+        out[algo] = {"runs": len(sel), "mean_best_fitness": fit, "ci95_best_fitness": fit_ci,
+                     "mean_explored_bins": bins, "ci95_explored_bins": bins_ci, "bins": nb,
+                     "mean_explored_fraction": bins / nb,
                      "generations": int(min(r["generations"] for r in sel))}
     return {"runs": rows, "by_algorithm": out}
 
@@ -186,8 +181,6 @@ def summarise(search) -> dict:
 def write_results(out: Path, search, evaluator, seconds: float) -> dict:
     """Write ``results.json``, ``runs.csv`` and the per-run folders; returns the summary."""
     import numpy as np  # noqa: PLC0415
-
-    from ss_taichi.softbody.robot import robot_to_dict  # noqa: PLC0415
 
     summary = summarise(search)
     summary.update(complete=bool(search.done), seconds=seconds, evaluations=search.evaluations, simulated=search.simulated,
@@ -202,17 +195,17 @@ def write_results(out: Path, search, evaluator, seconds: float) -> dict:
     for run in search.runs:
         d = out / "runs" / f"{run.index:03d}-{run.params.algorithm}"
         d.mkdir(parents=True, exist_ok=True)
-        keys = sorted({k for h in run.history for k in h}, key=lambda k: (k != "generation", k))
+        outputs = run.outputs()
+        keys = sorted({k for h in outputs["history"] for k in h}, key=lambda k: (k != "generation", k))
         with open(d / "history.csv", "w", newline="") as handle:
             w = csv.DictWriter(handle, fieldnames=keys)
             w.writeheader()
-            w.writerows(run.history)
-        if run.best_robot is not None and (run.best_robot > 0).any():
-            (d / "best_robot.json").write_text(json.dumps(robot_to_dict(run.best_robot)) + "\n")
-            (d / "best_cppn.json").write_text(json.dumps(run.best_genome) + "\n")
+            w.writerows(outputs["history"])
+        if outputs["champion"] is not None:
+            (d / "best_robot.json").write_text(json.dumps(outputs["champion"]) + "\n")
+            (d / "best_cppn.json").write_text(json.dumps(outputs["champion_cppn"]) + "\n")
         np.savez_compressed(d / "behaviours.npz", behaviours=np.stack(run.behaviours))
-        (d / "features.json").write_text(json.dumps({"bins": run.params.feature_bins, "samples": run.features,
-                                                     "explored_bins": run.explored_bins()}) + "\n")
+        (d / "features.json").write_text(json.dumps(outputs["features"]) + "\n")
     return summary
 
 

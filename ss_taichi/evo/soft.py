@@ -84,6 +84,11 @@ class SoftSearchParams:
     neat: NeatParams = field(default_factory=soft_neat_params)
 
     @property
+    def max_evaluations(self) -> int:
+        """Budget of one run: ``generations * population_size`` evaluations (generation 0 included)."""
+        return self.generations * self.population_size
+
+    @property
     def archive(self) -> ArchiveParams:
         return ArchiveParams(self.archive_threshold, self.archive_floor, self.archive_lower_after,
                              self.archive_lower_factor, self.archive_raise_above, self.archive_raise_factor,
@@ -358,6 +363,24 @@ class SoftRun:
                     out[r, c] = f
         return out
 
+    def outputs(self) -> dict:
+        """What ``run soft`` keeps of a run, as plain (JSON-able) data.
+
+        Keys: ``history`` (one dict per generation: ``generation``, ``best_fitness``, ``mean_fitness``,
+        ``best_so_far``, ``empty`` and the scorer's statistics), ``features`` (``{bins, samples, explored_bins}``,
+        the feature-map samples of every ``feature_every``-th generation), ``champion`` (the fittest robot as an
+        ``ss_taichi.robot/1`` document) and ``champion_cppn`` (its ``ss_taichi.cppn/1`` genome); both champions
+        are ``None`` when no robot of the run had a voxel.
+        """
+        from ss_taichi.softbody.robot import robot_to_dict  # noqa: PLC0415
+
+        found = self.best_robot is not None and bool((self.best_robot > 0).any())
+        return {"history": self.history,
+                "features": {"bins": self.params.feature_bins, "samples": self.features,
+                             "explored_bins": self.explored_bins()},
+                "champion": robot_to_dict(self.best_robot) if found else None,
+                "champion_cppn": self.best_genome if found else None}
+
     def summary(self) -> dict:
         return {"run": self.index, "algorithm": self.params.algorithm, "generations": self.generation,
                 "evaluations": self.evaluations, "best_fitness": self.best_fitness,
@@ -370,16 +393,23 @@ class SoftSearch:
 
     Args:
         params_list: one :class:`SoftSearchParams` per run (algorithms may differ; resolutions may differ).
-        root_seed: the experiment's root seed; run ``i`` uses ``SeedSequence(root_seed).spawn(n)[i]``.
+        root_seed: the experiment's root seed; run ``i`` uses ``SeedSequence(root_seed, spawn_key=(i,))``
+            (= ``SeedSequence(root_seed).spawn(n)[i]``).
+        run_indices: the index ``i`` of each run (default ``0 … n-1``), so that a subset of the runs of a
+            seed (a batch of ``run experiment``) gets the same streams as in one search of all of them.
         cache_size: lattices whose results are remembered (the simulation is deterministic and independent of
             the batch, so an identical lattice, e.g. a copied champion or a mutant whose weights changed no
             voxel, is not simulated again; Cheney's code caches phenotypes the same way). 0 disables it.
     """
 
-    def __init__(self, params_list: list[SoftSearchParams], root_seed: int, *, cache_size: int = 20000) -> None:
+    def __init__(self, params_list: list[SoftSearchParams], root_seed: int, *, run_indices: list[int] | None = None,
+                 cache_size: int = 20000) -> None:
         self.root_seed = int(root_seed)
-        seeds = np.random.SeedSequence(self.root_seed).spawn(len(params_list))
-        self.runs = [SoftRun(p, s, i) for i, (p, s) in enumerate(zip(params_list, seeds))]
+        indices = list(range(len(params_list))) if run_indices is None else [int(i) for i in run_indices]
+        if len(indices) != len(params_list) or len(set(indices)) != len(indices):
+            raise ValueError(f"run_indices {run_indices!r} must be {len(params_list)} distinct indices")
+        self.runs = [SoftRun(p, np.random.SeedSequence(self.root_seed, spawn_key=(i,)), i)
+                     for p, i in zip(params_list, indices)]
         self.wall_simulation = 0.0
         self.wall_total = 0.0
         self.cache_size = cache_size

@@ -30,19 +30,17 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["Cell", "Experiment", "load_experiment", "parse_experiment", "cell_seed", "DOMAINS",
-           "PLANNED_ALGORITHMS"]
+__all__ = ["Cell", "Experiment", "load_experiment", "parse_experiment", "cell_seed", "DOMAINS"]
 
 DOMAINS = ("maze", "soft")
-#: Algorithms of chapters 5-6 that the experiment files name but this version does not implement yet.
-PLANNED_ALGORITHMS = ("ns-ss", "ns-lc", "ss-lc", "nss-lc", "ns-ss-lc")
 SENSOR_LAYOUTS = ("lehman2011", "fixed")
+SOFT_MODELS = ("mass-spring", "fem")
 
 _TOP_KEYS = {"name", "description", "domain", "seed", "runs", "algorithms", "chapter", "maze", "soft", "params",
              "algorithm_params", "instance_params", "sweep", "variant"}
 _MAZE_KEYS = {"mazes", "generated", "sensor_layout", "round_weights"}
 _GENERATED_KEYS = {"count", "seed", "subdivisions", "cell", "prefix"}
-_SOFT_KEYS = {"resolutions"}
+_SOFT_KEYS = {"resolutions", "model", "record_behaviours"}
 _VARIANT_KEYS = {"name", "params"}
 
 
@@ -52,14 +50,17 @@ class Cell:
 
     Attributes:
         domain: ``maze`` or ``soft``.
-        instance: maze name (authored name, file stem or generated name) or soft-robot resolution (``"4"``).
-        algorithm: algorithm name (``ss_taichi.evo.algorithms.ALGORITHMS``).
+        instance: maze name (authored name, file stem or generated name) or soft-robot lattice (``"4x4x4"``).
+        algorithm: algorithm name (maze: ``ss_taichi.evo.algorithms.ALGORITHMS``; soft:
+            ``ss_taichi.evo.soft.SOFT_ALGORITHMS``).
         variant: name of the parameter variant (``default`` without ``[sweep]``/``[[variant]]``).
-        params: the full parameters (:class:`~ss_taichi.evo.algorithms.SearchParams` for the maze).
+        params: the full, validated parameters (:class:`~ss_taichi.evo.algorithms.SearchParams` for the maze,
+            :class:`~ss_taichi.evo.soft.SoftSearchParams` for soft robots).
         seed: the cell's root seed (run ``i``: ``SeedSequence(seed, spawn_key=(i,))``).
         runs: number of runs.
-        source: where the instance comes from (maze file path, or ``generated:<seed>:<index>``).
-        options: domain options (maze: ``sensor_layout``, ``round_weights``).
+        source: where the instance comes from (maze file path, ``generated:<seed>:<index>``, ``resolution:<n>``).
+        options: domain options (maze: ``sensor_layout``, ``round_weights``; soft: ``model``,
+            ``record_behaviours``).
     """
 
     domain: str
@@ -107,7 +108,7 @@ def cell_seed(seed: int, key: str) -> int:
     return int((int(state[0]) << 31) ^ int(state[1])) & (2**63 - 1)
 
 
-def load_experiment(path: str | Path, *, runs: int | None = None, allow_planned: bool = False) -> Experiment:
+def load_experiment(path: str | Path, *, runs: int | None = None) -> Experiment:
     """Read, validate and expand an experiment file (``runs`` overrides the file's ``runs``)."""
     path = Path(path)
     try:
@@ -116,24 +117,25 @@ def load_experiment(path: str | Path, *, runs: int | None = None, allow_planned:
         raise InputError(path, "", "no such experiment file") from None
     except (OSError, UnicodeDecodeError) as error:
         raise InputError(path, "", f"cannot read the experiment file ({error})") from None
-    return parse_experiment(text, source=str(path), base=path.parent, runs=runs, allow_planned=allow_planned)
+    return parse_experiment(text, source=str(path), base=path.parent, runs=runs)
 
 
-def parse_experiment(text: str, *, source: str = "<string>", base: str | Path = ".", runs: int | None = None,
-                     allow_planned: bool = False) -> Experiment:
+def parse_experiment(text: str, *, source: str = "<string>", base: str | Path = ".",
+                     runs: int | None = None) -> Experiment:
     """:func:`load_experiment` on a string (``base``: folder that relative maze paths start from)."""
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise InputError(source, "", f"not valid TOML ({error})") from None
-    p = _Parser(source, Path(base), allow_planned)
+    p = _Parser(source, Path(base))
     return p.experiment(doc, text, runs)
 
 
 class _Parser:
-    def __init__(self, source: str, base: Path, allow_planned: bool) -> None:
-        self.source, self.base, self.allow_planned = source, base, allow_planned
+    def __init__(self, source: str, base: Path) -> None:
+        self.source, self.base = source, base
         self.bounds: dict[str, tuple] = {}  # behaviour bounds of maze files (as run maze sets them)
+        self.resolutions: dict[str, int] = {}  # soft instance name -> lattice side
 
     def fail(self, key: str, message: str):
         raise InputError(self.source, key, message)
@@ -170,6 +172,7 @@ class _Parser:
     # ------------------------------------------------------------------------------------------------
     def experiment(self, doc: dict, text: str, runs_override: int | None) -> Experiment:
         from ss_taichi.evo.algorithms import ALGORITHMS  # noqa: PLC0415
+        from ss_taichi.evo.soft import SOFT_ALGORITHMS  # noqa: PLC0415
 
         self.keys(doc, _TOP_KEYS)
         name = doc.get("name")
@@ -192,15 +195,15 @@ class _Parser:
         if "algorithms" not in doc:
             self.fail("algorithms", "missing (a list of algorithm names)")
         algorithms = self.str_list(doc["algorithms"], "algorithms")
+        known = ALGORITHMS if domain == "maze" else SOFT_ALGORITHMS
         for a in algorithms:
-            if a in PLANNED_ALGORITHMS and not self.allow_planned:
-                self.fail("algorithms", f"{a!r} is not implemented in this version of ss_taichi "
-                          f"(available: {', '.join(ALGORITHMS)})")
-            if a not in ALGORITHMS and a not in PLANNED_ALGORITHMS:
-                self.fail("algorithms", f"unknown algorithm {a!r} (expected one of {', '.join(ALGORITHMS)})")
+            if a not in known:
+                self.fail("algorithms", f"unknown {domain} algorithm {a!r} (expected one of {', '.join(known)})")
         chapter = doc.get("chapter")
-        if chapter is not None and chapter not in (4, 5):
-            self.fail("chapter", f"expected 4 (Table A.2) or 5 (Table A.3), got {chapter!r}")
+        if domain == "maze" and chapter is not None and (isinstance(chapter, bool) or chapter not in (4, 5, 6)):
+            self.fail("chapter", f"expected 4 (Table A.2), 5 (Table A.3) or 6 (Tables A.4/6.2), got {chapter!r}")
+        if domain == "soft" and chapter is not None and (isinstance(chapter, bool) or chapter not in (4, 5)):
+            self.fail("chapter", f"expected 4 or 5 (both use Table A.5 for soft robots), got {chapter!r}")
         params = self.table(doc, "params")
         by_algo = self.table(doc, "algorithm_params")
         for a, t in by_algo.items():
@@ -343,36 +346,64 @@ class _Parser:
             self.fail("soft.resolutions", f"expected a non-empty list of lattice sides >= 2, got {res!r}")
         if len(set(res)) != len(res):
             self.fail("soft.resolutions", f"lists a resolution twice: {res!r}")
-        return [(f"{r}x{r}x{r}", f"resolution:{r}", "soft") for r in res], {}
+        model = table.get("model", "mass-spring")
+        if model not in SOFT_MODELS:
+            self.fail("soft.model", f"expected one of {', '.join(SOFT_MODELS)}, got {model!r}")
+        behaviours = table.get("record_behaviours", False)
+        if not isinstance(behaviours, bool):
+            self.fail("soft.record_behaviours", f"expected true or false, got {behaviours!r}")
+        for r in res:
+            self.resolutions[f"{r}x{r}x{r}"] = r
+        return ([(f"{r}x{r}x{r}", f"resolution:{r}", "soft") for r in res],
+                {"model": model, "record_behaviours": behaviours})
 
     def cell_params(self, domain: str, family: str, instance: str, algorithm: str, chapter, layers):
-        if domain == "soft":
-            # The soft domain's parameters are checked when its runner exists (run soft); keep them as given.
-            merged: dict = {}
-            for _, t in layers:
-                merged.update(t)
-            return _SoftParams(algorithm, instance, merged)
-        from ss_taichi.evo.algorithms import ALGORITHMS, apply_overrides, defaults_for  # noqa: PLC0415
+        """Defaults (maze: ``defaults_for`` as ``run maze --chapter`` uses it; soft: Table A.5, as ``run soft``),
+        then every layer of overrides; the result is validated once by the domain's validator (so a layer may
+        rely on a later one, e.g. ``k_ss`` per algorithm after ``population_size`` for all). Errors name the key
+        as the last layer that set it."""
+        from ss_taichi.evo.algorithms import apply_overrides, defaults_for, validate  # noqa: PLC0415
+        from ss_taichi.evo.soft import SoftSearchParams, validate_soft  # noqa: PLC0415
 
-        if algorithm not in ALGORITHMS:  # planned (allow_planned): parsed, not runnable
-            return _PlannedParams(algorithm, instance, {k: v for _, t in layers for k, v in t.items()})
-        params = defaults_for(family, algorithm, chapter=chapter)
-        if instance in self.bounds:
-            params = dataclasses.replace(params, behaviour_bounds=self.bounds[instance])
+        if domain == "soft":
+            grid, validator = ("algorithm", "resolution"), validate_soft
+            params = SoftSearchParams(algorithm=algorithm, resolution=self.resolutions[instance])
+        else:
+            grid, validator = ("algorithm", "maze"), validate
+            params = defaults_for(family, algorithm, chapter=chapter)
+            if instance in self.bounds:
+                params = dataclasses.replace(params, behaviour_bounds=self.bounds[instance])
+        set_by: dict[str, str] = {}   # parameter -> the last layer that set it
         for where, overrides in layers:
             for k, v in overrides.items():
                 if isinstance(v, dict):
                     self.fail(f"{where}.{k}", "expected a parameter value, got a table")
-                if k in ("algorithm", "maze"):
+                if k in grid:
                     self.fail(f"{where}.{k}", "is set by the grid, not by a parameter override")
             try:
-                params = apply_overrides(params, _tomlish(overrides))
+                params = apply_overrides(params, _tomlish(overrides), lambda p: p)
             except InputError as error:
-                name = error.source.lstrip("-").replace("-", "_")
-                self.fail(f"{where}.{name}" if where else name, error.message)
+                self.fail(f"{where}.{_param_name(error)}", error.message)
             except (TypeError, ValueError) as error:
                 self.fail(where, f"bad parameter value ({error})")
-        return params
+            set_by.update({_strip_neat(k): where for k in overrides})
+        try:
+            return validator(params)
+        except InputError as error:
+            name = _param_name(error)
+            self.fail(f"{set_by[name]}.{name}" if name in set_by else name, error.message)
+        except (TypeError, ValueError) as error:
+            self.fail(next(reversed(set_by.values()), "params"), f"bad parameter value ({error})")
+
+
+def _param_name(error: InputError) -> str:
+    """The parameter an :class:`InputError` of a validator names (its source is the flag, ``--n-ss``)."""
+    return _strip_neat(str(error.source).lstrip("-").replace("-", "_"))
+
+
+def _strip_neat(name: str) -> str:
+    name = name.replace("-", "_")
+    return name[5:] if name.startswith("neat.") else name
 
 
 def vname_key(vname: str) -> str:
@@ -383,21 +414,3 @@ def _tomlish(overrides: dict) -> dict:
     """TOML arrays become tuples (``behaviour_bounds``); everything else is passed through."""
     return {k: (tuple(tuple(x) if isinstance(x, list) else x for x in v) if isinstance(v, list) else v)
             for k, v in overrides.items()}
-
-
-@dataclass(frozen=True)
-class _SoftParams:
-    """Placeholder parameters of a soft-robot cell until ``run soft`` provides its own parameter set."""
-
-    algorithm: str
-    instance: str
-    overrides: dict
-
-    @property
-    def max_evaluations(self) -> int:
-        return int(self.overrides.get("generations", 0)) * int(self.overrides.get("population_size", 0))
-
-
-@dataclass(frozen=True)
-class _PlannedParams(_SoftParams):
-    """Parameters of a cell whose algorithm is not implemented yet (parsed with ``allow_planned``)."""

@@ -1,10 +1,12 @@
 """Running the cells of an experiment: batches of runs, the local and the Ray backend, the progress bar.
 
 A *batch* is a set of pending runs of ONE cell (same algorithm, instance and parameters), advanced together by
-:class:`~ss_taichi.evo.lockstep.LockstepRuns`, so that each lockstep round simulates the offspring of every run of
-the batch in one kernel launch, exactly as ``run maze`` does. Each run is stored the moment it finishes (one
-transaction). Runs of a batch are independent (each owns its random stream), so a run's result does not depend
-on which batch, backend or process computed it.
+the domain's driver: maze cells by :class:`~ss_taichi.evo.lockstep.LockstepRuns` (each lockstep round simulates
+the offspring of every run of the batch in one kernel launch, exactly as ``run maze`` does), soft-robot cells by
+:class:`~ss_taichi.evo.soft.SoftSearch` (each generation of every run of the batch is one simulator launch,
+exactly as ``run soft`` does). Each run is stored the moment it finishes (one transaction). Runs of a batch are
+independent (each owns its random stream), so a run's result does not depend on which batch, backend or process
+computed it.
 
 Backends:
     ``local``: batches run one after the other in this process.
@@ -25,7 +27,7 @@ from functools import lru_cache
 from pathlib import Path
 
 from ss_taichi.errors import InputError
-from ss_taichi.experiment.config import PLANNED_ALGORITHMS, Cell, Experiment
+from ss_taichi.experiment.config import Cell, Experiment
 from ss_taichi.experiment.store import RunRecord, Store
 
 __all__ = ["Batch", "plan_batches", "run_batch", "run_experiment", "resolve_instance"]
@@ -66,7 +68,7 @@ def plan_batches(cells: list[Cell], store: Store | None, batch_runs: int | None)
     return out
 
 
-# ---------------------------------------------------------------------------------------------- the maze side
+# ---------------------------------------------------------------------------------------------- the domains
 @lru_cache(maxsize=8)
 def _generated(seed: int, count: int, lo: int, hi: int, cell: float, prefix: str):
     from ss_taichi.maze.generator import GeneratorParams, generate_mazes  # noqa: PLC0415
@@ -88,64 +90,170 @@ def resolve_instance(cell_or_source: Cell | str, name: str | None = None):
     return resolve_maze(source)
 
 
-def _maze_record(cell: Cell, result, started: float, batch_runs: int, backend: str) -> RunRecord:
-    import dataclasses  # noqa: PLC0415
+class _MazeBatch:
+    """The runs of a maze batch: :class:`~ss_taichi.evo.lockstep.LockstepRuns` on the cell's maze (as ``run maze``);
+    its checkpoint is the pickled ``state_dict()``."""
 
-    return RunRecord(
-        cell=cell.key, run_index=int(result.run_index), evaluations=int(result.evaluations),
-        solved=result.evaluations_to_solve is not None, evaluations_to_solve=result.evaluations_to_solve,
-        best=float(result.champion_distance), connections=float(result.connections),
-        hidden_nodes=float(result.hidden_nodes),
-        metrics={"champion_distance": float(result.champion_distance)},
-        arrays={"positions": result.positions.astype("float32"),
-                "generations": [dataclasses.asdict(s) for s in result.generations],
-                "champion": result.champion.to_network().to_dict()},
-        started=started, finished=time.time(), batch_runs=batch_runs, backend=backend)
+    def __init__(self, batch: Batch, resume: bytes | None) -> None:
+        import pickle  # noqa: PLC0415
+
+        from ss_taichi.evo.lockstep import LockstepRuns  # noqa: PLC0415
+        from ss_taichi.maze.search import KernelEvaluator  # noqa: PLC0415
+
+        cell = batch.cell
+        evaluator = KernelEvaluator([resolve_instance(cell)], [cell.params.episode_steps],
+                                    sensor_layout=cell.options["sensor_layout"],
+                                    round_weights=cell.options["round_weights"])
+        if resume is not None:
+            self.driver = LockstepRuns.from_state_dict(pickle.loads(resume), evaluator)
+        else:
+            self.driver = LockstepRuns(cell.params, evaluator, root_seed=cell.seed,
+                                       run_indices=list(batch.run_indices))
+        self.cell = cell
+
+    @property
+    def run_indices(self) -> list[int]:
+        return [r.run_index for r in self.driver.runs]
+
+    @property
+    def evaluations(self) -> int:
+        return self.driver.evaluations
+
+    def step(self) -> bool:
+        return self.driver.step()
+
+    def state(self) -> bytes:
+        import pickle  # noqa: PLC0415
+
+        return pickle.dumps(self.driver.state_dict(), protocol=pickle.HIGHEST_PROTOCOL)
+
+    def finished(self) -> list:
+        return [(r.run_index, r) for r in self.driver.runs if not r.active]
+
+    def record(self, run, **common) -> RunRecord:
+        import dataclasses  # noqa: PLC0415
+
+        result = run.result()
+        return RunRecord(
+            cell=self.cell.key, run_index=int(result.run_index), evaluations=int(result.evaluations),
+            solved=result.evaluations_to_solve is not None, evaluations_to_solve=result.evaluations_to_solve,
+            best=float(result.champion_distance), connections=float(result.connections),
+            hidden_nodes=float(result.hidden_nodes),
+            metrics={"champion_distance": float(result.champion_distance)},
+            arrays={"positions": result.positions.astype("float32"),
+                    "generations": [dataclasses.asdict(s) for s in result.generations],
+                    "champion": result.champion.to_network().to_dict()}, **common)
+
+
+class _SoftBatch:
+    """The runs of a soft-robot batch: one :class:`~ss_taichi.evo.soft.SoftSearch` (as ``run soft``: every
+    generation of all runs is one simulator launch); its checkpoint is the pickled search, as ``run soft``'s
+    ``checkpoint.pkl``.
+
+    Stored per run (:meth:`record`): ``best`` = best fitness (body lengths), ``solved`` = False (soft robots have no
+    goal), ``connections`` / ``hidden_nodes`` of the champion's CPPN; ``metrics``: ``best_fitness``,
+    ``best_generation``, ``explored_bins`` (feature-map bins, thesis §4.2.3), ``explored_fraction``, ``bins``,
+    ``generations``; ``arrays``: ``best_fitness`` and ``mean_fitness`` (float64 ``(G,)``, per generation),
+    ``history`` (``run soft``'s ``history.csv`` rows), ``features`` (its ``features.json``), ``champion`` (the
+    fittest robot, ``ss_taichi.robot/1``) and ``champion_cppn`` (its genome, ``ss_taichi.cppn/1``; both absent
+    when no robot had a voxel), and with ``[soft] record_behaviours`` ``behaviours`` (float32 ``(G, P, 2S)``:
+    every generation's trajectories, ``run soft``'s ``behaviours.npz``).
+    """
+
+    def __init__(self, batch: Batch, resume: bytes | None) -> None:
+        import pickle  # noqa: PLC0415
+
+        from ss_taichi.evo.soft import SoftSearch  # noqa: PLC0415
+        from ss_taichi.softbody.evaluate import RobotEvaluator  # noqa: PLC0415
+
+        cell = batch.cell
+        self.cell = cell
+        self.evaluator = RobotEvaluator(cell.options["model"], body_length=cell.params.body_length)
+        if resume is not None:
+            self.search = pickle.loads(resume)
+        else:
+            self.search = SoftSearch([cell.params] * len(batch.run_indices), cell.seed,
+                                     run_indices=list(batch.run_indices))
+
+    @property
+    def run_indices(self) -> list[int]:
+        return [r.index for r in self.search.runs]
+
+    @property
+    def evaluations(self) -> int:
+        return self.search.evaluations
+
+    def step(self) -> bool:
+        if self.search.done:
+            return False
+        self.search.step(self.evaluator)
+        return True
+
+    def state(self) -> bytes:
+        import pickle  # noqa: PLC0415
+
+        return pickle.dumps(self.search, protocol=pickle.HIGHEST_PROTOCOL)
+
+    def finished(self) -> list:
+        return [(r.index, r) for r in self.search.runs if r.done]
+
+    def record(self, run, **common) -> RunRecord:
+        import numpy as np  # noqa: PLC0415
+
+        out = run.outputs()
+        summary = run.summary()
+        history = out["history"]
+        arrays = {"best_fitness": np.array([h["best_fitness"] for h in history], np.float64),
+                  "mean_fitness": np.array([h["mean_fitness"] for h in history], np.float64),
+                  "history": history, "features": out["features"]}
+        cppn = out["champion_cppn"]
+        if out["champion"] is not None:
+            arrays.update(champion=out["champion"], champion_cppn=cppn)
+        if self.cell.options.get("record_behaviours"):
+            arrays["behaviours"] = np.stack(run.behaviours).astype(np.float32)
+        metrics = {k: summary[k] for k in ("best_fitness", "best_generation", "explored_bins", "explored_fraction",
+                                           "generations")}
+        metrics["bins"] = run.params.feature_bins ** 2
+        return RunRecord(
+            cell=self.cell.key, run_index=int(run.index), evaluations=int(run.evaluations), solved=False,
+            evaluations_to_solve=None, best=float(run.best_fitness),
+            connections=None if cppn is None else float(sum(g["enabled"] for g in cppn["genes"])),
+            hidden_nodes=None if cppn is None else float(len(cppn["hidden"])),
+            metrics=metrics, arrays=arrays, **common)
+
+
+#: Domain -> its batch driver (``step``, ``finished``, ``record``, ``state``, ``evaluations``, ``run_indices``).
+DRIVERS = {"maze": _MazeBatch, "soft": _SoftBatch}
 
 
 def run_batch(batch: Batch, on_record: Callable[[RunRecord], None], on_progress: Callable[[int], None] | None = None,
               *, backend: str = "local", checkpoint: Callable[[bytes, int], None] | None = None,
               checkpoint_every: float = 300.0, resume: bytes | None = None) -> None:
-    """Run one batch; ``on_record(record)`` as each run finishes, ``on_progress(evaluations so far)`` per round.
+    """Run one batch; ``on_record(record)`` as each run finishes, ``on_progress(evaluations so far)`` per round
+    (maze: lockstep round; soft: generation).
 
     With ``checkpoint``, ``checkpoint(state, evaluations)`` is called every ``checkpoint_every`` seconds with the
     pickled driver state; ``resume`` (such a state) continues the batch from it instead of starting afresh.
     Runs are deterministic, so a continued batch ends with the results of an uninterrupted one."""
     cell = batch.cell
-    if cell.algorithm in PLANNED_ALGORITHMS:
-        raise InputError(cell.key, "algorithm", f"{cell.algorithm!r} is not implemented in this version")
-    if cell.domain != "maze":
-        raise InputError(cell.key, "domain", "the soft-robot domain has no experiment runner in this version "
-                         "(it needs `run soft`, which has not landed); only maze experiments run")
-    from ss_taichi.evo.lockstep import LockstepRuns  # noqa: PLC0415
-    from ss_taichi.maze.search import KernelEvaluator  # noqa: PLC0415
-
-    maze = resolve_instance(cell)
-    evaluator = KernelEvaluator([maze], [cell.params.episode_steps], sensor_layout=cell.options["sensor_layout"],
-                                round_weights=cell.options["round_weights"])
-    if resume is not None:
-        import pickle  # noqa: PLC0415
-
-        driver = LockstepRuns.from_state_dict(pickle.loads(resume), evaluator)
-        if sorted(r.run_index for r in driver.runs) != sorted(batch.run_indices):
-            raise ValueError(f"checkpoint of {cell.key} holds other runs than the batch {batch.run_indices}")
-    else:
-        driver = LockstepRuns(cell.params, evaluator, root_seed=cell.seed, run_indices=list(batch.run_indices))
+    if cell.domain not in DRIVERS:
+        raise InputError(cell.key, "domain", f"expected one of {', '.join(DRIVERS)}, got {cell.domain!r}")
+    driver = DRIVERS[cell.domain](batch, resume)
+    if sorted(driver.run_indices) != sorted(batch.run_indices):
+        raise ValueError(f"checkpoint of {cell.key} holds other runs than the batch {batch.run_indices}")
     started = time.time()
     last = time.monotonic()
     written: set[int] = set()
     n = len(batch.run_indices)
 
     def flush() -> None:
-        for r in driver.runs:
-            if not r.active and r.run_index not in written:
-                written.add(r.run_index)
-                on_record(_maze_record(cell, r.result(), started, n, backend))
+        for index, run in driver.finished():
+            if index not in written:
+                written.add(index)
+                on_record(driver.record(run, started=started, finished=time.time(), batch_runs=n, backend=backend))
 
     def save() -> None:
-        import pickle  # noqa: PLC0415
-
-        checkpoint(pickle.dumps(driver.state_dict(), protocol=pickle.HIGHEST_PROTOCOL), driver.evaluations)
+        checkpoint(driver.state(), driver.evaluations)
 
     while driver.step():
         flush()
