@@ -3,8 +3,10 @@
 Reads ``DIR/results.sqlite`` (written by ``python -m ss_taichi.run experiment``) and writes, for the maze runs:
 efficiency (mean evaluations to solve, 95 % CI; Fig. 4.5), robustness (successes over evaluations; Fig. 4.6),
 the tournament table (Tables 4.3 / 5.2 / 6.3), Tukey's HSD between algorithms, heatmaps of final positions of a
-typical run with their entropy H (Table 4.1) and the entropy of every run, and genomic complexity (Table 4.2).
-``REPORT/index.md`` links everything. Soft-robot runs are counted and listed; their analyses need ``run soft``.
+typical run with their entropy H (Table 4.1) and the entropy of every run, and genomic complexity (Table 4.2);
+for the soft-robot runs: mean best fitness and explored feature-map bins per resolution and algorithm (95 % CI),
+fitness over generations and best fitness over resolution (Fig. 4.12-4.13). ``REPORT/index.md`` links everything;
+the sections of a domain without runs are left out.
 """
 
 from __future__ import annotations
@@ -27,7 +29,8 @@ __all__ = ["main", "write_report"]
 #: Above this many instances the per-instance figures are replaced by figures pooled over all instances.
 MAX_PANELS = 8
 COLOURS = {"os": "tab:gray", "rs": "tab:olive", "ns": "tab:blue", "ss": "tab:red", "ss-r": "tab:purple",
-           "ss-np": "tab:orange", "nss": "tab:green", "ns-ss": "tab:cyan"}
+           "ss-np": "tab:orange", "nss": "tab:green", "ns-ss": "tab:cyan", "ns-lc": "navy", "ss-lc": "darkred",
+           "nss-lc": "darkgreen", "ns-ss-lc": "darkcyan", "ssa-lc": "tab:pink"}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -50,12 +53,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 # ---------------------------------------------------------------------------------------------- helpers
-def _fmt(x: float, ci: float | None = None, *, k: bool = True) -> str:
+def _fmt(x: float, ci: float | None = None, *, k: bool = True, digits: int = 1) -> str:
     if x is None or not math.isfinite(x):
         return "–"
-    text = f"{x / 1000:.1f}k" if k else f"{x:.1f}"
+    text = f"{x / 1000:.{digits}f}k" if k else f"{x:.{digits}f}"
     if ci is not None and math.isfinite(ci):
-        text += f" ± {ci / 1000:.1f}k" if k else f" ± {ci:.1f}"
+        text += f" ± {ci / 1000:.{digits}f}k" if k else f" ± {ci:.{digits}f}"
     return text
 
 
@@ -121,10 +124,7 @@ def write_report(directory: Path, out: Path, *, cell: float = 5.0, heatmaps: boo
             sections += _maze_report(store, cells, maze_rows, out, cell, heatmaps)
         soft_rows = [r for r in rows if r["domain"] == "soft"]
         if soft_rows:
-            sections.append("## Soft robots\n")
-            sections.append(f"{len(soft_rows)} soft-robot runs are stored. Their analyses (efficiency per resolution, "
-                            "robustness over 5-15 body lengths, feature maps, Table 4.5 trajectory statistics) are "
-                            "not written by this version: the soft domain's runner (`run soft`) has not landed.\n")
+            sections += _soft_report(store, cells, soft_rows, out)
         if not rows:
             sections.append("No finished runs yet.\n")
     index = out / "index.md"
@@ -139,21 +139,27 @@ def _write_runs_csv(path: Path, rows: list[dict]) -> None:
     _write_csv(path, cols, [[r[c] for c in cols] for r in rows])
 
 
-def _maze_report(store, cells: list[dict], rows: list[dict], out: Path, cell: float, heatmaps: bool) -> list[str]:
-    from ss_taichi.experiment import analysis as A  # noqa: PLC0415
-
-    cells = [c for c in cells if c["domain"] == "maze"]
+def _group(cells: list[dict], rows: list[dict], domain: str):
+    """``(cells of the domain, instances with runs, series, {(instance, algorithm, variant): rows})``, in the
+    order the cells were registered."""
+    cells = [c for c in cells if c["domain"] == domain]
     instances = list(dict.fromkeys(c["instance"] for c in cells if any(r["instance"] == c["instance"] for r in rows)))
-    variants = list(dict.fromkeys(c["variant"] for c in cells))
-    many = len(variants) > 1
+    many = len({c["variant"] for c in cells}) > 1
     series = []
     for c in cells:
         s = _Series(c["algorithm"], c["variant"], many)
         if s.key not in [x.key for x in series]:
             series.append(s)
-    by = defaultdict(list)   # (instance, algorithm, variant) -> rows
+    by = defaultdict(list)
     for r in rows:
         by[r["instance"], r["algorithm"], r["variant"]].append(r)
+    return cells, instances, series, by
+
+
+def _maze_report(store, cells: list[dict], rows: list[dict], out: Path, cell: float, heatmaps: bool) -> list[str]:
+    from ss_taichi.experiment import analysis as A  # noqa: PLC0415
+
+    cells, instances, series, by = _group(cells, rows, "maze")
     budgets = {c["instance"]: c["max_evaluations"] for c in cells}
     sec = ["## Maze navigation\n"]
 
@@ -251,6 +257,112 @@ def _maze_report(store, cells: list[dict], rows: list[dict], out: Path, cell: fl
             "Table 4.2). [complexity.md](complexity.md), [complexity.csv](complexity.csv).\n",
             _md_table(head, crow), "![complexity](complexity.png)\n"]
     return sec
+
+
+# ---------------------------------------------------------------------------------------------- soft robots
+def _soft_report(store, cells: list[dict], rows: list[dict], out: Path) -> list[str]:
+    """Soft-robot section: ``soft_fitness.{md,csv}`` (mean best fitness and explored bins, 95 % CI, per resolution
+    and algorithm), ``soft_generations.png`` (fitness over generations) and ``soft_resolutions.png``."""
+    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415
+
+    cells, instances, series, by = _group(cells, rows, "soft")
+    head = ["resolution", "algorithm", "runs", "best fitness (body lengths)", "explored bins", "generations"]
+    table, csv_rows = [], []
+    for inst in instances:
+        for s in series:
+            rr = by.get((inst, *s.key), [])
+            if not rr:
+                continue
+            fit = mean_with_ci([r["best"] for r in rr if r["best"] is not None])
+            bins = mean_with_ci([r["metrics"]["explored_bins"] for r in rr if "explored_bins" in r["metrics"]])
+            n_bins = max((r["metrics"].get("bins", 0) for r in rr), default=0)
+            gens = min(r["metrics"].get("generations", 0) for r in rr)
+            table.append([inst, s.name, len(rr), _fmt(*fit, k=False, digits=2), _fmt(*bins, k=False)
+                          + (f" of {n_bins}" if n_bins else ""), gens])
+            csv_rows.append([inst, s.algorithm, s.variant, len(rr), fit[0], fit[1], bins[0], bins[1], n_bins, gens])
+    (out / "soft_fitness.md").write_text(_md_table(head, table))
+    _write_csv(out / "soft_fitness.csv", ["resolution", "algorithm", "variant", "runs", "mean_best_fitness",
+                                          "ci95_best_fitness", "mean_explored_bins", "ci95_explored_bins", "bins",
+                                          "generations"], csv_rows)
+    _soft_generations_figure(store, out / "soft_generations.png", instances, series, by)
+    sec = ["## Soft robots\n", "### Best fitness\n",
+           "Fitness of each run's fittest robot (ground-plane displacement of the centre of mass in body lengths, "
+           "thesis §4.2.2) and the feature-map bins its sampled individuals filled (§4.2.3), mean ± 95 % CI "
+           "(Student t). [soft_fitness.md](soft_fitness.md), [soft_fitness.csv](soft_fitness.csv).\n",
+           _md_table(head, table), "### Fitness over generations\n",
+           "Mean over runs of the best fitness found so far (solid, 95 % CI band) and of the population's mean "
+           "fitness (dashed), per resolution.\n", "![fitness over generations](soft_generations.png)\n"]
+    if len(instances) > 1:
+        _soft_resolution_figure(out / "soft_resolutions.png", instances, series, by)
+        sec += ["### Best fitness over resolution\n", "![best fitness over resolution](soft_resolutions.png)\n"]
+    return sec
+
+
+def _soft_generations_figure(store, path: Path, instances, series, by) -> None:
+    from matplotlib.ticker import MaxNLocator  # noqa: PLC0415
+
+    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415
+
+    plt = _plt()
+    nr, nc = _grid(len(instances))
+    fig, axes = plt.subplots(nr, nc, figsize=(4.6 * nc, 3.4 * nr), squeeze=False)
+    for ax, inst in zip(axes.flat, instances):
+        for s in series:
+            rr = by.get((inst, *s.key), [])
+            best = [store.array(r["cell"], r["run_index"], "best_fitness") for r in rr]
+            mean = [store.array(r["cell"], r["run_index"], "mean_fitness") for r in rr]
+            best = [np.maximum.accumulate(b) for b in best if b is not None and len(b)]
+            mean = [m for m in mean if m is not None and len(m)]
+            if not best:
+                continue
+            g = min(len(b) for b in best)
+            b = np.stack([x[:g] for x in best])     # (runs, generations)
+            m, half = np.array([mean_with_ci(b[:, t]) for t in range(g)]).T
+            colour = COLOURS.get(s.algorithm, "tab:brown")
+            x = np.arange(g)
+            ax.plot(x, m, color=colour, lw=1.6, label=f"{s.name} ({len(b)} runs)")
+            if len(b) > 1:
+                ax.fill_between(x, m - half, m + half, color=colour, alpha=0.18, lw=0)
+            if mean:
+                gm = min(g, min(len(y) for y in mean))
+                ax.plot(np.arange(gm), np.stack([y[:gm] for y in mean]).mean(axis=0), color=colour, lw=1, ls="--")
+        ax.set_xlabel("generation")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.set_ylabel("fitness (body lengths)")
+        ax.grid(alpha=0.3)
+        ax.set_title(f"{inst} lattice")
+        ax.legend(loc="upper left")
+    for ax in list(axes.flat)[len(instances):]:
+        ax.set_visible(False)
+    fig.suptitle("Fitness over generations\nbest so far (solid, 95 % CI) and population mean (dashed)",
+                 fontsize=10.5)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _soft_resolution_figure(path: Path, instances, series, by) -> None:
+    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415
+
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5.6, 3.6))
+    x = np.arange(len(instances))
+    for j, s in enumerate(series):
+        stats_ = [mean_with_ci([r["best"] for r in by.get((i, *s.key), []) if r["best"] is not None])
+                  for i in instances]
+        m = np.array([v[0] for v in stats_])
+        ci = np.array([0.0 if not math.isfinite(v[1]) else v[1] for v in stats_])
+        ax.errorbar(x + (j - (len(series) - 1) / 2) * 0.06, m, yerr=ci, color=COLOURS.get(s.algorithm, "tab:brown"),
+                    marker="o", ms=4, capsize=3, lw=1.4, label=s.name)
+    ax.set_xticks(x, instances)
+    ax.set_xlabel("lattice resolution")
+    ax.set_ylabel("best fitness (body lengths)")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    ax.set_title("Best fitness per resolution, mean ± 95 % CI")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 def _panels(instances: list[str]) -> list[tuple[str, list[str]]]:

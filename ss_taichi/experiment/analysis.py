@@ -22,7 +22,8 @@ __all__ = ["efficiency", "robustness_curve", "tournament", "tukey", "position_en
 
 #: Names as the thesis prints them.
 ALGORITHM_LABELS = {"os": "OS", "rs": "RS", "ns": "NS", "ss": "SS", "ss-r": "SS_r", "ss-np": "SS_np", "nss": "NSS",
-                    "ns-ss": "NS-SS", "ns-lc": "NS-LC", "ss-lc": "SS-LC", "nss-lc": "NSS-LC", "ns-ss-lc": "NS-SS-LC"}
+                    "ns-ss": "NS-SS", "ns-lc": "NS-LC", "ss-lc": "SS-LC", "nss-lc": "NSS-LC", "ns-ss-lc": "NS-SS-LC",
+                    "ssa-lc": "SSA-LC"}
 
 
 def label(algorithm: str) -> str:
