@@ -48,14 +48,35 @@ def run_exp(path: Path, out: Path, *extra: str) -> int:
 
 
 def test_every_shipped_experiment_file_parses():
+    from ss_taichi.evo.algorithms import SearchParams
+    from ss_taichi.evo.soft import SoftSearchParams
+
     files = sorted((REPO / "experiments").glob("*.toml"))
     assert len(files) >= 10
     for f in files:
-        exp = load_experiment(f, allow_planned=True)
+        exp = load_experiment(f)
         assert exp.cells and all(c.runs >= 1 for c in exp.cells), f
         keys = [c.key for c in exp.cells]
         assert len(set(keys)) == len(keys), f
         assert len({c.seed for c in exp.cells}) == len(keys), f
+        kind = SoftSearchParams if exp.domain == "soft" else SearchParams
+        assert all(isinstance(c.params, kind) and c.params.algorithm == c.algorithm for c in exp.cells), f
+
+
+def test_chapter_6_and_soft_files_have_the_thesis_parameters():
+    from ss_taichi.evo.algorithms import defaults_for
+
+    exp = load_experiment(REPO / "experiments" / "ch6_qd_authored.toml")
+    cells = {(c.instance, c.algorithm): c.params for c in exp.cells}
+    for (maze, algo), p in cells.items():          # as `run maze --chapter 6`
+        assert p == defaults_for(maze, algo, chapter=6), (maze, algo)
+    assert cells["hard", "ss-lc"].n_lc == 10 and cells["hard", "ns-lc"].n_lc == 5 and cells["hard", "ns"].lam == 0.7
+    sweep = load_experiment(REPO / "experiments" / "sensitivity_n_lc.toml")
+    assert {c.params.n_lc for c in sweep.cells if c.algorithm == "ss-lc"} == {5, 10, 15, 20}
+    soft = load_experiment(REPO / "experiments" / "ch5_soft.toml")
+    c = next(c for c in soft.cells if c.key == "soft/7x7x7/ns-ss/default")
+    assert (c.params.resolution, c.params.population_size, c.params.generations, c.params.k_ss) == (7, 30, 1000, 15)
+    assert c.max_evaluations == 30_000 and c.options == {"model": "mass-spring", "record_behaviours": False}
 
 
 def test_ch4_file_has_the_thesis_parameters():
@@ -92,9 +113,10 @@ history = [1, 3]
 @pytest.mark.parametrize("change, key", [
     (("[maze]", "colour = 3\n[maze]"), "colour"),
     (('algorithms = ["ss", "ns"]', 'algorithms = ["ss", "xs"]'), "algorithms"),
-    (('algorithms = ["ss", "ns"]', 'algorithms = ["ss", "ns-lc"]'), "algorithms"),
-    (('algorithms = ["ss", "ns"]', 'algorithms = ["ss", "ns-ss"]'), "algorithms"),
-    (('[maze]\nmazes = ["medium"]', 'domain = "soft"\n[soft]\nresolutions = [3]'), "domain"),
+    (('[maze]\nmazes = ["medium"]', 'domain = "soft"\n[soft]\nresolutions = [3]'), "params.episode_steps"),
+    (("seed = 7", "seed = 7\nchapter = 7"), "chapter"),
+    (("k_ss = 10", "k_ss = 10\nmoea = \"nsga4\""), "params.moea"),
+    (("k_ss = 10", "k_ss = 10\n[algorithm_params.ss]\nn_lc = 0"), "algorithm_params.ss.n_lc"),
     (("runs = 3", "runs = 0"), "runs"),
     (("seed = 7", "seed = -1"), "seed"),
     (("k_ss = 10", "k_ss = 10\nn_ss = 11"), "params.n_ss"),
@@ -289,3 +311,142 @@ def test_subsets_and_dry_run(taichi_cpu, tmp_path, capsys):
     assert "4 cells, 3 of 4 runs pending" in capsys.readouterr().out
     assert run_exp(path, out, "--instances", "very_hard") == 2
     assert capsys.readouterr().err.startswith("error: --instances: 'very_hard' is not in the experiment")
+
+
+# ---------------------------------------------------------------------------------------------- QD algorithms
+QD = """
+name = "qd"
+seed = 11
+runs = 2
+chapter = 6
+algorithms = ["ns-lc", "ss-lc"]
+[maze]
+mazes = ["medium"]
+[params]
+population_size = 20
+generations = 3
+episode_steps = 100
+k_ss = 5
+[algorithm_params.ss-lc]
+n_lc = 3
+"""
+
+
+def test_a_qd_run_equals_run_maze_chapter_6_with_the_cell_seed(taichi_cpu, tmp_path):
+    path = write(tmp_path, QD)
+    assert run_exp(path, tmp_path / "exp") == 0
+    exp = load_experiment(path)
+    cell = next(c for c in exp.cells if c.algorithm == "ss-lc")
+    assert cell.params.lam == 0.7 and cell.params.n_ss == 2 and cell.params.n_lc == 3     # Table 6.2 + override
+    assert exp.cells[0].params.n_lc == 5
+    assert main(["maze", "--maze", "medium", "--algo", "ss-lc", "--chapter", "6", "--runs", "2", "--population",
+                 "20", "--generations", "3", "--k-ss", "5", "--n-lc", "3", "--steps", "100", "--no-progress",
+                 "--seed", str(cell.seed), "--out", str(tmp_path / "maze")]) == 0
+    config = json.loads((tmp_path / "maze" / "config.json").read_text())
+    assert json.loads(cell.params_json())["params"] == config["params"]        # the same parameters
+    positions = np.load(tmp_path / "maze" / "positions.npz")
+    runs = json.loads((tmp_path / "maze" / "results.json").read_text())["runs"]
+    with Store(tmp_path / "exp") as store:
+        assert len(store.runs()) == 4
+        for i in range(2):
+            np.testing.assert_array_equal(store.array(cell.key, i, "positions"), positions[f"run_{i:03d}"])
+            row = store.runs(cell=cell.key, run_index=i)[0]
+            assert row["evaluations_to_solve"] == runs[i]["evaluations_to_solve"]
+            assert row["connections"] == runs[i]["champion_connections"]
+
+
+# ---------------------------------------------------------------------------------------------- soft robots
+SOFT = """
+name = "soft"
+domain = "soft"
+seed = 5
+runs = 2
+algorithms = ["os", "ns-ss"]
+[soft]
+resolutions = [3]
+[params]
+population_size = 6
+generations = 3
+k_ss = 2
+n_ss = 1
+"""
+
+
+@pytest.fixture(scope="module")
+def soft_straight(taichi_cpu, tmp_path_factory):
+    """The uninterrupted SOFT experiment: ``(experiment file, store directory, result snapshot)``."""
+    tmp = tmp_path_factory.mktemp("soft")
+    path = write(tmp, SOFT)
+    assert run_exp(path, tmp / "out", "--threads", "1") == 0
+    with Store(tmp / "out") as store:
+        return path, tmp / "out", result_snapshot(store)
+
+
+def test_a_soft_run_equals_run_soft_with_the_cell_seed(soft_straight, tmp_path):
+    path, out, snap = soft_straight
+    cell = next(c for c in load_experiment(path).cells if c.algorithm == "ns-ss")
+    assert cell.instance == "3x3x3" and cell.params.resolution == 3 and cell.max_evaluations == 18
+    assert main(["soft", "--res", "3", "--algo", "ns-ss", "--runs", "2", "--population", "6", "--generations", "3",
+                 "--k-ss", "2", "--n-ss", "1", "--seed", str(cell.seed), "--no-progress", "--threads", "1",
+                 "--out", str(tmp_path / "soft")]) == 0
+    config = json.loads((tmp_path / "soft" / "config.json").read_text())
+    assert json.loads(cell.params_json())["params"] == config["params"]["ns-ss"]
+    runs = json.loads((tmp_path / "soft" / "results.json").read_text())["runs"]
+    assert len(snap) == 4
+    for i in range(2):
+        row, arrays = snap[cell.key, i]
+        d = tmp_path / "soft" / "runs" / f"{i:03d}-ns-ss"
+        assert row["best"] == runs[i]["best_fitness"] and row["solved"] is False
+        assert row["evaluations"] == 18 and row["metrics"]["explored_bins"] == runs[i]["explored_bins"]
+        history = (d / "history.csv").read_text().splitlines()
+        column = history[0].split(",").index("best_fitness")
+        assert arrays["best_fitness"].shape == arrays["mean_fitness"].shape == (3,)
+        np.testing.assert_array_equal(arrays["best_fitness"], [float(h.split(",")[column]) for h in history[1:]])
+        assert arrays["champion"] == json.loads((d / "best_robot.json").read_text())
+        assert arrays["features"] == json.loads((d / "features.json").read_text())
+
+
+def test_an_interrupted_soft_batch_continues_from_its_checkpoint(soft_straight, tmp_path):
+    from ss_taichi.experiment.runner import plan_batches, run_batch, run_experiment, Batch
+
+    path, _, reference = soft_straight
+    exp = load_experiment(path)
+    cell = exp.cells[1]
+    with Store(tmp_path / "cp") as store:
+        store.register_cells(exp.cells, exp.name)
+        saves = []
+
+        def checkpoint(blob, evaluations):
+            store.save_checkpoint(cell.key, (0, 1), blob, evaluations)
+            saves.append(evaluations)
+            raise _Stop  # "killed" after the first generation's checkpoint
+
+        with pytest.raises(_Stop):
+            run_batch(Batch(cell, (0, 1)), store.write_run, checkpoint=checkpoint, checkpoint_every=0.0)
+        assert store.checkpoints(cell.key) == [((0, 1), 12)] and not store.done(cell.key)
+        assert plan_batches(exp.cells, store, None)[1] == Batch(cell, (0, 1))
+        run_experiment(exp, tmp_path / "cp", progress=False)
+        assert store.checkpoints(cell.key) == []
+        assert snapshots_equal(reference, result_snapshot(store))
+    # a batch of one run (another batch size) gives the same runs too
+    with Store(tmp_path / "single") as store:
+        store.register_cells(exp.cells, exp.name)
+        run_batch(Batch(cell, (1,)), store.write_run)
+        assert snapshots_equal({k: v for k, v in reference.items() if k == (cell.key, 1)}, result_snapshot(store))
+
+
+@pytest.mark.parametrize("change, key", [
+    (("n_ss = 1", "n_ss = 1\nepisode_steps = 100"), "params.episode_steps"),
+    (("n_ss = 1", "n_ss = 1\n[algorithm_params.os]\nk_ss = 7"), "algorithm_params.os.k_ss"),
+    (("n_ss = 1", "n_ss = 1\nbody_length = \"hull\""), "params.body_length"),
+    (("n_ss = 1", "n_ss = 1\nresolution = 4"), "params.resolution"),
+    (('["os", "ns-ss"]', '["os", "ns-lc"]'), "algorithms"),
+    (("resolutions = [3]", "resolutions = [3]\nmodel = \"rigid\""), "soft.model"),
+    (("seed = 5", "seed = 5\nchapter = 6"), "chapter"),
+])
+def test_bad_soft_experiment_files_are_one_line_errors_naming_the_key(tmp_path, capsys, change, key):
+    path = write(tmp_path, SOFT.replace(*change))
+    assert run_exp(path, tmp_path / "out") == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"error: {path}: {key}"), err
+    assert not (tmp_path / "out").exists()

@@ -61,3 +61,35 @@ def test_report_of_a_tiny_experiment(taichi_cpu, tmp_path):
         assert name in index, name
     assert len((rep / "runs.csv").read_text().strip().splitlines()) == 7
     assert report_main([str(tmp_path / "nothing"), "--out", str(rep)]) == 2
+
+
+def test_report_of_a_tiny_soft_experiment(taichi_cpu, tmp_path):
+    import csv
+
+    from ss_taichi.experiment.store import Store
+    from ss_taichi.maze.search import mean_with_ci
+
+    exp = tmp_path / "s.toml"
+    exp.write_text('name = "s"\ndomain = "soft"\nseed = 3\nruns = 2\nalgorithms = ["os", "ns"]\n[soft]\n'
+                   "resolutions = [2, 3]\n[params]\npopulation_size = 4\ngenerations = 2\nk_ss = 2\nn_ss = 1\n")
+    assert main(["experiment", str(exp), "--out", str(tmp_path / "d"), "--no-progress", "--threads", "1"]) == 0
+    assert report_main([str(tmp_path / "d"), "--out", str(tmp_path / "rep")]) == 0
+    rep = tmp_path / "rep"
+    index = (rep / "index.md").read_text()
+    for name in ("soft_fitness.md", "soft_fitness.csv", "soft_generations.png", "soft_resolutions.png", "runs.csv"):
+        assert (rep / name).stat().st_size > 0, name
+        assert name in index, name
+    # the maze sections are left out
+    assert "Maze navigation" not in index and not (rep / "efficiency.md").exists()
+    assert not list(rep.glob("heatmap_*"))
+    with open(rep / "soft_fitness.csv") as handle:
+        table = list(csv.DictReader(handle))
+    assert [(r["resolution"], r["algorithm"]) for r in table] == [("2x2x2", "os"), ("2x2x2", "ns"), ("3x3x3", "os"),
+                                                                  ("3x3x3", "ns")]
+    with Store(tmp_path / "d") as store:
+        for r in table:
+            best = [x["best"] for x in store.runs(cell=f"soft/{r['resolution']}/{r['algorithm']}/default")]
+            mean, ci = mean_with_ci(best)
+            assert float(r["mean_best_fitness"]) == pytest.approx(mean) and int(r["runs"]) == 2
+            assert float(r["ci95_best_fitness"]) == pytest.approx(ci)
+    assert "± " in (rep / "soft_fitness.md").read_text()
