@@ -210,7 +210,8 @@ def test_concurrent_writers_lose_nothing(tmp_path):
         assert sqlite3.connect(store.path).execute("PRAGMA journal_mode").fetchone()[0] == "wal"
 
 
-KILLABLE = TINY.replace("generations = 4", "generations = 12").replace("runs = 3", "runs = 4")
+# long enough (about 5 s with start-up) that the kills at 1.5-3.5 s land while it runs
+KILLABLE = TINY.replace("generations = 4", "generations = 24").replace("runs = 3", "runs = 4")
 
 
 @pytest.fixture(scope="module")
@@ -273,7 +274,7 @@ def test_an_interrupted_batch_continues_from_its_checkpoint(straight, tmp_path):
 
         with pytest.raises(_Stop):
             run_batch(Batch(cell, (1, 3)), store.write_run, checkpoint=checkpoint, checkpoint_every=0.0)
-        assert store.checkpoints(cell.key) == [((1, 3), saves[-1])] and 0 < saves[-1] < 2 * 480
+        assert store.checkpoints(cell.key) == [((1, 3), saves[-1])] and 0 < saves[-1] < 2 * cell.max_evaluations
         batches = plan_batches(exp.cells, store, 2)
         assert batches[0].run_indices == (1, 3) and batches[1].run_indices == (0, 2)
         run_experiment(exp, tmp_path / "cp", batch_runs=2, progress=False)
@@ -282,7 +283,7 @@ def test_an_interrupted_batch_continues_from_its_checkpoint(straight, tmp_path):
 
 
 def test_sigterm_checkpoints_the_running_batch_and_exits_130(taichi_cpu, tmp_path):
-    path = write(tmp_path, KILLABLE.replace("generations = 12", "generations = 80"))
+    path = write(tmp_path, KILLABLE.replace("generations = 24", "generations = 80"))
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "ss_taichi.run", "experiment", str(path), "--out", str(out), "--no-progress"]
     proc = subprocess.Popen(cmd, cwd=REPO, env=dict(os.environ, PYTHONPATH=str(REPO)), stdout=subprocess.DEVNULL,
