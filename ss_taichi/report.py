@@ -156,6 +156,15 @@ def _group(cells: list[dict], rows: list[dict], domain: str):
     return cells, instances, series, by
 
 
+def _with_runs(instances, series, by):
+    """``(instance, series, its rows)`` for every instance and series that has runs."""
+    for inst in instances:
+        for s in series:
+            rr = by.get((inst, *s.key), [])
+            if rr:
+                yield inst, s, rr
+
+
 def _maze_report(store, cells: list[dict], rows: list[dict], out: Path, cell: float, heatmaps: bool) -> list[str]:
     from ss_taichi.experiment import analysis as A  # noqa: PLC0415
 
@@ -167,19 +176,15 @@ def _maze_report(store, cells: list[dict], rows: list[dict], out: Path, cell: fl
     header = ["maze", "algorithm", "runs", "successes", "evaluations to solve (solved runs)",
               "evaluations, unsolved at budget", "budget"]
     table, csv_rows = [], []
-    for inst in instances:
-        for s in series:
-            rr = by.get((inst, *s.key), [])
-            if not rr:
-                continue
-            e = A.efficiency(rr)
-            table.append([inst, s.name, e["runs"], e["successes"],
-                          _fmt(e["mean_evaluations_to_solve"], e["ci95_evaluations_to_solve"]),
-                          _fmt(e["mean_evaluations_unsolved_at_budget"], e["ci95_evaluations_unsolved_at_budget"]),
-                          f"{e['max_evaluations']:,}"])
-            csv_rows.append([inst, s.algorithm, s.variant, e["runs"], e["successes"], e["mean_evaluations_to_solve"],
-                             e["ci95_evaluations_to_solve"], e["mean_evaluations_unsolved_at_budget"],
-                             e["ci95_evaluations_unsolved_at_budget"], e["max_evaluations"]])
+    for inst, s, rr in _with_runs(instances, series, by):
+        e = A.efficiency(rr)
+        table.append([inst, s.name, e["runs"], e["successes"],
+                      _fmt(e["mean_evaluations_to_solve"], e["ci95_evaluations_to_solve"]),
+                      _fmt(e["mean_evaluations_unsolved_at_budget"], e["ci95_evaluations_unsolved_at_budget"]),
+                      f"{e['max_evaluations']:,}"])
+        csv_rows.append([inst, s.algorithm, s.variant, e["runs"], e["successes"], e["mean_evaluations_to_solve"],
+                         e["ci95_evaluations_to_solve"], e["mean_evaluations_unsolved_at_budget"],
+                         e["ci95_evaluations_unsolved_at_budget"], e["max_evaluations"]])
     _write_csv(out / "efficiency.csv", ["maze", "algorithm", "variant", "runs", "successes", "mean_solved",
                                         "ci95_solved", "mean_at_budget", "ci95_at_budget", "budget"], csv_rows)
     (out / "efficiency.md").write_text(_md_table(header, table))
@@ -238,16 +243,12 @@ def _maze_report(store, cells: list[dict], rows: list[dict], out: Path, cell: fl
     # -- genomic complexity ------------------------------------------------------------------------------------
     head = ["maze", "algorithm", "solved runs", "connections", "hidden nodes"]
     crow, ccsv = [], []
-    for inst in instances:
-        for s in series:
-            rr = by.get((inst, *s.key), [])
-            if not rr:
-                continue
-            c = A.complexity(rr)
-            crow.append([inst, s.name, c["n"], _fmt(c["connections"], c["connections_ci"], k=False),
-                         _fmt(c["hidden_nodes"], c["hidden_nodes_ci"], k=False)])
-            ccsv.append([inst, s.algorithm, s.variant, c["n"], c["connections"], c["connections_ci"],
-                         c["hidden_nodes"], c["hidden_nodes_ci"]])
+    for inst, s, rr in _with_runs(instances, series, by):
+        c = A.complexity(rr)
+        crow.append([inst, s.name, c["n"], _fmt(c["connections"], c["connections_ci"], k=False),
+                     _fmt(c["hidden_nodes"], c["hidden_nodes_ci"], k=False)])
+        ccsv.append([inst, s.algorithm, s.variant, c["n"], c["connections"], c["connections_ci"],
+                     c["hidden_nodes"], c["hidden_nodes_ci"]])
     (out / "complexity.md").write_text(_md_table(head, crow))
     _write_csv(out / "complexity.csv", ["maze", "algorithm", "variant", "solved_runs", "connections",
                                         "connections_ci95", "hidden_nodes", "hidden_nodes_ci95"], ccsv)
@@ -268,18 +269,14 @@ def _soft_report(store, cells: list[dict], rows: list[dict], out: Path) -> list[
     cells, instances, series, by = _group(cells, rows, "soft")
     head = ["resolution", "algorithm", "runs", "best fitness (body lengths)", "explored bins", "generations"]
     table, csv_rows = [], []
-    for inst in instances:
-        for s in series:
-            rr = by.get((inst, *s.key), [])
-            if not rr:
-                continue
-            fit = mean_with_ci([r["best"] for r in rr if r["best"] is not None])
-            bins = mean_with_ci([r["metrics"]["explored_bins"] for r in rr if "explored_bins" in r["metrics"]])
-            n_bins = max((r["metrics"].get("bins", 0) for r in rr), default=0)
-            gens = min(r["metrics"].get("generations", 0) for r in rr)
-            table.append([inst, s.name, len(rr), _fmt(*fit, k=False, digits=2), _fmt(*bins, k=False)
-                          + (f" of {n_bins}" if n_bins else ""), gens])
-            csv_rows.append([inst, s.algorithm, s.variant, len(rr), fit[0], fit[1], bins[0], bins[1], n_bins, gens])
+    for inst, s, rr in _with_runs(instances, series, by):
+        fit = mean_with_ci([r["best"] for r in rr if r["best"] is not None])
+        bins = mean_with_ci([r["metrics"]["explored_bins"] for r in rr if "explored_bins" in r["metrics"]])
+        n_bins = max((r["metrics"].get("bins", 0) for r in rr), default=0)
+        gens = min(r["metrics"].get("generations", 0) for r in rr)
+        table.append([inst, s.name, len(rr), _fmt(*fit, k=False, digits=2), _fmt(*bins, k=False)
+                      + (f" of {n_bins}" if n_bins else ""), gens])
+        csv_rows.append([inst, s.algorithm, s.variant, len(rr), fit[0], fit[1], bins[0], bins[1], n_bins, gens])
     (out / "soft_fitness.md").write_text(_md_table(head, table))
     _write_csv(out / "soft_fitness.csv", ["resolution", "algorithm", "variant", "runs", "mean_best_fitness",
                                           "ci95_best_fitness", "mean_explored_bins", "ci95_explored_bins", "bins",

@@ -127,11 +127,12 @@ history = [1, 3]
     (("k_ss = 10", "k_ss = 10\n[sweep]\nn_ns = []"), "sweep.n_ns"),
     (("seed = 7", "seed = 7 7"), ""),
 ])
-def test_bad_experiment_files_are_one_line_errors_naming_the_key(tmp_path, capsys, change, key):
-    path = write(tmp_path, TINY.replace(*change))
+def test_bad_experiment_files_are_one_line_errors_naming_the_key(tmp_path, capsys, change, key, base=TINY):
+    path = write(tmp_path, base.replace(*change))
     assert run_exp(path, tmp_path / "out") == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith(f"error: {path}: {key}"), err
+    assert not (tmp_path / "out").exists()
 
 
 def test_tiny_experiment_store_contents_rerun_and_more_runs(taichi_cpu, tmp_path):
@@ -256,24 +257,33 @@ class _Stop(Exception):
     pass
 
 
+def _interrupt(store: Store, cell, runs: tuple[int, ...], after: int) -> list[int]:
+    """Run the batch ``runs`` of ``cell`` into ``store``, checkpointing after every round, and "kill" it (raise)
+    after the ``after``-th checkpoint; returns the evaluations at each checkpoint."""
+    from ss_taichi.experiment.runner import Batch, run_batch
+
+    saves = []
+
+    def checkpoint(blob, evaluations):
+        store.save_checkpoint(cell.key, runs, blob, evaluations)
+        saves.append(evaluations)
+        if len(saves) == after:
+            raise _Stop
+
+    with pytest.raises(_Stop):
+        run_batch(Batch(cell, runs), store.write_run, checkpoint=checkpoint, checkpoint_every=0.0)
+    return saves
+
+
 def test_an_interrupted_batch_continues_from_its_checkpoint(straight, tmp_path):
-    from ss_taichi.experiment.runner import Batch, plan_batches, run_batch, run_experiment
+    from ss_taichi.experiment.runner import plan_batches, run_experiment
 
     path, reference = straight
     exp = load_experiment(path)
     cell = exp.cells[0]
     with Store(tmp_path / "cp") as store:
         store.register_cells(exp.cells, exp.name)
-        saves = []
-
-        def checkpoint(blob, evaluations):
-            store.save_checkpoint(cell.key, (1, 3), blob, evaluations)
-            saves.append(evaluations)
-            if len(saves) == 3:
-                raise _Stop  # "killed" after the third checkpoint
-
-        with pytest.raises(_Stop):
-            run_batch(Batch(cell, (1, 3)), store.write_run, checkpoint=checkpoint, checkpoint_every=0.0)
+        saves = _interrupt(store, cell, (1, 3), after=3)
         assert store.checkpoints(cell.key) == [((1, 3), saves[-1])] and 0 < saves[-1] < 2 * cell.max_evaluations
         batches = plan_batches(exp.cells, store, 2)
         assert batches[0].run_indices == (1, 3) and batches[1].run_indices == (0, 2)
@@ -415,15 +425,7 @@ def test_an_interrupted_soft_batch_continues_from_its_checkpoint(soft_straight, 
     cell = exp.cells[1]
     with Store(tmp_path / "cp") as store:
         store.register_cells(exp.cells, exp.name)
-        saves = []
-
-        def checkpoint(blob, evaluations):
-            store.save_checkpoint(cell.key, (0, 1), blob, evaluations)
-            saves.append(evaluations)
-            raise _Stop  # "killed" after the first generation's checkpoint
-
-        with pytest.raises(_Stop):
-            run_batch(Batch(cell, (0, 1)), store.write_run, checkpoint=checkpoint, checkpoint_every=0.0)
+        assert _interrupt(store, cell, (0, 1), after=1) == [12]     # killed after the first generation
         assert store.checkpoints(cell.key) == [((0, 1), 12)] and not store.done(cell.key)
         assert plan_batches(exp.cells, store, None)[1] == Batch(cell, (0, 1))
         run_experiment(exp, tmp_path / "cp", progress=False)
@@ -444,10 +446,7 @@ def test_an_interrupted_soft_batch_continues_from_its_checkpoint(soft_straight, 
     (('["os", "ns-ss"]', '["os", "ns-lc"]'), "algorithms"),
     (("resolutions = [3]", "resolutions = [3]\nmodel = \"rigid\""), "soft.model"),
     (("seed = 5", "seed = 5\nchapter = 6"), "chapter"),
+    (("n_ss = 1", "n_ss = 1\n[instance_params.3x3x3]\npopulation_size = 1"), "instance_params.3x3x3.population_size"),
 ])
 def test_bad_soft_experiment_files_are_one_line_errors_naming_the_key(tmp_path, capsys, change, key):
-    path = write(tmp_path, SOFT.replace(*change))
-    assert run_exp(path, tmp_path / "out") == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith(f"error: {path}: {key}"), err
-    assert not (tmp_path / "out").exists()
+    test_bad_experiment_files_are_one_line_errors_naming_the_key(tmp_path, capsys, change, key, base=SOFT)

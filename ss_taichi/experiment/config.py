@@ -156,6 +156,19 @@ class _Parser:
             self.fail(key, f"expected an integer >= {low}, got {value!r}")
         return int(value)
 
+    def choice(self, table: dict, key: str, choices: tuple[str, ...]) -> str:
+        """``table[key's last part]``, one of ``choices`` (default: the first)."""
+        value = table.get(key.rsplit(".", 1)[-1], choices[0])
+        if value not in choices:
+            self.fail(key, f"expected one of {', '.join(choices)}, got {value!r}")
+        return value
+
+    def flag(self, table: dict, key: str, default: bool = False) -> bool:
+        value = table.get(key.rsplit(".", 1)[-1], default)
+        if not isinstance(value, bool):
+            self.fail(key, f"expected true or false, got {value!r}")
+        return value
+
     def str_list(self, value, key: str, choices: tuple[str, ...] | None = None) -> list[str]:
         if isinstance(value, str):
             value = [value]
@@ -329,14 +342,9 @@ class _Parser:
         dup = {n for n in names if names.count(n) > 1}
         if dup:
             self.fail("maze.mazes", f"names a maze twice: {', '.join(sorted(dup))}")
-        layout = table.get("sensor_layout", "lehman2011")
-        if layout not in SENSOR_LAYOUTS:
-            self.fail("maze.sensor_layout", f"expected one of {', '.join(SENSOR_LAYOUTS)}, got {layout!r}")
-        rw = table.get("round_weights", False)
-        if not isinstance(rw, bool):
-            self.fail("maze.round_weights", f"expected true or false, got {rw!r}")
         assert all(f in MAZES for _, _, f in out)
-        return out, {"sensor_layout": layout, "round_weights": rw}
+        return out, {"sensor_layout": self.choice(table, "maze.sensor_layout", SENSOR_LAYOUTS),
+                     "round_weights": self.flag(table, "maze.round_weights")}
 
     def soft_instances(self, table: dict) -> tuple[list[tuple[str, str, str]], dict]:
         self.keys(table, _SOFT_KEYS, "soft.")
@@ -346,16 +354,11 @@ class _Parser:
             self.fail("soft.resolutions", f"expected a non-empty list of lattice sides >= 2, got {res!r}")
         if len(set(res)) != len(res):
             self.fail("soft.resolutions", f"lists a resolution twice: {res!r}")
-        model = table.get("model", "mass-spring")
-        if model not in SOFT_MODELS:
-            self.fail("soft.model", f"expected one of {', '.join(SOFT_MODELS)}, got {model!r}")
-        behaviours = table.get("record_behaviours", False)
-        if not isinstance(behaviours, bool):
-            self.fail("soft.record_behaviours", f"expected true or false, got {behaviours!r}")
         for r in res:
             self.resolutions[f"{r}x{r}x{r}"] = r
         return ([(f"{r}x{r}x{r}", f"resolution:{r}", "soft") for r in res],
-                {"model": model, "record_behaviours": behaviours})
+                {"model": self.choice(table, "soft.model", SOFT_MODELS),
+                 "record_behaviours": self.flag(table, "soft.record_behaviours")})
 
     def cell_params(self, domain: str, family: str, instance: str, algorithm: str, chapter, layers):
         """Defaults (maze: ``defaults_for`` as ``run maze --chapter`` uses it; soft: Table A.5, as ``run soft``),
