@@ -213,10 +213,11 @@ class _Parser:
             if a not in known:
                 self.fail("algorithms", f"unknown {domain} algorithm {a!r} (expected one of {', '.join(known)})")
         chapter = doc.get("chapter")
-        if domain == "maze" and chapter is not None and (isinstance(chapter, bool) or chapter not in (4, 5, 6)):
-            self.fail("chapter", f"expected 4 (Table A.2), 5 (Table A.3) or 6 (Tables A.4/6.2), got {chapter!r}")
-        if domain == "soft" and chapter is not None and (isinstance(chapter, bool) or chapter not in (4, 5)):
-            self.fail("chapter", f"expected 4 or 5 (both use Table A.5 for soft robots), got {chapter!r}")
+        chapters = {"maze": ((4, 5, 6), "4 (Table A.2), 5 (Table A.3) or 6 (Tables A.4/6.2)"),
+                    "soft": ((4, 5), "4 or 5 (both use Table A.5 for soft robots)")}[domain]
+        if chapter is not None and (not isinstance(chapter, int) or isinstance(chapter, bool)
+                                    or chapter not in chapters[0]):
+            self.fail("chapter", f"expected {chapters[1]}, got {chapter!r}")
         params = self.table(doc, "params")
         by_algo = self.table(doc, "algorithm_params")
         for a, t in by_algo.items():
