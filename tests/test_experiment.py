@@ -212,7 +212,7 @@ def test_concurrent_writers_lose_nothing(tmp_path):
 
 
 # long enough (about 5 s with start-up) that the kills at 1.5-3.5 s land while it runs
-KILLABLE = TINY.replace("generations = 4", "generations = 24").replace("runs = 3", "runs = 4")
+KILLABLE = TINY.replace("generations = 4", "generations = 12").replace("runs = 3", "runs = 4")
 
 
 @pytest.fixture(scope="module")
