@@ -461,3 +461,23 @@ def test_an_interrupted_soft_batch_continues_from_its_checkpoint(soft_straight, 
 ])
 def test_bad_soft_experiment_files_are_one_line_errors_naming_the_key(tmp_path, capsys, change, key):
     test_bad_experiment_files_are_one_line_errors_naming_the_key(tmp_path, capsys, change, key, base=SOFT)
+
+
+def test_progress_bar_shows_solutions_for_mazes_and_best_fitness_for_soft_robots():
+    from types import SimpleNamespace
+
+    from ss_taichi.experiment.runner import Progress
+
+    class FakeStore:
+        def runs(self):
+            return [{"cell": "m", "run_index": 0, "solved": True, "evaluations": 10, "best": 0.0},
+                    {"cell": "s", "run_index": 0, "solved": False, "evaluations": 30, "best": 4.5}]
+
+    maze = SimpleNamespace(key="m", domain="maze", runs=2, max_evaluations=100)
+    soft = SimpleNamespace(key="s", domain="soft", runs=2, max_evaluations=60)
+    bar = Progress(FakeStore(), [maze, soft], disable=True, desc="x")
+    assert bar.bar.postfix == "runs 2/4 solved 1 best 4.50 BL"
+    bar.run_finished(RunRecord("s", 1, 60, False, None, 7.25, 0.0, 0.0), 60, True)
+    assert bar.bar.postfix == "runs 3/4 solved 1 best 7.25 BL"
+    only_soft = Progress(FakeStore(), [soft], disable=True, desc="x")
+    assert only_soft.bar.postfix == "runs 1/2 best 4.50 BL"

@@ -285,6 +285,11 @@ class Progress:
         self.runs_done = len([1 for c in cells for i in range(c.runs) if (c.key, i) in done_keys])
         runs_of = {c.key: c.runs for c in cells}
         self.solved = sum(r["solved"] for r in done if r["run_index"] < runs_of[r["cell"]])
+        # Soft robots have no solution: their part of the bar shows the best fitness stored so far instead.
+        self.soft_cells = {c.key for c in cells if c.domain == "soft"}
+        self.maze_cells = len(keys) > len(self.soft_cells)
+        soft_best = [r["best"] for r in done if r["cell"] in self.soft_cells and r["best"] is not None]
+        self.best_soft = max(soft_best) if soft_best else None
         self.base = self.initial = sum(r["evaluations"] for r in done)
         budget = sum(c.max_evaluations for c in cells for i in range(c.runs) if (c.key, i) not in done_keys)
         self.live: dict[object, int] = {}
@@ -303,6 +308,8 @@ class Progress:
             if stored:
                 self.runs_done += 1
                 self.solved += bool(rec.solved)
+                if rec.cell in self.soft_cells and rec.best is not None:
+                    self.best_soft = rec.best if self.best_soft is None else max(self.best_soft, rec.best)
                 self.bar.total -= budget - rec.evaluations   # a run that stopped early needs no more evaluations
             self._show()
 
@@ -313,7 +320,12 @@ class Progress:
 
     def _show(self) -> None:
         self.bar.n = self.base + sum(self.live.values())
-        self.bar.set_postfix_str(f"runs {self.runs_done}/{self.total_runs} solved {self.solved}", refresh=False)
+        parts = [f"runs {self.runs_done}/{self.total_runs}"]
+        if self.maze_cells:
+            parts.append(f"solved {self.solved}")
+        if self.soft_cells:
+            parts.append("best " + ("-" if self.best_soft is None else f"{self.best_soft:.2f} BL"))
+        self.bar.set_postfix_str(" ".join(parts), refresh=False)
         self.bar.update(0)
 
     def close(self) -> None:
