@@ -358,10 +358,19 @@ def local_competition(queries: np.ndarray, query_distance: np.ndarray, refs: np.
         return np.zeros(0)
     if m == 0:
         return np.full(q, float(n))
-    kk = min(n, m)
     d = pairwise_distance(queries, refs, metric)
     better = np.asarray(ref_distance, np.float64)[None, :] < np.asarray(query_distance, np.float64)[:, None]
-    if kk == m:
+    return _lc_counts(d, better, n)
+
+
+def _lc_counts(d: np.ndarray, better: np.ndarray, n: int) -> np.ndarray:
+    """``n - #{j among the min(n, m) nearest columns of row i of d : better[i, j]}`` for ``(q, m)`` behaviour
+    distances ``d`` (nearest with ties at the boundary taken in column order) and ``better`` flags.
+
+    Columns that are padding (``d = inf``, ``better = False``) never change a count, so rows of different lengths
+    can share one padded matrix (:meth:`MultiObjectiveScorer._local_competition_singles`)."""
+    kk = min(n, d.shape[1])
+    if kk == d.shape[1]:
         return float(n) - better.sum(axis=1).astype(np.float64)
     # the kk nearest with ties at the boundary taken in reference order (= a stable argsort's first kk), O(q m)
     kth = np.partition(d, kk - 1, axis=1)[:, kk - 1: kk]
@@ -474,6 +483,11 @@ class MultiObjectiveScorer(Scorer):
         return out
 
     def _local_competition(self, states, batches) -> list[np.ndarray]:
+        if (len(batches) > 1 and self.lc.metric == "euclidean" and all(len(b.slots) == 1 for b in batches)
+                and all(b.population.shape[1] == 2 for b in batches)):
+            got = self._local_competition_singles(states, batches)
+            if got is not None:
+                return got
         out = []
         for st, b in zip(states, batches):
             if b.population_distance is None:
@@ -486,6 +500,44 @@ class MultiObjectiveScorer(Scorer):
                 ref_d = np.concatenate([ref_d, arch.values])
             out.append(local_competition(b.behaviour, b.distance, refs, ref_d, self.lc.n, self.lc.metric))
         return out
+
+    def _local_competition_singles(self, states, batches) -> list[np.ndarray] | None:
+        """One query per run, all runs at once: each run's references (population slots in slot order, then the
+        archive) as one row of a padded ``(R, W)`` matrix. Free slots and padding have behaviour distance ``inf``
+        and are never "better", so every row counts what :func:`local_competition` counts for its run; the
+        distances are the same elementwise operations (bit for bit). ``None`` (use the per-run path) when a real
+        reference's distance is not finite."""
+        use_archive = self.lc.use_archive
+        r = len(batches)
+        widths = [len(b.population) + (st.novelty.archive.size if use_archive else 0)
+                  for st, b in zip(states, batches)]
+        width = max(widths)
+        rx = np.full((r, width), np.inf)
+        ry = np.full((r, width), np.inf)
+        rd = np.full((r, width), np.inf)
+        for j, (st, b) in enumerate(zip(states, batches)):
+            if b.population_distance is None:
+                raise ValueError("local competition needs ScoreBatch.population_distance")
+            c = len(b.population)
+            rx[j, :c] = b.population[:, 0]
+            ry[j, :c] = b.population[:, 1]
+            rd[j, :c] = np.where(np.isfinite(b.population[:, 0]), b.population_distance, np.inf)
+            if c < widths[j]:
+                arch = st.novelty.archive
+                rx[j, c: widths[j]] = arch.points[:, 0]
+                ry[j, c: widths[j]] = arch.points[:, 1]
+                rd[j, c: widths[j]] = arch.values
+        q = np.concatenate([b.behaviour for b in batches])
+        qd = np.concatenate([b.distance for b in batches]).astype(np.float64)
+        d = q[:, 0:1] - rx  # = squared_distances(queries, refs) per row, then sqrt
+        d *= d
+        dy = q[:, 1:2] - ry
+        dy *= dy
+        d += dy
+        np.sqrt(d, out=d)
+        if np.isnan(d).any() or not np.isfinite(d[np.isfinite(rx)]).all():
+            return None  # NaN, or a real reference at distance inf, would not sort as it does alone
+        return list(_lc_counts(d, rd < qd[:, None], self.lc.n)[:, None])
 
     def score(self, states, batches, rngs, *, rescore):
         objs = set(self.objectives)
