@@ -105,17 +105,21 @@ def rank_and_crowding(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def binary_tournament(a: int, b: int, rank: np.ndarray, crowding, rng: np.random.Generator) -> int:
     """NSGA-II's crowded comparison of individuals ``a`` and ``b`` (indices into ``rank``): the lower rank wins,
     then the larger crowding distance (``crowding(i)`` is called only for equal ranks; ``None`` skips it), then a
-    coin flip (pymoo's ``compare(..., return_random_if_equal=True)`` semantics)."""
-    from pymoo.operators.selection.tournament import compare  # noqa: PLC0415
+    coin flip (pymoo's ``compare(..., return_random_if_equal=True)`` semantics).
 
-    # random_state is passed although unused here: without it pymoo's decorator seeds a fresh generator per call
-    w = compare(a, rank[a], b, rank[b], method="smaller_is_better", random_state=rng)
-    if w is not None:
-        return int(w)
+    The comparisons are pymoo's ``compare`` written out (it draws nothing unless values are equal, and then only
+    with ``return_random_if_equal``; calling it costs more than the rest of a tournament)."""
+    ra, rb = rank[a], rank[b]
+    if ra < rb:
+        return int(a)
+    if ra > rb:
+        return int(b)
     if crowding is not None:
-        w = compare(a, crowding(a), b, crowding(b), method="larger_is_better", random_state=rng)
-        if w is not None:
-            return int(w)
+        ca, cb = crowding(a), crowding(b)
+        if ca > cb:
+            return int(a)
+        if ca < cb:
+            return int(b)
     return int(a if rng.random() < 0.5 else b)
 
 
