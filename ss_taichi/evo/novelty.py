@@ -7,6 +7,8 @@ follows the original's dynamic threshold (maze-domain.md §6.1, §6.3).
 
 from __future__ import annotations
 
+import math
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,24 +22,43 @@ __all__ = ["METRICS", "squared_distances", "pairwise_distance", "trajectory_dist
 METRICS = ("euclidean", "mean_abs", "trajectory")
 
 
-def squared_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def squared_distances(a: np.ndarray, b: np.ndarray, out: np.ndarray | None = None,
+                      tmp: np.ndarray | None = None) -> np.ndarray:
     """Squared Euclidean distances between ``(n, d)`` and ``(m, d)`` float64 points; returns ``(n, m)``.
 
     Equal, bit for bit, to ``einsum("nmd,nmd->nm", diff, diff)`` of ``diff = a[:, None] - b[None]``; for ``d <= 2``
     it is computed per dimension (``dx*dx + dy*dy``, the same operations in the same order) without the
-    ``(n, m, d)`` temporary, which is about ten times faster.
+    ``(n, m, d)`` temporary, which is about ten times faster. ``out`` and ``tmp`` (``(n, m)`` float64, e.g. from
+    :func:`scratch`) are used for the result and the second dimension when ``d <= 2`` (saves the allocations).
     """
     d = a.shape[1]
     if not 1 <= d <= 2 or d != b.shape[1]:
         diff = a[:, None, :] - b[None, :, :]
         return np.einsum("nmd,nmd->nm", diff, diff)
-    out = a[:, 0:1] - b[:, 0]
+    out = np.subtract(a[:, 0:1], b[:, 0], out=out)
     out *= out
     if d == 2:
-        dy = a[:, 1:2] - b[:, 1]
+        dy = np.subtract(a[:, 1:2], b[:, 1], out=tmp)
         dy *= dy
         out += dy
     return out
+
+
+_SCRATCH = threading.local()
+
+
+def scratch(name: str, shape: tuple[int, ...]) -> np.ndarray:
+    """A reusable float64 work array of ``shape`` for this thread (contents undefined), valid until the next call
+    with the same ``name``. Large temporaries (a few hundred kB) are fresh pages each time they are allocated,
+    which costs more than the arithmetic on them; use this only for arrays that do not escape the caller."""
+    bufs = getattr(_SCRATCH, "bufs", None)
+    if bufs is None:
+        bufs = _SCRATCH.bufs = {}
+    size = math.prod(shape)
+    buf = bufs.get(name)
+    if buf is None or buf.size < size:
+        buf = bufs[name] = np.empty(size)
+    return buf[:size].reshape(shape)
 
 
 def pairwise_distance(a: np.ndarray, b: np.ndarray, metric: str = "euclidean") -> np.ndarray:

@@ -25,7 +25,14 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ss_taichi.evo.novelty import ArchiveParams, NoveltyArchive, knn_mean, pairwise_distance
+from ss_taichi.evo.novelty import (
+    ArchiveParams,
+    NoveltyArchive,
+    knn_mean,
+    pairwise_distance,
+    scratch,
+    squared_distances,
+)
 from ss_taichi.evo.surprise import SurpriseModel, surprise_scores
 
 __all__ = [
@@ -358,9 +365,44 @@ def local_competition(queries: np.ndarray, query_distance: np.ndarray, refs: np.
         return np.zeros(0)
     if m == 0:
         return np.full(q, float(n))
+    if metric == "euclidean" and n < m:
+        return _lc_euclidean(queries, np.asarray(query_distance, np.float64), refs,
+                             np.asarray(ref_distance, np.float64), n)
     d = pairwise_distance(queries, refs, metric)
     better = np.asarray(ref_distance, np.float64)[None, :] < np.asarray(query_distance, np.float64)[:, None]
     return _lc_counts(d, better, n)
+
+
+def _lc_euclidean(queries: np.ndarray, query_distance: np.ndarray, refs: np.ndarray, ref_distance: np.ndarray,
+                  n: int) -> np.ndarray:
+    """:func:`_lc_counts` of the Euclidean distances ``d = sqrt(s)`` (``s`` = :func:`squared_distances`), for
+    ``n < len(refs)``, with the square roots and the "better" test only at the few candidates of each row.
+
+    Exact: ``sqrt`` is monotone, so the ``n``-th smallest ``d`` of a row is ``r = sqrt(t)`` for the ``n``-th smallest
+    ``s``, ``t``; and ``sqrt(s) <= r`` implies ``s <= t (1 + 2^-50)``, so every entry with ``d <= r`` is among the
+    candidates ``s <= t (1 + 1e-14)``, where ``d`` is then computed as :func:`pairwise_distance` does. The selected
+    neighbours are the candidates with ``d < r`` plus, in reference order, as many with ``d == r`` as places are
+    left (all of them when they fit, as in :func:`_lc_counts`).
+    """
+    q, m = len(queries), len(refs)
+    s = squared_distances(queries, refs, scratch("lc_s", (q, m)), scratch("lc_tmp", (q, m)))
+    part = scratch("lc_tmp", (q, m))
+    part[...] = s
+    part.partition(n - 1, axis=1)
+    t = part[:, n - 1].copy()
+    flat = np.flatnonzero(s <= (t * (1.0 + 1e-14))[:, None])  # row-major: reference order within a row
+    rows = flat // m
+    cols = flat - rows * m
+    dc = np.sqrt(s.reshape(-1).take(flat))
+    r = np.sqrt(t)[rows]
+    near = dc < r
+    eq = dc == r
+    need = n - np.bincount(rows[near], minlength=q)
+    n_eq = np.bincount(rows[eq], minlength=q)
+    eq_rank = np.cumsum(eq) - np.repeat(np.cumsum(n_eq) - n_eq, np.bincount(rows, minlength=q))  # 1, 2, .. in a row
+    chosen = near | (eq & (eq_rank <= need[rows]))
+    chosen &= ref_distance[cols] < query_distance[rows]
+    return float(n) - np.bincount(rows[chosen], minlength=q).astype(np.float64)
 
 
 def _lc_counts(d: np.ndarray, better: np.ndarray, n: int) -> np.ndarray:
