@@ -155,3 +155,60 @@ def test_remove_worst_matches_population_order_argmin():
         assert expect not in run.order and run.genomes[expect] is None
         run._take_slot(run.seed.copy())  # refill (appended last, like a newborn)
         run._join(run.order[-1], run.species[0])
+
+
+def _lc_reference(q, qd, refs, rd, n):
+    """Local competition from the full distance matrix (the code before the candidate-only path)."""
+    from ss_taichi.evo.novelty import pairwise_distance
+    from ss_taichi.evo.scorers import _lc_counts
+
+    return _lc_counts(pairwise_distance(q, refs), np.asarray(rd)[None, :] < np.asarray(qd)[:, None], n)
+
+
+def test_local_competition_candidates_match_full_matrix():
+    """Square roots only at the candidates: the same counts as the full matrix, with ties, NaNs and distinct
+    squared distances whose square roots are equal."""
+    from ss_taichi.evo.scorers import local_competition
+
+    rng = np.random.default_rng(5)
+    for trial in range(600):
+        q, m, n = int(rng.integers(1, 12)), int(rng.integers(1, 30)), int(rng.integers(1, 10))
+        if trial % 3 == 0:  # many exact ties
+            qs, rs = rng.integers(0, 4, (q, 2)).astype(float), rng.integers(0, 4, (m, 2)).astype(float)
+        elif trial % 3 == 1:
+            qs, rs = rng.uniform(0, 300, (q, 2)), rng.uniform(0, 300, (m, 2))
+            if rng.random() < 0.3:
+                rs[rng.integers(0, m)] = np.nan
+        else:  # squared distances 1 + k 2^-52 (k = 0..5): distinct, but pairs share a square root
+            qs = np.zeros((q, 2))
+            rs = np.stack([np.ones(m), np.sqrt(rng.integers(0, 6, m)) * 2.0**-26], axis=1)
+        qd, rd = rng.integers(0, 4, q).astype(float), rng.integers(0, 4, m).astype(float)
+        rd[rng.random(m) < 0.1] = np.nan
+        got = local_competition(qs, qd, rs, rd, n)
+        assert got.tobytes() == _lc_reference(qs, qd, rs, rd, n).tobytes()
+
+
+def test_local_competition_singles_match_per_run():
+    """The padded all-runs path for one offspring per run counts what the per-run path counts."""
+    from ss_taichi.evo.scorers import LocalCompetition, MultiObjectiveScorer, NoveltyScorer, ScoreBatch
+
+    rng = np.random.default_rng(3)
+    for trial in range(200):
+        sc = MultiObjectiveScorer(("novelty", "local_competition"), novelty=NoveltyScorer(3),
+                                  lc=LocalCompetition(int(rng.integers(1, 8)), bool(trial % 2)))
+        states = [sc.new_state(20) for _ in range(int(rng.integers(2, 6)))]
+        batches = []
+        for st in states:
+            c = int(rng.integers(1, 20))
+            pop = rng.integers(0, 4, (c, 2)).astype(float)
+            pop[rng.random(c) < 0.3] = np.inf  # free slots
+            for _ in range(int(rng.integers(0, 6))):
+                st.novelty.archive._append(rng.integers(0, 4, 2).astype(float),
+                                           float(rng.integers(0, 4)) if rng.random() < 0.8 else np.nan)
+            batches.append(ScoreBatch(np.array([0]), rng.integers(0, 4, (1, 2)).astype(float),
+                                      np.array([float(rng.integers(0, 4))]), pop,
+                                      rng.integers(0, 4, c).astype(float)))
+        assert sc._local_competition_singles(states, batches) is not None
+        got = sc._local_competition(states, batches)
+        for j, g in enumerate(got):
+            assert g.tobytes() == sc._local_competition(states[j: j + 1], batches[j: j + 1])[0].tobytes()
