@@ -8,6 +8,7 @@ import os
 import signal
 
 import numpy as np
+import pytest
 
 from ss_taichi.evo.lockstep import Evaluation, WeightHashEvaluator
 from ss_taichi.maze.selection import SelectionParams, algorithm_seed, run_on_mazes, select_mazes, tournament_table
@@ -76,6 +77,23 @@ def test_stop_at_keep_and_objective_screen_stops_all_runs(tmp_path):
     assert "2" not in state["mazes"]  # stopped after the chunk that reached --keep
 
 
+def test_shards_give_the_verdicts_of_an_unsharded_selection(tmp_path):
+    calls: dict = {}
+    whole = select_mazes(SEL, 5, tmp_path / "whole", evaluator_factory=factory(calls), log=lambda s: None)
+    shards = {}
+    for first, last in ((0, 2), (3, 5)):
+        sel = SelectionParams(**{**SEL.__dict__, "indices": (first, last)})
+        state = select_mazes(sel, 5, tmp_path / f"shard{first}", evaluator_factory=factory(calls), log=lambda s: None)
+        assert sorted(int(k) for k in state["mazes"]) == list(range(first, last + 1))
+        assert state["config"]["indices"] == [first, last]
+        shards.update(state["mazes"])
+    assert shards == whole["mazes"]
+    assert "indices" not in whole["config"]
+    with pytest.raises(ValueError, match="outside the candidates"):
+        select_mazes(SelectionParams(**{**SEL.__dict__, "indices": (4, 6)}), 5, tmp_path / "bad",
+                     evaluator_factory=factory(calls), log=lambda s: None)
+
+
 def test_runs_do_not_depend_on_chunking():
     p = SEL.search_params("ns-lc")
     calls: dict = {}
@@ -116,6 +134,9 @@ def test_cli_qd_run_and_select_resume(taichi_cpu, tmp_path, capsys):
     assert state["mazes"]["0"] == first["mazes"]["0"]  # finished maze untouched by the resumed call
     assert main(sel[:-2] + ["--out", str(tmp_path / "sel"), "--runs", "2"]) == 2  # other parameters: refused
     assert "other parameters" in capsys.readouterr().err
+    assert main(sel + ["--indices", "1-2"]) == 2  # a shard beyond the candidates: one line naming the flag
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--indices" in err[0] and "0-1" in err[0]
 
 
 def test_tournament_runs_each_algorithm_once_and_resumes(tmp_path):

@@ -50,6 +50,9 @@ def add_parser(subparsers) -> None:
     sel.add_argument("--batch-mazes", type=int, default=4,
                      help="mazes whose runs advance together in one driver / kernel launch (default 4)")
     sel.add_argument("--cell", type=float, default=25.0, help="generator cell size (default 25)")
+    sel.add_argument("--indices", type=parse_int_range, default=None,
+                     help="test only candidates A-B (0-based, inclusive): a shard for one machine; the same seed and "
+                     "flags elsewhere give every maze the verdict of an unsharded selection")
     sel.add_argument("--max-chunks", type=int, default=None, help="stop after this many chunks (resume later)")
     sel.add_argument("--checkpoint-every", type=float, default=60.0, help="seconds between checkpoints")
     sel.add_argument("--sensor-layout", choices=("lehman2011", "fixed"), default="lehman2011")
@@ -146,11 +149,15 @@ def _select(args: argparse.Namespace) -> int:
 
     require_positive(args, "candidates", "keep", "runs", "generations", "population", "steps", "n_lc", "n_ns",
                      "batch_mazes", "checkpoint_every")
+    if args.indices is not None and args.indices[1] >= args.candidates:
+        raise InputError("--indices", "", f"expected a range within the candidates 0-{args.candidates - 1}, "
+                         f"got {args.indices[0]}-{args.indices[1]}")
     if args.max_chunks is not None and args.max_chunks < 0:
         raise InputError("--max-chunks", "", f"expected a non-negative integer, got {args.max_chunks}")
     sel = SelectionParams(candidates=args.candidates, keep=args.keep, runs=args.runs, generations=args.generations,
                           population_size=args.population, episode_steps=args.steps, subdivisions=args.subdivisions,
-                          n_lc=args.n_lc, n_ns=args.n_ns, batch_mazes=args.batch_mazes, cell=args.cell)
+                          n_lc=args.n_lc, n_ns=args.n_ns, batch_mazes=args.batch_mazes, cell=args.cell,
+                          indices=args.indices)
     start_runtime(args)
     try:
         state = select_mazes(sel, args.seed, args.out, sensor_layout=args.sensor_layout,

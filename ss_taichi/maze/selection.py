@@ -59,6 +59,10 @@ class SelectionParams:
         n_lc, n_ns: vanilla NS-LC neighbourhoods (15, 15).
         batch_mazes: mazes advanced together in one driver (memory: ~1 MB per run).
         cell: generator cell size.
+        indices: inclusive range ``(first, last)`` of the candidate indices this selection tests, or None for all.
+            A shard: disjoint ranges run on several machines (same seed and parameters) give each maze the verdict
+            an unsharded selection gives it, because a maze's runs depend only on the root seed, the algorithm and
+            the maze index; ``keep`` then counts the shard's kept mazes.
     """
 
     candidates: int = 800
@@ -72,6 +76,7 @@ class SelectionParams:
     n_ns: int = 15
     batch_mazes: int = 4
     cell: float = 25.0
+    indices: tuple[int, int] | None = None
 
     def search_params(self, algorithm: str) -> SearchParams:
         over = {"generations": self.generations, "population_size": self.population_size,
@@ -206,6 +211,14 @@ def select_mazes(sel: SelectionParams, seed: int, out: Path, *, sensor_layout: s
     out.mkdir(parents=True, exist_ok=True)
     config = {"seed": int(seed), **{k: list(v) if isinstance(v, tuple) else v
                                     for k, v in dataclasses.asdict(sel).items()}, "sensor_layout": sensor_layout}
+    if sel.indices is None:
+        del config["indices"]  # unsharded: the same state file as before shards existed
+        tested = range(sel.candidates)
+    else:
+        first, last = sel.indices
+        if not 0 <= first <= last < sel.candidates:
+            raise ValueError(f"indices {first}-{last} outside the candidates 0-{sel.candidates - 1}")
+        tested = range(first, last + 1)
     state = _load_state(out, config)
     _save_state(out, state)
     mazes = generate_mazes(sel.candidates, sel.subdivisions, seed, GeneratorParams(cell=sel.cell))
@@ -222,7 +235,7 @@ def select_mazes(sel: SelectionParams, seed: int, out: Path, *, sensor_layout: s
         return evaluator_factory(algorithm, chunk_mazes, ids, runs, steps)
 
     while kept() < sel.keep:
-        todo = [i for i in range(sel.candidates) if str(i) not in state["mazes"]
+        todo = [i for i in tested if str(i) not in state["mazes"]
                 or "verdict" not in state["mazes"][str(i)]]
         if not todo:
             break
