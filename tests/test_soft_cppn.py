@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 from ss_taichi.evo.cppn import (
     CPPN_LAYOUT, ActivationTable, activate, cppn_seed_genome, decode, genome_from_dict, genome_to_dict,
@@ -93,3 +94,44 @@ def test_genome_json_round_trip():
     assert acts == {h: "gaussian"}
     assert np.array_equal(g2.weight, g.weight) and np.array_equal(g2.src, g.src) and g2.hidden == g.hidden
     assert np.array_equal(decode(g2, acts, 4), decode(g, {h: "gaussian"}, 4))
+
+
+def test_make_feed_forward_disables_the_newer_link_of_each_cycle():
+    from ss_taichi.evo.cppn import make_feed_forward
+
+    h1, h2 = 12, 13
+    # A -> B (innovation 2) and B -> A (innovation 4), as crossover of two parents can give; a self-loop on h2.
+    g = _genome([(X, h1, 1.0), (h1, h2, 2.0), (h2, PRESENCE, 1.0), (h2, h1, -3.0), (h2, h2, 0.5)], hidden=(h1, h2))
+    assert make_feed_forward(g) == 2
+    assert g.enabled.tolist() == [True, True, True, False, False]
+    out = activate(g, {h1: "linear", h2: "linear"}, lattice_inputs(3))  # no cycle left: decodes
+    assert np.all(np.isfinite(out))
+    again = g.copy()
+    assert make_feed_forward(again) == 0 and again.enabled.tolist() == g.enabled.tolist()  # idempotent
+    # a cycle through a disabled link is no cycle
+    g2 = _genome([(X, h1, 1.0), (h1, h2, 2.0), (h2, h1, 1.0)], hidden=(h1, h2))
+    g2.enabled[1] = False
+    assert make_feed_forward(g2) == 0
+
+
+@pytest.mark.parametrize("algorithm", ["ns", "ns-ss"])
+def test_search_makes_every_asked_genome_feed_forward(algorithm):
+    """A cyclic CPPN (crossover of parents with opposite links; a re-enabled link) used to crash decoding at
+    generation 50 of a res-5 run; the search now disables the closing links before decoding."""
+    from ss_taichi.evo.soft import SoftRun, SoftSearchParams
+
+    run = SoftRun(SoftSearchParams(algorithm=algorithm, resolution=3, population_size=6, generations=3, k_ss=2,
+                                   n_ss=1), np.random.SeedSequence(1))
+    pool = run.offspring if run.neat is None else run.neat.population
+    victim = pool[0]
+    h = 12
+    victim.hidden = (h,)
+    victim.insert_genes([1000, 1001, 1002], [X, h, PRESENCE], [h, PRESENCE, h], [1.0, 1.0, 1.0], [1.0, 1.0, 1.0],
+                        [True, True, True], [False, False, False])   # X -> h -> presence -> h: a cycle
+    run.activations.assign(victim, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="cycle"):
+        decode(victim, run.activations.names, 3, 1.0, lattice_inputs(3))
+    genomes = run.ask()
+    assert not victim.enabled[victim.innov == 1002].any()               # the newest link of the cycle
+    lattices = run.decode(genomes)                                       # no ValueError
+    assert len(lattices) == 6 and all(lat.shape == (3, 3, 3) for lat in lattices)

@@ -17,7 +17,10 @@ largest 6-connected component is kept; a lattice with no voxel decodes to an all
 the lowest score).
 
 The network is feed-forward (recurrent links are never added, ``recur_only_prob = 0``), so one pass in
-topological order is exact; Table A.5's "extra activation updates" only matter for recurrent networks.
+topological order is exact; Table A.5's "extra activation updates" only matter for recurrent networks. Add-link
+alone cannot close a cycle, but crossover (A→B from one parent, B→A from the other) and re-enabling a disabled
+link can: :func:`make_feed_forward` disables, in gene (innovation) order, every enabled link that would close one
+— the older link wins — and the search applies it to every genome before decoding it.
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ from ss_taichi.evo.neat import Genome, Layout
 
 __all__ = [
     "CPPN_LAYOUT", "ACTIVATIONS", "HIDDEN_ACTIVATIONS", "ActivationTable", "cppn_seed_genome", "lattice_inputs",
-    "activate", "decode", "genome_to_dict", "genome_from_dict",
+    "activate", "decode", "genome_to_dict", "genome_from_dict", "make_feed_forward",
 ]
 
 #: bias 1, inputs x, y, z, d = 2..5, (unused seed-hidden id 6), outputs 7..11 (empty/filled, 4 materials).
@@ -96,6 +99,37 @@ def lattice_inputs(res: int, bias_value: float = 1.0) -> np.ndarray:
     x, y, z = x.ravel(), y.ravel(), z.ravel()
     d = np.sqrt(x * x + y * y + z * z)
     return np.column_stack([np.full(x.shape, float(bias_value)), x, y, z, d])
+
+
+def make_feed_forward(genome: Genome) -> int:
+    """Disable the enabled links that close a cycle, in place; returns how many were disabled.
+
+    Links are accepted in gene order (innovation order, oldest first); a link ``a → b`` is disabled when ``a == b``
+    or ``a`` is already reachable from ``b`` through accepted links. A genome without cycles is left unchanged.
+    """
+    children: dict[int, list[int]] = {}
+
+    def reaches(start: int, goal: int) -> bool:
+        stack, seen = [start], {start}
+        while stack:
+            node = stack.pop()
+            if node == goal:
+                return True
+            for nxt in children.get(node, ()):
+                if nxt not in seen:
+                    seen.add(nxt)
+                    stack.append(nxt)
+        return False
+
+    disabled = 0
+    for i in np.flatnonzero(genome.enabled):
+        a, b = int(genome.src[i]), int(genome.dst[i])
+        if reaches(b, a):          # also true for a self-loop (a == b)
+            genome.enabled[i] = False
+            disabled += 1
+        else:
+            children.setdefault(a, []).append(b)
+    return disabled
 
 
 def _topological_order(genome: Genome) -> list[int]:

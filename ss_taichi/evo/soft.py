@@ -34,7 +34,9 @@ import numpy as np
 
 from ss_taichi.errors import InputError
 from ss_taichi.evo import nsga2
-from ss_taichi.evo.cppn import ActivationTable, cppn_seed_genome, decode, genome_to_dict, lattice_inputs
+from ss_taichi.evo.cppn import (
+    ActivationTable, cppn_seed_genome, decode, genome_to_dict, lattice_inputs, make_feed_forward,
+)
 from ss_taichi.evo.generational import GenerationalNEAT, GenerationalParams, soft_neat_params
 from ss_taichi.evo.neat import InnovationTracker, NeatParams, crossover, mutate, spawn_genome
 from ss_taichi.evo.novelty import ArchiveParams
@@ -239,8 +241,15 @@ class SoftRun:
         return self.generation >= self.params.generations
 
     def ask(self) -> list:
-        """The genomes to evaluate in this generation (``population_size`` of them)."""
-        return self.offspring if self.neat is None else self.neat.population
+        """The genomes to evaluate in this generation (``population_size`` of them), made feed-forward.
+
+        Crossover and re-enabled links can close a cycle; :func:`~ss_taichi.evo.cppn.make_feed_forward` disables
+        the closing links in place here, before decoding (no random numbers are drawn, so doing it here rather than
+        at birth gives the same runs, and a checkpoint taken before this rule existed resumes like a fresh run)."""
+        genomes = self.offspring if self.neat is None else self.neat.population
+        for g in genomes:
+            make_feed_forward(g)
+        return genomes
 
     def decode(self, genomes: list) -> list[np.ndarray]:
         """``(n, n, n)`` int8 lattices of ``genomes`` (all zeros for a CPPN without voxels)."""
