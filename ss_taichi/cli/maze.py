@@ -13,13 +13,13 @@ import argparse
 import dataclasses
 import json
 import math
-import os
 import pickle
 import signal
 import sys
 import time
 from pathlib import Path
 
+from ss_taichi.files import atomic_write
 from ss_taichi.cli.common import add_arch_flag, add_search_flags, open_run_dir, require_positive, start_runtime
 from ss_taichi.errors import InputError
 
@@ -102,15 +102,6 @@ def _params(args: argparse.Namespace, maze):
     return params
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as handle:
-        handle.write(data)
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(tmp, path)
-
-
 def _run(args: argparse.Namespace) -> int:
     from ss_taichi import __version__  # noqa: PLC0415
     from ss_taichi.maze.mazes import resolve_maze  # noqa: PLC0415
@@ -165,7 +156,7 @@ def _drive(args, params, driver, maze) -> int:
     done_before = driver.evaluations
 
     def checkpoint() -> None:
-        _atomic_write(args.out / CHECKPOINT, pickle.dumps(driver.state_dict(), protocol=pickle.HIGHEST_PROTOCOL))
+        atomic_write(args.out / CHECKPOINT, pickle.dumps(driver.state_dict(), protocol=pickle.HIGHEST_PROTOCOL))
 
     previous_term = signal.signal(signal.SIGTERM, _terminate)
     rounds = 0

@@ -91,7 +91,7 @@ def _jsonable(obj) -> dict:
 
 def _run(args: argparse.Namespace) -> int:
     from ss_taichi import __version__  # noqa: PLC0415
-    from ss_taichi.cli.maze import _atomic_write  # noqa: PLC0415
+    from ss_taichi.files import atomic_write  # noqa: PLC0415
 
     require_positive(args, "runs", "resolution")
     if args.max_generations is not None and args.max_generations < 0:
@@ -116,7 +116,7 @@ def _run(args: argparse.Namespace) -> int:
     else:
         search = SoftSearch(params_list, seed)
     evaluator = RobotEvaluator(args.model, body_length=per_algo[0].body_length)
-    return _drive(args, search, evaluator, _atomic_write)
+    return _drive(args, search, evaluator, atomic_write)
 
 
 def _drive(args, search, evaluator, atomic_write) -> int:

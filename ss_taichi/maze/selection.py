@@ -28,7 +28,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
 import pickle
 import signal
 import time
@@ -38,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ss_taichi.files import atomic_write
 from ss_taichi.evo.algorithms import SearchParams, apply_overrides, defaults_for
 
 __all__ = ["SelectionParams", "algorithm_seed", "run_on_mazes", "select_mazes", "tournament", "tournament_table"]
@@ -92,15 +92,6 @@ def algorithm_seed(root: int, algorithm: str) -> int:
     return int(np.random.SeedSequence([int(root), tag]).generate_state(1, np.uint64)[0] >> 1)
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as handle:
-        handle.write(data)
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(tmp, path)
-
-
 def run_on_mazes(params: SearchParams, mazes: Sequence, maze_ids: Sequence[int], runs: int, root_seed: int, *,
                  stop_maze_on_success: bool = False, checkpoint: Path | None = None, checkpoint_every: float = 60.0,
                  tag: str = "", sensor_layout: str = "lehman2011", driver_factory: Callable | None = None,
@@ -139,7 +130,7 @@ def run_on_mazes(params: SearchParams, mazes: Sequence, maze_ids: Sequence[int],
 
     def save() -> None:
         if checkpoint is not None:
-            _atomic_write(checkpoint, pickle.dumps({"tag": tag, "driver": driver.state_dict()},
+            atomic_write(checkpoint, pickle.dumps({"tag": tag, "driver": driver.state_dict()},
                                                    protocol=pickle.HIGHEST_PROTOCOL))
 
     def screen() -> None:
@@ -193,7 +184,7 @@ def _load_state(out: Path, config: dict) -> dict:
 
 
 def _save_state(out: Path, state: dict) -> None:
-    _atomic_write(out / STATE, (json.dumps(state, indent=1) + "\n").encode())
+    atomic_write(out / STATE, (json.dumps(state, indent=1) + "\n").encode())
 
 
 def select_mazes(sel: SelectionParams, seed: int, out: Path, *, sensor_layout: str = "lehman2011",
@@ -349,7 +340,7 @@ def tournament(algorithms: Sequence[str], maze_files: Sequence[Path], runs: int,
                            evaluator=ev)
         state["results"][algo] = {mazes[i].name: r for i, r in res.items()}
         state.setdefault("seconds", {})[algo] = time.perf_counter() - t0
-        _atomic_write(path, (json.dumps(state, indent=1) + "\n").encode())
+        atomic_write(path, (json.dumps(state, indent=1) + "\n").encode())
         if (out / CHECKPOINT).exists():
             (out / CHECKPOINT).unlink()
         log(f"{algo}: " + ", ".join(f"{mazes[i].name} {r['successes']}/{runs}" for i, r in res.items()))
