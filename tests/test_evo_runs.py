@@ -231,3 +231,75 @@ def test_minibatch_stops_at_first_solution():
     for r in solved:
         assert r.evaluations == max(r.evaluations_to_solve, 30)
         assert r.champion_distance < 6.0
+
+
+class _RecordingEvaluator(WeightHashEvaluator):
+    """Keeps every behaviour it returns, per run, in evaluation order."""
+
+    def __init__(self):
+        super().__init__(goal=(299.0, 1.0), radius=0.5)
+        self.seen: dict[int, list[np.ndarray]] = {}
+
+    def evaluate(self, networks, run_index):
+        ev = super().evaluate(networks, run_index)
+        for row, r in zip(ev.behaviour, run_index):
+            self.seen.setdefault(int(r), []).append(row.copy())
+        return ev
+
+
+def _surprise_model(state):
+    if hasattr(state, "surprise"):  # multi-objective
+        return state.surprise
+    return state[1] if isinstance(state, tuple) else state  # NSS: (novelty, surprise, maxima)
+
+
+@pytest.mark.parametrize("algo", ["ss", "nss", "ss-lc"])
+def test_surprise_clusters_births_clusters_the_generations_offspring(algo):
+    """surprise_clusters="births": at every boundary after the first, the model clusters exactly the behaviours
+    of the P evaluations since the previous boundary (seeded from the previous centroids), not the population."""
+    from ss_taichi.evo.surprise import kmeans
+
+    p = params(algo, surprise_clusters="births", generations=5)
+    ev = _RecordingEvaluator()
+    driver = LockstepRuns(p, ev, root_seed=3, n_runs=2)
+    checked = []
+
+    def check(d):
+        for r in d.runs:
+            model = _surprise_model(r.scorer_state)
+            if r.births % p.population_size == 1 and r.births > 1:
+                # the update ran at the start of this round, before its one offspring was evaluated
+                e = r.evaluations - 1
+                births = np.array(ev.seen[r.run_index][e - p.population_size: e])
+                want, _ = kmeans(births, p.k_ss, np.random.default_rng(0), init=model.history[-2])
+                np.testing.assert_array_equal(model.history[-1], want)
+                pop_centroids, _ = kmeans(r.population_behaviour(), p.k_ss, np.random.default_rng(0),
+                                          init=model.history[-2])
+                assert not np.array_equal(pop_centroids, want)  # the population would have given others
+                checked.append(r.births)
+
+    driver.run(callback=check)
+    assert len(checked) == 2 * (p.generations - 2)  # every boundary after the first, both runs
+    # the default (population) gives other runs from the same seed
+    default = LockstepRuns(params(algo, generations=5), WeightHashEvaluator(goal=(299.0, 1.0), radius=0.5),
+                           root_seed=3, n_runs=2)
+    births = LockstepRuns(p, WeightHashEvaluator(goal=(299.0, 1.0), radius=0.5), root_seed=3, n_runs=2)
+    assert summary(default.run()) != summary(births.run())
+
+
+def test_surprise_clusters_is_validated():
+    with pytest.raises(InputError, match="surprise-clusters"):
+        params("ss", surprise_clusters="archive")
+
+
+def test_recent_births_ring_buffer():
+    p = params("ss", population_size=4, k_ss=2, n_ss=1)
+    run = LockstepRuns(p, hard_evaluator(), root_seed=0, n_runs=1).runs[0]
+    pts = np.arange(20, dtype=np.float64).reshape(10, 2)
+    slots = [run.spawn_slot() for _ in range(4)]
+    run.record_evaluations(slots[:3], pts[:3], np.ones(3), np.zeros(3, bool))
+    np.testing.assert_array_equal(run.recent_births(), pts[:3])
+    run.record_evaluations(slots, pts[3:7], np.ones(4), np.zeros(4, bool))
+    np.testing.assert_array_equal(run.recent_births(), pts[3:7])  # the last P = 4, oldest first
+    run.record_evaluations(slots[:2], pts[7:9], np.ones(2), np.zeros(2, bool))
+    np.testing.assert_array_equal(run.recent_births(), pts[5:9])

@@ -83,6 +83,7 @@ MULTI_OBJECTIVE = {
 ALGORITHMS = ("os", "rs", "ns", "ss", "ss-r", "ss-np", "nss", *MULTI_OBJECTIVE)
 MAZES = ("medium", "hard", "very_hard", "extremely_hard", "generated")
 NORMALISATIONS = ("none", "running_max")
+SURPRISE_CLUSTERS = ("population", "births")
 
 
 @dataclass(frozen=True)
@@ -113,6 +114,10 @@ class SearchParams:
     archive_raise_above: int = 4
     archive_raise_factor: float = 1.2
     kmeans_max_iter: int = 100
+    #: What the surprise model clusters at each generation boundary of the steady-state loop (thesis silent,
+    #: docs/algorithms.md decision 23): "population" = the P individuals alive at the boundary; "births" = the P
+    #: offspring evaluated since the previous boundary (the generation's births, dead or alive).
+    surprise_clusters: str = "population"
     n_lc: int = 5                       # local competition n_LC, Tables A.4 / 6.2 (10 for SS-LC)
     #: Neighbours of local competition from population ∪ archive (None = algorithm default: all but SS-LC).
     lc_archive: bool | None = None
@@ -241,6 +246,8 @@ def validate(p: SearchParams) -> SearchParams:
          f"must be an integer >= 0, got {p.archive_raise_above!r}")
     need(isinstance(p.kmeans_max_iter, int) and p.kmeans_max_iter >= 1, "kmeans_max_iter",
          f"must be an integer >= 1, got {p.kmeans_max_iter!r}")
+    need(p.surprise_clusters in SURPRISE_CLUSTERS, "surprise_clusters",
+         f"expected one of {', '.join(SURPRISE_CLUSTERS)}, got {p.surprise_clusters!r}")
     try:
         (x0, x1), (y0, y1) = p.behaviour_bounds
         bounds_ok = all(math.isfinite(v) for v in (x0, x1, y0, y1)) and x0 < x1 and y0 < y1
@@ -341,7 +348,8 @@ def build_scorer(p: SearchParams) -> Scorer:
 
     def surprise(mode: str) -> SurpriseScorer:
         return SurpriseScorer(k=p.k_ss, n=p.n_ss, h=p.history, mode=mode, metric=p.metric,
-                              bounds=p.behaviour_bounds, max_iter=p.kmeans_max_iter)
+                              bounds=p.behaviour_bounds, max_iter=p.kmeans_max_iter,
+                              cluster_on=p.surprise_clusters)
 
     if p.algorithm == "os":
         return ObjectiveScorer()

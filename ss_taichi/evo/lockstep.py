@@ -171,7 +171,8 @@ class LockstepRuns:
                     r.log_generation()
             self.scorer.update_model([r.scorer_state for r in up], [r.population_behaviour() for r in up],
                                      [r.rng for r in up], initial=False,
-                                     distances=[r.population_distance() for r in up])
+                                     distances=[r.population_distance() for r in up],
+                                     births=[r.recent_births() for r in up])
             if self.scorer.rescore_after_update:
                 self._rescore(up)
         rs = [r for r in runs if r.needs_rescore(r.births)]

@@ -157,6 +157,7 @@ class SteadyStateRun:
         self.best_distance = np.inf
         self.stats: list[GenerationStats] = []
         self._positions = np.zeros((0, 2), np.float32)
+        self._recent = np.zeros((p, 2))  # ring buffer: behaviours of the last P evaluations (recent_births)
         self.policy = policy if policy is not None else build_policy(params)
         self.policy_state = self.policy.new_state(self)
 
@@ -230,6 +231,8 @@ class SteadyStateRun:
             self.stamp = np.zeros(self.capacity, np.int64)
             self.stamp[self.order] = np.arange(len(self.order))
             self._next_stamp = len(self.order)
+        if "_recent" not in state:  # checkpoint of an earlier version (the model then clustered the population)
+            self._recent = np.zeros((self.params.population_size, 2))
         self._present = None
         self._ensure_dense()
 
@@ -379,7 +382,9 @@ class SteadyStateRun:
                 grow[: self.evaluations] = self._positions[: self.evaluations]
                 self._positions = grow
             self._positions[self.evaluations: need] = behaviour[: len(slots)]
+        ring = len(self._recent)
         for k, s in enumerate(slots):
+            self._recent[self.evaluations % ring] = behaviour[k]
             self.evaluations += 1
             self.behaviour[s] = behaviour[k]
             self.distance[s] = distance[k]
@@ -391,6 +396,14 @@ class SteadyStateRun:
                 self.champion = self.genomes[s]
                 self.champion_distance = float(distance[k])
             self.best_distance = min(self.best_distance, float(distance[k]))
+
+    def recent_births(self) -> np.ndarray:
+        """``(min(E, P), 2)`` behaviours of the last ``P`` evaluations, oldest first (at a generation boundary: the
+        generation's births, whether they survived or not; before the first boundary: the initial population)."""
+        ring = len(self._recent)
+        if self.evaluations <= ring:
+            return self._recent[: self.evaluations].copy()
+        return np.roll(self._recent, -(self.evaluations % ring), axis=0)
 
     def score_batch(self, slots: list[int]) -> ScoreBatch:
         s = np.asarray(slots, np.int64)

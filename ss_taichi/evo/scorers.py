@@ -102,11 +102,14 @@ class Scorer(ABC):
         """
 
     def update_model(self, states: list, populations: list[np.ndarray], rngs: list[np.random.Generator],
-                     *, initial: bool, distances: list[np.ndarray] | None = None) -> None:
+                     *, initial: bool, distances: list[np.ndarray] | None = None,
+                     births: list[np.ndarray] | None = None) -> None:
         """Generation boundary (every ``P`` births; ``initial`` = right after the initial scoring).
 
         ``distances`` (optional, aligned with ``populations``): ``(P,)`` final distances to the goal (stored with
-        archived behaviours for local competition).
+        archived behaviours for local competition). ``births`` (optional, steady-state drivers): ``(<= P, 2)``
+        behaviours of the individuals evaluated since the previous boundary, oldest first; a generational driver
+        omits it (its population *is* the generation).
         """
 
     @abstractmethod
@@ -166,7 +169,7 @@ class NoveltyScorer(Scorer):
     def new_state(self, capacity):
         return _NoveltyState(NoveltyArchive(self.archive_params))
 
-    def update_model(self, states, populations, rngs, *, initial, distances=None):
+    def update_model(self, states, populations, rngs, *, initial, distances=None, births=None):
         for j, (st, pop) in enumerate(zip(states, populations)):
             if not initial:
                 st.archive.update_threshold()
@@ -226,10 +229,13 @@ class SurpriseScorer(Scorer):
     rescore_after_update = True
 
     def __init__(self, k: int = 200, n: int = 1, h: int = 2, mode: str = "predict", metric: str = "euclidean",
-                 bounds=None, max_iter: int = 100) -> None:
+                 bounds=None, max_iter: int = 100, cluster_on: str = "population") -> None:
+        if cluster_on not in ("population", "births"):
+            raise ValueError(f"cluster_on must be 'population' or 'births', got {cluster_on!r}")
         self.k, self.n, self.h, self.mode, self.metric = k, n, h, mode, metric
         self.bounds = bounds
         self.max_iter = max_iter
+        self.cluster_on = cluster_on
 
     def new_state(self, capacity):
         return SurpriseModel(self.k, self.h, self.mode, self.bounds, self.max_iter)
@@ -238,10 +244,13 @@ class SurpriseScorer(Scorer):
         for model, pop, rng in zip(states, populations, rngs):
             model.update(pop, rng)
 
-    def update_model(self, states, populations, rngs, *, initial, distances=None):
+    def update_model(self, states, populations, rngs, *, initial, distances=None, births=None):
         if initial:
             return  # the initial update happened in begin(), before the first scoring
-        for model, pop, rng in zip(states, populations, rngs):
+        # The generation to cluster: the population at the boundary, or (cluster_on="births", steady-state
+        # drivers) the offspring born since the previous boundary.
+        generation = births if (self.cluster_on == "births" and births is not None) else populations
+        for model, pop, rng in zip(states, generation, rngs):
             model.update(pop, rng)
 
     def score(self, states, batches, rngs, *, rescore):
@@ -272,6 +281,10 @@ class SurpriseScorer(Scorer):
         state = self.__dict__.copy()
         state.pop("_stack_cache", None)
         return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self.__dict__.setdefault("cluster_on", "population")  # checkpoints from before the parameter existed
 
     def _score_singles(self, states, batches):
         """One query per run: all runs' predictions as one padded ``(R, k, d)`` array, one partition."""
@@ -321,9 +334,9 @@ class NoveltySurpriseScorer(Scorer):
     def begin(self, states, populations, rngs, *, distances=None):
         self.surprise.begin([s[1] for s in states], populations, rngs)
 
-    def update_model(self, states, populations, rngs, *, initial, distances=None):
+    def update_model(self, states, populations, rngs, *, initial, distances=None, births=None):
         self.novelty.update_model([s[0] for s in states], populations, rngs, initial=initial, distances=distances)
-        self.surprise.update_model([s[1] for s in states], populations, rngs, initial=initial)
+        self.surprise.update_model([s[1] for s in states], populations, rngs, initial=initial, births=births)
 
     def score(self, states, batches, rngs, *, rescore):
         n = self.novelty.score([s[0] for s in states], batches, rngs, rescore=rescore)
@@ -505,12 +518,13 @@ class MultiObjectiveScorer(Scorer):
         if self.surprise is not None:
             self.surprise.begin([s.surprise for s in states], populations, rngs)
 
-    def update_model(self, states, populations, rngs, *, initial, distances=None):
+    def update_model(self, states, populations, rngs, *, initial, distances=None, births=None):
         if self.novelty is not None:
             self.novelty.update_model([s.novelty for s in states], populations, rngs, initial=initial,
                                       distances=distances)
         if self.surprise is not None:
-            self.surprise.update_model([s.surprise for s in states], populations, rngs, initial=initial)
+            self.surprise.update_model([s.surprise for s in states], populations, rngs, initial=initial,
+                                       births=births)
 
     def _surprise_archive(self, states, batches, rngs) -> list[np.ndarray]:
         out = []
