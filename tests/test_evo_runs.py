@@ -303,3 +303,27 @@ def test_recent_births_ring_buffer():
     np.testing.assert_array_equal(run.recent_births(), pts[3:7])  # the last P = 4, oldest first
     run.record_evaluations(slots[:2], pts[7:9], np.ones(2), np.zeros(2, bool))
     np.testing.assert_array_equal(run.recent_births(), pts[5:9])
+
+
+def test_species_refresh_reestimates_averages_after_bulk_rescore():
+    """Default: species averages stay stale after a bulk re-score (the original, maze-domain §7.3); with
+    species_refresh every average equals its members' mean score right after each re-score."""
+    def averages_match(run):
+        return all(abs(sp.average - float(np.mean(run.fitness[sp.members]))) < 1e-12 for sp in run.species)
+
+    seen = {}
+    for refresh in (False, True):
+        p = params("ss", species_refresh=refresh, generations=5)
+        driver = LockstepRuns(p, hard_evaluator(), root_seed=4, n_runs=2)
+        checks = []
+        original = driver._rescore
+
+        def rescore(runs, original=original, checks=checks):
+            original(runs)
+            checks.extend(averages_match(r) for r in runs)
+
+        driver._rescore = rescore
+        seen[refresh] = (checks, summary(driver.run()))
+    assert all(seen[True][0]) and len(seen[True][0]) > 10
+    assert not all(seen[False][0])  # surprise re-scores leave some averages stale by default
+    assert seen[True][1] != seen[False][1]  # and refreshing them changes the runs

@@ -127,6 +127,10 @@ class SearchParams:
     #: Re-score the population every ``compat_period`` births, as the original rtNEAT novelty loop does (which the
     #: thesis' software extends, Appendix A); False = only at generation boundaries (the minimum of Fig. 3.2).
     periodic_rescore: bool = True
+    #: Re-estimate every species' average fitness after each bulk re-score. False = the original's behaviour
+    #: (maze-domain.md §7.3: averages change only when members join or leave, so the roulette can use stale
+    #: values); True matters most for surprise search, whose scores all change at each model update.
+    species_refresh: bool = False
     #: Behaviour-space box ((x0, x1), (y0, y1)) for SS_r predictions (thesis maze sizes, §4.1.1).
     behaviour_bounds: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 300.0), (0.0, 150.0))
     #: None = algorithm default (objective search does not stop, maze-domain.md §7.1; all others stop).
@@ -261,6 +265,8 @@ def validate(p: SearchParams) -> SearchParams:
     need(isinstance(p.n_lc, int) and p.n_lc >= 1, "n_lc", f"must be an integer >= 1, got {p.n_lc!r}")
     need(p.periodic_rescore in (True, False), "periodic_rescore",
          f"must be true or false, got {p.periodic_rescore!r}")
+    need(p.species_refresh in (True, False), "species_refresh",
+         f"must be true or false, got {p.species_refresh!r}")
     need(p.lc_archive in (None, True, False), "lc_archive", f"must be true, false or null, got {p.lc_archive!r}")
     need(p.moea in SURVIVALS, "moea", f"expected one of {', '.join(SURVIVALS)}, got {p.moea!r}")
     need(p.moea == "nsga2" or p.algorithm in MULTI_OBJECTIVE, "moea",

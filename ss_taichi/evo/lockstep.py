@@ -161,6 +161,9 @@ class LockstepRuns:
     def _rescore(self, runs: list[SteadyStateRun]) -> None:
         if runs:
             self._score(runs, [list(r.order) for r in runs], rescore=True)
+            for r in runs:
+                if r.params.species_refresh:  # default off: the original leaves the averages stale (§7.3)
+                    r.refresh_species_averages()
 
     def _events(self, runs: list[SteadyStateRun]) -> None:
         """Birth events for each run's next birth ``n`` (maze-domain.md §7.3 steps 1–2), batched over runs."""

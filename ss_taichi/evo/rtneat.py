@@ -316,6 +316,11 @@ class SteadyStateRun:
         m = sp.members
         sp.average = float(np.add.reduce(self.fitness.take(m))) / len(m) if m else 0.0
 
+    def refresh_species_averages(self) -> None:
+        """Re-estimate every species' average from the current scores (``species_refresh``)."""
+        for sp in self.species:
+            self._estimate(sp)
+
     def _new_species(self) -> Species:
         self.last_species_id += 1
         sp = Species(self.last_species_id)
