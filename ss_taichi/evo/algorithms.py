@@ -48,6 +48,7 @@ from ss_taichi.evo.neat import NeatParams
 from ss_taichi.evo.moo import SURVIVALS, TIE_BREAKS, ParetoReplacement, ReplacementPolicy, SpeciesReplacement
 from ss_taichi.evo.novelty import METRICS, ArchiveParams
 from ss_taichi.evo.scorers import (
+    CLUSTER_SETS,
     LocalCompetition,
     MultiObjectiveScorer,
     NoveltyScorer,
@@ -83,7 +84,6 @@ MULTI_OBJECTIVE = {
 ALGORITHMS = ("os", "rs", "ns", "ss", "ss-r", "ss-np", "nss", *MULTI_OBJECTIVE)
 MAZES = ("medium", "hard", "very_hard", "extremely_hard", "generated")
 NORMALISATIONS = ("none", "running_max")
-SURPRISE_CLUSTERS = ("population", "births")
 
 
 @dataclass(frozen=True)
@@ -250,8 +250,8 @@ def validate(p: SearchParams) -> SearchParams:
          f"must be an integer >= 0, got {p.archive_raise_above!r}")
     need(isinstance(p.kmeans_max_iter, int) and p.kmeans_max_iter >= 1, "kmeans_max_iter",
          f"must be an integer >= 1, got {p.kmeans_max_iter!r}")
-    need(p.surprise_clusters in SURPRISE_CLUSTERS, "surprise_clusters",
-         f"expected one of {', '.join(SURPRISE_CLUSTERS)}, got {p.surprise_clusters!r}")
+    need(p.surprise_clusters in CLUSTER_SETS, "surprise_clusters",
+         f"expected one of {', '.join(CLUSTER_SETS)}, got {p.surprise_clusters!r}")
     try:
         (x0, x1), (y0, y1) = p.behaviour_bounds
         bounds_ok = all(math.isfinite(v) for v in (x0, x1, y0, y1)) and x0 < x1 and y0 < y1

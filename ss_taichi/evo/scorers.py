@@ -47,6 +47,7 @@ __all__ = [
     "LocalCompetition",
     "MultiObjectiveScorer",
     "OBJECTIVES",
+    "CLUSTER_SETS",
     "SCORERS",
     "make_scorer",
     "objective_fitness",
@@ -218,6 +219,10 @@ class NoveltyScorer(Scorer):
         return {"archive_size": float(state.archive.size), "archive_threshold": state.archive.threshold}
 
 
+#: What :class:`SurpriseScorer` clusters at a steady-state generation boundary (docs/algorithms.md decision 23).
+CLUSTER_SETS = ("population", "births")
+
+
 class SurpriseScorer(Scorer):
     """Surprise search (Algorithm 2, Eqs. 3.1–3.2) and its baselines SS_r (``mode="random"``) and SS_np
     (``mode="current"``, thesis §4.1.2).
@@ -230,8 +235,8 @@ class SurpriseScorer(Scorer):
 
     def __init__(self, k: int = 200, n: int = 1, h: int = 2, mode: str = "predict", metric: str = "euclidean",
                  bounds=None, max_iter: int = 100, cluster_on: str = "population") -> None:
-        if cluster_on not in ("population", "births"):
-            raise ValueError(f"cluster_on must be 'population' or 'births', got {cluster_on!r}")
+        if cluster_on not in CLUSTER_SETS:
+            raise ValueError(f"cluster_on must be one of {CLUSTER_SETS}, got {cluster_on!r}")
         self.k, self.n, self.h, self.mode, self.metric = k, n, h, mode, metric
         self.bounds = bounds
         self.max_iter = max_iter
