@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import random
@@ -161,6 +162,30 @@ def test_tiny_experiment_store_contents_rerun_and_more_runs(taichi_cpu, tmp_path
     assert len(snap) == 8 and snapshots_equal({k: v for k, v in snap.items() if k[1] < 3}, first)
     # another experiment with other parameters for the same cells is refused
     assert run_exp(write(tmp_path, TINY.replace("k_ss = 10", "k_ss = 11"), "b.toml"), out) == 2
+
+
+def test_a_store_from_before_a_new_parameter_stays_resumable(tmp_path):
+    """A parameter added by a later version (here: removed from the stored JSON, as an older version wrote it) is
+    no conflict while the cell leaves it at its default; a non-default value or a removed parameter is."""
+    exp = parse_experiment(TINY, base=tmp_path)
+    cell = exp.cells[0]
+    with Store(tmp_path) as store:
+        assert store.register_cells(exp.cells, exp.name) == []
+        older = json.loads(cell.params_json())
+        del older["params"]["species_refresh"], older["params"]["neat"]["innovation_reset_births"]
+        store.db.execute("UPDATE cells SET params = ? WHERE cell = ?", (json.dumps(older, sort_keys=True), cell.key))
+        store.db.commit()
+        assert store.register_cells(exp.cells, exp.name) == []
+        changed = dataclasses.replace(cell, params=dataclasses.replace(cell.params, species_refresh=True))
+        assert store.register_cells([changed], exp.name) == [cell.key]
+        nested = dataclasses.replace(cell, params=dataclasses.replace(
+            cell.params, neat=dataclasses.replace(cell.params.neat, innovation_reset_births=250)))
+        assert store.register_cells([nested], exp.name) == [cell.key]
+        older["params"]["retired_parameter"] = 1
+        store.db.execute("UPDATE cells SET params = ? WHERE cell = ?", (json.dumps(older, sort_keys=True), cell.key))
+        store.db.commit()
+        assert store.register_cells(exp.cells, exp.name) == [cell.key]
+        assert store.register_cells([dataclasses.replace(cell, seed=cell.seed + 1)], exp.name) == [cell.key]
 
 
 def test_a_run_equals_run_maze_with_the_cell_seed(taichi_cpu, tmp_path):

@@ -81,9 +81,31 @@ class Cell:
         """Canonical JSON of the parameters and options (the store compares it on resume)."""
         return json.dumps({"params": dataclasses.asdict(self.params), "options": self.options}, sort_keys=True)
 
+    def matches_stored(self, stored_json: str) -> bool:
+        """Whether ``stored_json`` (this cell's :meth:`params_json` as an earlier version stored it) describes the same
+        runs: equal, or equal except for parameters added since, which this cell leaves at their defaults. New
+        parameters default to the old behaviour, so a long experiment's store stays resumable across versions; a
+        parameter that was removed, or a new one set to a non-default value, is a conflict."""
+        current = self.params_json()
+        if stored_json == current:
+            return True
+        defaults = {"params": json.loads(json.dumps(dataclasses.asdict(type(self.params)()))), "options": {}}
+        return _agrees_but_new_defaults(json.loads(stored_json), json.loads(current), defaults)
+
     @property
     def max_evaluations(self) -> int:
         return int(self.params.max_evaluations)
+
+
+def _agrees_but_new_defaults(stored: Any, current: Any, default: Any) -> bool:
+    """``stored == current`` where keys missing from ``stored`` (nested dicts) are at their value in ``default``."""
+    if not (isinstance(stored, dict) and isinstance(current, dict)):
+        return stored == current
+    if set(stored) - set(current):
+        return False
+    default = default if isinstance(default, dict) else {}
+    return all(_agrees_but_new_defaults(stored[k], v, default.get(k)) if k in stored
+               else (k in default and default[k] == v) for k, v in current.items())
 
 
 @dataclass

@@ -162,7 +162,8 @@ class Store:
 
     # ------------------------------------------------------------------------------------------ cells
     def register_cells(self, cells: Iterable, experiment: str) -> list[str]:
-        """Record the cells (idempotent). Returns the keys of cells already stored with OTHER parameters."""
+        """Record the cells (idempotent). Returns the keys of cells already stored with OTHER parameters (compared by
+        ``cell.matches_stored``: parameters added by a later version count as equal while at their defaults)."""
         conflicts = []
         with self.transaction():
             for c in cells:
@@ -172,7 +173,7 @@ class Store:
                     self.db.execute("INSERT INTO cells VALUES (?,?,?,?,?,?,?,?,?,?)",
                                     (c.key, c.domain, c.instance, c.algorithm, c.variant, c.seed, c.source, pj,
                                      c.max_evaluations, experiment))
-                elif row[0] != pj or int(row[1]) != c.seed:
+                elif int(row[1]) != c.seed or not c.matches_stored(row[0]):
                     conflicts.append(c.key)
         return conflicts
 
