@@ -287,6 +287,52 @@ def test_surprise_clusters_births_clusters_the_generations_offspring(algo):
     assert summary(default.run()) != summary(births.run())
 
 
+@pytest.mark.parametrize("algo, column", [("ss", None), ("ss-lc", 0)])
+def test_surprise_rescore_birth_keeps_each_score_from_its_generation(algo, column):
+    """surprise_rescore="birth": an individual's surprise is its distance to the predictions current at its birth
+    and re-scores (every 12 births, after each model update) return it unchanged; the default re-scores against the
+    newest predictions, which changes the scores of the individuals that outlive a model update."""
+    from ss_taichi.evo.surprise import surprise_scores
+
+    def surprise_of(r, slots):
+        return r.fitness[slots] if column is None else r.objectives[slots, column]
+
+    def observe(mode):
+        p = params(algo, surprise_rescore=mode, generations=5)
+        at_birth, changed, checked = {}, [], []
+
+        def check(d):
+            for r in d.runs:
+                alive = np.asarray(r.order)
+                newest = int(alive[np.argmax(r.stamp[alive])])
+                key = (r.run_index, newest, int(r.stamp[newest]))
+                if key not in at_birth:
+                    at_birth[key] = float(surprise_of(r, [newest])[0])
+                    model = _surprise_model(r.scorer_state)
+                    if model.predictions is not None and r.births > 0:
+                        want = surprise_scores(r.behaviour[[newest]], model.predictions, p.n_ss)
+                        assert at_birth[key] == pytest.approx(float(want[0]), rel=1e-12)
+                        checked.append(key)
+                for s in alive:
+                    k = (r.run_index, int(s), int(r.stamp[s]))
+                    if k in at_birth:
+                        changed.append(float(surprise_of(r, [s])[0]) != at_birth[k])
+
+        d = LockstepRuns(p, hard_evaluator(), root_seed=5, n_runs=2)
+        d.run(callback=check)
+        return checked, changed
+
+    checked, changed = observe("birth")
+    assert len(checked) > 100 and len(changed) > 1000 and not any(changed)
+    _, changed_latest = observe("latest")
+    assert sum(changed_latest) > 100  # the default's re-scores move the survivors' scores
+
+
+def test_surprise_rescore_is_validated():
+    with pytest.raises(InputError, match="surprise-rescore"):
+        params("ss", surprise_rescore="never")
+
+
 def test_surprise_clusters_is_validated():
     with pytest.raises(InputError, match="surprise-clusters"):
         params("ss", surprise_clusters="archive")

@@ -49,6 +49,7 @@ from ss_taichi.evo.moo import SURVIVALS, TIE_BREAKS, ParetoReplacement, Replacem
 from ss_taichi.evo.novelty import METRICS, ArchiveParams
 from ss_taichi.evo.scorers import (
     CLUSTER_SETS,
+    RESCORE_AGAINST,
     LocalCompetition,
     MultiObjectiveScorer,
     NoveltyScorer,
@@ -118,6 +119,10 @@ class SearchParams:
     #: docs/algorithms.md decision 23): "population" = the P individuals alive at the boundary; "births" = the P
     #: offspring evaluated since the previous boundary (the generation's births, dead or alive).
     surprise_clusters: str = "population"
+    #: What a re-score compares an individual's surprise with (thesis silent for the steady-state loop,
+    #: docs/algorithms.md decision 25): "latest" = the current predictions (Fig. 3.2's re-evaluation of the whole
+    #: population); "birth" = the predictions of its own generation (its score at birth, kept for life).
+    surprise_rescore: str = "latest"
     n_lc: int = 5                       # local competition n_LC, Tables A.4 / 6.2 (10 for SS-LC)
     #: Neighbours of local competition from population ∪ archive (None = algorithm default: all but SS-LC).
     lc_archive: bool | None = None
@@ -252,6 +257,8 @@ def validate(p: SearchParams) -> SearchParams:
          f"must be an integer >= 1, got {p.kmeans_max_iter!r}")
     need(p.surprise_clusters in CLUSTER_SETS, "surprise_clusters",
          f"expected one of {', '.join(CLUSTER_SETS)}, got {p.surprise_clusters!r}")
+    need(p.surprise_rescore in RESCORE_AGAINST, "surprise_rescore",
+         f"expected one of {', '.join(RESCORE_AGAINST)}, got {p.surprise_rescore!r}")
     try:
         (x0, x1), (y0, y1) = p.behaviour_bounds
         bounds_ok = all(math.isfinite(v) for v in (x0, x1, y0, y1)) and x0 < x1 and y0 < y1
@@ -355,7 +362,7 @@ def build_scorer(p: SearchParams) -> Scorer:
     def surprise(mode: str) -> SurpriseScorer:
         return SurpriseScorer(k=p.k_ss, n=p.n_ss, h=p.history, mode=mode, metric=p.metric,
                               bounds=p.behaviour_bounds, max_iter=p.kmeans_max_iter,
-                              cluster_on=p.surprise_clusters)
+                              cluster_on=p.surprise_clusters, rescore_against=p.surprise_rescore)
 
     if p.algorithm == "os":
         return ObjectiveScorer()

@@ -48,6 +48,7 @@ __all__ = [
     "MultiObjectiveScorer",
     "OBJECTIVES",
     "CLUSTER_SETS",
+    "RESCORE_AGAINST",
     "SCORERS",
     "make_scorer",
     "objective_fitness",
@@ -221,6 +222,9 @@ class NoveltyScorer(Scorer):
 
 #: What :class:`SurpriseScorer` clusters at a steady-state generation boundary (docs/algorithms.md decision 23).
 CLUSTER_SETS = ("population", "births")
+#: What a re-score of an individual's surprise compares it with (docs/algorithms.md decision 25): the current
+#: predictions, or the predictions of the generation it was born in (its score at birth, kept for life).
+RESCORE_AGAINST = ("latest", "birth")
 
 
 class SurpriseScorer(Scorer):
@@ -228,22 +232,34 @@ class SurpriseScorer(Scorer):
     (``mode="current"``, thesis §4.1.2).
 
     Scores are U[0, 1) random while the model has fewer than ``h`` generations (Algorithm 2 lines 2–4).
+
+    ``rescore_against="latest"`` (default): every (re)scoring uses the current predictions, so after a model update
+    the whole population is compared with the predictions made for the next generation (thesis Fig. 3.2).
+    ``"birth"``: an individual is compared only with the predictions of the generation it was born in -- its score
+    at birth (random in the random phase) is kept for life and re-scoring returns it (decision 25).
     """
 
     name = "surprise"
     rescore_after_update = True
 
     def __init__(self, k: int = 200, n: int = 1, h: int = 2, mode: str = "predict", metric: str = "euclidean",
-                 bounds=None, max_iter: int = 100, cluster_on: str = "population") -> None:
+                 bounds=None, max_iter: int = 100, cluster_on: str = "population",
+                 rescore_against: str = "latest") -> None:
         if cluster_on not in CLUSTER_SETS:
             raise ValueError(f"cluster_on must be one of {CLUSTER_SETS}, got {cluster_on!r}")
+        if rescore_against not in RESCORE_AGAINST:
+            raise ValueError(f"rescore_against must be one of {RESCORE_AGAINST}, got {rescore_against!r}")
         self.k, self.n, self.h, self.mode, self.metric = k, n, h, mode, metric
         self.bounds = bounds
         self.max_iter = max_iter
         self.cluster_on = cluster_on
+        self.rescore_against = rescore_against
 
     def new_state(self, capacity):
-        return SurpriseModel(self.k, self.h, self.mode, self.bounds, self.max_iter)
+        model = SurpriseModel(self.k, self.h, self.mode, self.bounds, self.max_iter)
+        if self.rescore_against == "birth":
+            model.birth_scores = np.full(capacity, np.nan)
+        return model
 
     def begin(self, states, populations, rngs, *, distances=None):
         for model, pop, rng in zip(states, populations, rngs):
@@ -259,15 +275,21 @@ class SurpriseScorer(Scorer):
             model.update(pop, rng)
 
     def score(self, states, batches, rngs, *, rescore):
+        if self.rescore_against == "birth" and rescore:
+            return [model.birth_scores[b.slots].copy() for model, b in zip(states, batches)]
         if (len(batches) > 1 and all(len(b.slots) == 1 for b in batches)
                 and all(m.predictions is not None for m in states)):
-            return self._score_singles(states, batches)
-        out = []
-        for model, b, rng in zip(states, batches, rngs):
-            if model.predictions is None:
-                out.append(rng.random(len(b.slots)))
-            else:
-                out.append(surprise_scores(b.behaviour, model.predictions, self.n, self.metric))
+            out = self._score_singles(states, batches)
+        else:
+            out = []
+            for model, b, rng in zip(states, batches, rngs):
+                if model.predictions is None:
+                    out.append(rng.random(len(b.slots)))
+                else:
+                    out.append(surprise_scores(b.behaviour, model.predictions, self.n, self.metric))
+        if self.rescore_against == "birth":
+            for model, b, values in zip(states, batches, out):
+                model.birth_scores[b.slots] = values
         return out
 
     def _stacked_predictions(self, states) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -289,7 +311,8 @@ class SurpriseScorer(Scorer):
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
-        self.__dict__.setdefault("cluster_on", "population")  # checkpoints from before the parameter existed
+        self.__dict__.setdefault("cluster_on", "population")  # checkpoints from before the parameters existed
+        self.__dict__.setdefault("rescore_against", "latest")
 
     def _score_singles(self, states, batches):
         """One query per run: all runs' predictions as one padded ``(R, k, d)`` array, one partition."""

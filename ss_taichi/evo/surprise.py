@@ -86,6 +86,7 @@ class SurpriseModel:
         history: centroid sets ``(k, d)`` of past generations, newest last (at most ``max(h, 2)`` kept).
         predictions: ``(k, d)`` expected behaviours, or ``None`` while fewer than ``h`` generations exist.
         generations: number of model updates so far.
+        birth_scores: see the field comment.
     """
 
     k: int
@@ -96,6 +97,8 @@ class SurpriseModel:
     history: list[np.ndarray] = field(default_factory=list)
     predictions: np.ndarray | None = None
     generations: int = 0
+    #: ``(capacity,)`` each population slot's surprise at birth (``SurpriseScorer(rescore_against="birth")``), or None.
+    birth_scores: np.ndarray | None = None
 
     def update(self, behaviours: np.ndarray, rng: np.random.Generator) -> None:
         """Cluster ``(n, d)`` behaviours of the generation just completed and refresh the predictions."""
