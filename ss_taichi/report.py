@@ -213,8 +213,10 @@ def _maze_report(store, cells: list[dict], rows: list[dict], out: Path, cell: fl
         _write_csv(out / "tournament.csv", ["row"] + names + ["average"],
                    [[name] + [None if not math.isfinite(v) else round(v, 2) for v in t[i]]
                     for i, name in enumerate(names + ["average"])])
+        counted = (f"the {n_inst} maze{'s' if n_inst != 1 else ''} with runs of every algorithm" if n_inst else
+                   "the mazes with runs of every algorithm (none yet: the table fills in as the experiment completes)")
         sec += ["### Tournament\n",
-                f"Percentage of the {n_inst} mazes for which the algorithm in a row has strictly more successes than "
+                f"Percentage of {counted} for which the algorithm in a row has strictly more successes than "
                 "the algorithm in a column; last row and last column: averages of each column and each row "
                 "(form of Tables 4.3, 5.2, 6.3). [tournament.md](tournament.md), [tournament.csv](tournament.csv).\n",
                 _md_table(head, trows)]

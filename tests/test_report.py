@@ -60,6 +60,7 @@ def test_report_of_a_tiny_experiment(taichi_cpu, tmp_path):
         assert (rep / name).stat().st_size > 0, name
         assert name in index, name
     assert len((rep / "runs.csv").read_text().strip().splitlines()) == 7
+    assert "Percentage of the 1 maze with runs of every algorithm" in index
     assert report_main([str(tmp_path / "nothing"), "--out", str(rep)]) == 2
 
 
