@@ -331,6 +331,8 @@ def test_surprise_rescore_birth_keeps_each_score_from_its_generation(algo, colum
 def test_surprise_rescore_is_validated():
     with pytest.raises(InputError, match="surprise-rescore"):
         params("ss", surprise_rescore="never")
+    with pytest.raises(InputError, match="empty-cluster-prediction"):
+        params("ss", empty_cluster_prediction="drop")
 
 
 def test_surprise_clusters_is_validated():

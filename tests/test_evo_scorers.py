@@ -131,6 +131,32 @@ def test_surprise_model_random_phase_then_predictions(rng):
     assert st.generations == 2
 
 
+@pytest.mark.parametrize("empty", ["centroid", "hold"])
+def test_prediction_of_a_cluster_left_empty(rng, empty):
+    """Cluster 1 moves +2 in x per generation, then no behaviour joins it: its centroid stays (k-means), and its
+    prediction is that centroid ("centroid") or stays where the last trend put it ("hold", thesis §7.1.1) -- until
+    a behaviour joins the cluster again; cluster 0 keeps moving and predicting in both cases."""
+    sc = SurpriseScorer(k=2, n=1, h=2, empty_predictions=empty)
+    st = sc.new_state(4)
+    far = np.array([[0.0, 0.0], [0.0, 1.0], [100.0, 0.0], [100.0, 1.0]])
+    sc.begin([st], [far], [rng])
+    sc.update_model([st], [far + [2.0, 0.0]], [rng], initial=False)
+    near, gone = (0, 1) if st.history[-1][0, 0] < 50 else (1, 0)  # the first clustering picks random seeds
+    np.testing.assert_allclose(st.predictions[[near, gone]], [[4.0, 0.5], [104.0, 0.5]])
+    only_first = np.array([[5.0, 0.0], [5.0, 1.0], [6.0, 0.0], [6.0, 1.0]])  # nobody near cluster `gone`
+    sc.update_model([st], [only_first], [rng], initial=False)
+    np.testing.assert_allclose(st.history[-1][[near, gone]], [[5.5, 0.5], [102.0, 0.5]])
+    want = [104.0, 0.5] if empty == "hold" else [102.0, 0.5]
+    np.testing.assert_allclose(st.predictions[[near, gone]], [[9.0, 0.5], want])
+    sc.update_model([st], [only_first], [rng], initial=False)  # still empty: still unmoved
+    np.testing.assert_allclose(st.predictions[[near, gone]], [[5.5, 0.5], want])
+    back = np.array([[5.0, 0.0], [5.0, 1.0], [103.0, 0.0], [103.0, 1.0]])  # the cluster is joined again
+    sc.update_model([st], [back], [rng], initial=False)
+    np.testing.assert_allclose(st.predictions[[near, gone]], [[4.5, 0.5], [104.0, 0.5]])
+    with pytest.raises(ValueError, match="empty_predictions"):
+        SurpriseScorer(empty_predictions="drop")
+
+
 def test_surprise_variants(rng):
     pop = rng.uniform(0, 50, (40, 2))
     ssr = SurpriseScorer(k=7, n=2, mode="random", bounds=((0.0, 300.0), (0.0, 150.0)))

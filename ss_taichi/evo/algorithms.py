@@ -49,6 +49,7 @@ from ss_taichi.evo.moo import SURVIVALS, TIE_BREAKS, ParetoReplacement, Replacem
 from ss_taichi.evo.novelty import METRICS, ArchiveParams
 from ss_taichi.evo.scorers import (
     CLUSTER_SETS,
+    EMPTY_PREDICTIONS,
     RESCORE_AGAINST,
     LocalCompetition,
     MultiObjectiveScorer,
@@ -123,6 +124,10 @@ class SearchParams:
     #: docs/algorithms.md decision 25): "latest" = the current predictions (Fig. 3.2's re-evaluation of the whole
     #: population); "birth" = the predictions of its own generation (its score at birth, kept for life).
     surprise_rescore: str = "latest"
+    #: The prediction of a cluster that no behaviour of the generation joined (thesis §7.1.1, docs/algorithms.md
+    #: decision 26): "centroid" = extrapolated from its kept centroid (= that centroid); "hold" = its previous
+    #: prediction, unmoved until the cluster is joined again.
+    empty_cluster_prediction: str = "centroid"
     n_lc: int = 5                       # local competition n_LC, Tables A.4 / 6.2 (10 for SS-LC)
     #: Neighbours of local competition from population ∪ archive (None = algorithm default: all but SS-LC).
     lc_archive: bool | None = None
@@ -259,6 +264,8 @@ def validate(p: SearchParams) -> SearchParams:
          f"expected one of {', '.join(CLUSTER_SETS)}, got {p.surprise_clusters!r}")
     need(p.surprise_rescore in RESCORE_AGAINST, "surprise_rescore",
          f"expected one of {', '.join(RESCORE_AGAINST)}, got {p.surprise_rescore!r}")
+    need(p.empty_cluster_prediction in EMPTY_PREDICTIONS, "empty_cluster_prediction",
+         f"expected one of {', '.join(EMPTY_PREDICTIONS)}, got {p.empty_cluster_prediction!r}")
     try:
         (x0, x1), (y0, y1) = p.behaviour_bounds
         bounds_ok = all(math.isfinite(v) for v in (x0, x1, y0, y1)) and x0 < x1 and y0 < y1
@@ -362,7 +369,8 @@ def build_scorer(p: SearchParams) -> Scorer:
     def surprise(mode: str) -> SurpriseScorer:
         return SurpriseScorer(k=p.k_ss, n=p.n_ss, h=p.history, mode=mode, metric=p.metric,
                               bounds=p.behaviour_bounds, max_iter=p.kmeans_max_iter,
-                              cluster_on=p.surprise_clusters, rescore_against=p.surprise_rescore)
+                              cluster_on=p.surprise_clusters, rescore_against=p.surprise_rescore,
+                              empty_predictions=p.empty_cluster_prediction)
 
     if p.algorithm == "os":
         return ObjectiveScorer()

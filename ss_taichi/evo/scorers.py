@@ -49,6 +49,7 @@ __all__ = [
     "OBJECTIVES",
     "CLUSTER_SETS",
     "RESCORE_AGAINST",
+    "EMPTY_PREDICTIONS",
     "SCORERS",
     "make_scorer",
     "objective_fitness",
@@ -225,6 +226,8 @@ CLUSTER_SETS = ("population", "births")
 #: What a re-score of an individual's surprise compares it with (docs/algorithms.md decision 25): the current
 #: predictions, or the predictions of the generation it was born in (its score at birth, kept for life).
 RESCORE_AGAINST = ("latest", "birth")
+#: Where the prediction of a cluster left empty by a generation goes (docs/algorithms.md decision 26).
+EMPTY_PREDICTIONS = ("centroid", "hold")
 
 
 class SurpriseScorer(Scorer):
@@ -244,19 +247,22 @@ class SurpriseScorer(Scorer):
 
     def __init__(self, k: int = 200, n: int = 1, h: int = 2, mode: str = "predict", metric: str = "euclidean",
                  bounds=None, max_iter: int = 100, cluster_on: str = "population",
-                 rescore_against: str = "latest") -> None:
+                 rescore_against: str = "latest", empty_predictions: str = "centroid") -> None:
         if cluster_on not in CLUSTER_SETS:
             raise ValueError(f"cluster_on must be one of {CLUSTER_SETS}, got {cluster_on!r}")
         if rescore_against not in RESCORE_AGAINST:
             raise ValueError(f"rescore_against must be one of {RESCORE_AGAINST}, got {rescore_against!r}")
+        if empty_predictions not in EMPTY_PREDICTIONS:
+            raise ValueError(f"empty_predictions must be one of {EMPTY_PREDICTIONS}, got {empty_predictions!r}")
         self.k, self.n, self.h, self.mode, self.metric = k, n, h, mode, metric
         self.bounds = bounds
         self.max_iter = max_iter
         self.cluster_on = cluster_on
         self.rescore_against = rescore_against
+        self.empty_predictions = empty_predictions
 
     def new_state(self, capacity):
-        model = SurpriseModel(self.k, self.h, self.mode, self.bounds, self.max_iter)
+        model = SurpriseModel(self.k, self.h, self.mode, self.bounds, self.max_iter, self.empty_predictions)
         if self.rescore_against == "birth":
             model.birth_scores = np.full(capacity, np.nan)
         return model
@@ -313,6 +319,7 @@ class SurpriseScorer(Scorer):
         self.__dict__.update(state)
         self.__dict__.setdefault("cluster_on", "population")  # checkpoints from before the parameters existed
         self.__dict__.setdefault("rescore_against", "latest")
+        self.__dict__.setdefault("empty_predictions", "centroid")
 
     def _score_singles(self, states, batches):
         """One query per run: all runs' predictions as one padded ``(R, k, d)`` array, one partition."""

@@ -94,6 +94,9 @@ class SurpriseModel:
     mode: str = "predict"  # "predict" (SS), "random" (SS_r), "current" (SS_np)
     bounds: tuple[tuple[float, float], tuple[float, float]] | None = None
     max_iter: int = 100
+    #: Prediction of a cluster left empty by this generation: "centroid" = extrapolated from its kept centroid
+    #: (which equals that centroid), "hold" = its previous prediction, unmoved (thesis §7.1.1; decision 26).
+    empty_predictions: str = "centroid"
     history: list[np.ndarray] = field(default_factory=list)
     predictions: np.ndarray | None = None
     generations: int = 0
@@ -108,13 +111,17 @@ class SurpriseModel:
             self.predictions = np.column_stack([rng.uniform(x0, x1, self.k), rng.uniform(y0, y1, self.k)])
             return
         init = self.history[-1] if self.history else None
-        centroids, _ = kmeans(behaviours, self.k, rng, init=init, max_iter=self.max_iter)
+        centroids, labels = kmeans(behaviours, self.k, rng, init=init, max_iter=self.max_iter)
         self.history.append(centroids)
         del self.history[: max(0, len(self.history) - max(self.h, 2))]
         if self.mode == "current":
             self.predictions = centroids.copy()
         elif len(self.history) >= self.h:
-            self.predictions = linear_prediction(self.history, self.h)
+            predictions = linear_prediction(self.history, self.h)
+            if self.empty_predictions == "hold" and self.predictions is not None:
+                empty = np.bincount(labels, minlength=self.k) == 0
+                predictions[empty] = self.predictions[empty]
+            self.predictions = predictions  # a new array: scorers cache predictions by identity
         else:
             self.predictions = None
 
