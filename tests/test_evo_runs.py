@@ -333,6 +333,8 @@ def test_surprise_rescore_is_validated():
         params("ss", surprise_rescore="never")
     with pytest.raises(InputError, match="empty-cluster-prediction"):
         params("ss", empty_cluster_prediction="drop")
+    with pytest.raises(InputError, match="surprise-predict-from"):
+        params("ss", surprise_predict_from="future")
 
 
 def test_surprise_clusters_is_validated():

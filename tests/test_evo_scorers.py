@@ -157,6 +157,55 @@ def test_prediction_of_a_cluster_left_empty(rng, empty):
         SurpriseScorer(empty_predictions="drop")
 
 
+def test_predict_from_previous_is_algorithm_2_lines_6_7(rng):
+    """predict_from="previous": generation g's clusters b_g are stored, its predictions come from b_{g-2} and
+    b_{g-1}, so generations 0 and 1 are random (g < h); "newest" predicts from b_{g-1} and b_g."""
+    gens = [np.array([[0.0, 0.0], [0.0, 1.0], [50.0, 0.0], [50.0, 1.0]]) + [3.0 * g, 0.0] for g in range(4)]
+    for g in range(2):  # a later generation's second cluster moves twice as fast
+        gens[g + 2][2:] += [3.0 * (g + 1), 0.0]
+    models = {}
+    for mode in ("newest", "previous"):
+        sc = SurpriseScorer(k=2, n=1, h=2, predict_from=mode)
+        st = sc.new_state(4)
+        sc.begin([st], [gens[0]], [rng])
+        seen = [st.predictions]
+        for g in range(1, 4):
+            sc.update_model([st], [gens[g]], [rng], initial=False)
+            seen.append(st.predictions)
+        models[mode] = (st, seen)
+    st, seen = models["newest"]
+    c = st.history  # the last two clusterings (b_2, b_3)
+    assert seen[0] is None and seen[1] is not None
+    np.testing.assert_allclose(seen[3], 2 * c[-1] - c[-2])
+    st, seen = models["previous"]
+    assert seen[0] is None and seen[1] is None and seen[2] is not None  # random in generations 0 and 1
+    c = st.history  # b_1, b_2, b_3: one more kept
+    assert len(c) == 3
+    np.testing.assert_allclose(seen[3], 2 * c[-2] - c[-3])  # b_3 is stored, not used
+    def by_x(a):  # the two models seeded their first clustering differently: compare cluster sets
+        return a[np.argsort(a[:, 0])]
+
+    np.testing.assert_allclose(by_x(seen[3]), by_x(models["newest"][1][2]))  # "newest", one generation earlier
+    with pytest.raises(ValueError, match="predict_from"):
+        SurpriseScorer(predict_from="future")
+
+
+def test_surprise_model_checkpoint_from_before_the_empty_history(rng):
+    import pickle
+
+    sc = SurpriseScorer(k=2, n=1, h=2)
+    st = sc.new_state(4)
+    pop = np.array([[0.0, 0.0], [0.0, 1.0], [50.0, 0.0], [50.0, 1.0]])
+    sc.begin([st], [pop], [rng])
+    old = st.__dict__.copy()
+    del old["empty_history"], old["predict_from"], old["empty_predictions"], old["birth_scores"]
+    restored = pickle.loads(pickle.dumps(st))
+    restored.__dict__.clear()
+    restored.__setstate__(old)
+    sc.update_model([restored], [pop + 1.0], [rng], initial=False)
+    np.testing.assert_allclose(restored.predictions, 2 * restored.history[-1] - restored.history[-2])
+
+
 def test_surprise_variants(rng):
     pop = rng.uniform(0, 50, (40, 2))
     ssr = SurpriseScorer(k=7, n=2, mode="random", bounds=((0.0, 300.0), (0.0, 150.0)))

@@ -50,6 +50,7 @@ from ss_taichi.evo.novelty import METRICS, ArchiveParams
 from ss_taichi.evo.scorers import (
     CLUSTER_SETS,
     EMPTY_PREDICTIONS,
+    PREDICT_FROM,
     RESCORE_AGAINST,
     LocalCompetition,
     MultiObjectiveScorer,
@@ -128,6 +129,10 @@ class SearchParams:
     #: decision 26): "centroid" = extrapolated from its kept centroid (= that centroid); "hold" = its previous
     #: prediction, unmoved until the cluster is joined again.
     empty_cluster_prediction: str = "centroid"
+    #: Which generations' clusters predict the surprise model's behaviours (docs/algorithms.md decision 27):
+    #: "newest" = the generation just completed and the one before; "previous" = the two before it (Algorithm 2
+    #: lines 6-7 read literally: the generation's own clusters are stored for later and not used).
+    surprise_predict_from: str = "newest"
     n_lc: int = 5                       # local competition n_LC, Tables A.4 / 6.2 (10 for SS-LC)
     #: Neighbours of local competition from population ∪ archive (None = algorithm default: all but SS-LC).
     lc_archive: bool | None = None
@@ -266,6 +271,8 @@ def validate(p: SearchParams) -> SearchParams:
          f"expected one of {', '.join(RESCORE_AGAINST)}, got {p.surprise_rescore!r}")
     need(p.empty_cluster_prediction in EMPTY_PREDICTIONS, "empty_cluster_prediction",
          f"expected one of {', '.join(EMPTY_PREDICTIONS)}, got {p.empty_cluster_prediction!r}")
+    need(p.surprise_predict_from in PREDICT_FROM, "surprise_predict_from",
+         f"expected one of {', '.join(PREDICT_FROM)}, got {p.surprise_predict_from!r}")
     try:
         (x0, x1), (y0, y1) = p.behaviour_bounds
         bounds_ok = all(math.isfinite(v) for v in (x0, x1, y0, y1)) and x0 < x1 and y0 < y1
@@ -370,7 +377,7 @@ def build_scorer(p: SearchParams) -> Scorer:
         return SurpriseScorer(k=p.k_ss, n=p.n_ss, h=p.history, mode=mode, metric=p.metric,
                               bounds=p.behaviour_bounds, max_iter=p.kmeans_max_iter,
                               cluster_on=p.surprise_clusters, rescore_against=p.surprise_rescore,
-                              empty_predictions=p.empty_cluster_prediction)
+                              empty_predictions=p.empty_cluster_prediction, predict_from=p.surprise_predict_from)
 
     if p.algorithm == "os":
         return ObjectiveScorer()

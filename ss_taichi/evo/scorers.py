@@ -50,6 +50,7 @@ __all__ = [
     "CLUSTER_SETS",
     "RESCORE_AGAINST",
     "EMPTY_PREDICTIONS",
+    "PREDICT_FROM",
     "SCORERS",
     "make_scorer",
     "objective_fitness",
@@ -228,6 +229,8 @@ CLUSTER_SETS = ("population", "births")
 RESCORE_AGAINST = ("latest", "birth")
 #: Where the prediction of a cluster left empty by a generation goes (docs/algorithms.md decision 26).
 EMPTY_PREDICTIONS = ("centroid", "hold")
+#: Which clusterings the surprise prediction extrapolates (docs/algorithms.md decision 27).
+PREDICT_FROM = ("newest", "previous")
 
 
 class SurpriseScorer(Scorer):
@@ -247,22 +250,27 @@ class SurpriseScorer(Scorer):
 
     def __init__(self, k: int = 200, n: int = 1, h: int = 2, mode: str = "predict", metric: str = "euclidean",
                  bounds=None, max_iter: int = 100, cluster_on: str = "population",
-                 rescore_against: str = "latest", empty_predictions: str = "centroid") -> None:
+                 rescore_against: str = "latest", empty_predictions: str = "centroid",
+                 predict_from: str = "newest") -> None:
         if cluster_on not in CLUSTER_SETS:
             raise ValueError(f"cluster_on must be one of {CLUSTER_SETS}, got {cluster_on!r}")
         if rescore_against not in RESCORE_AGAINST:
             raise ValueError(f"rescore_against must be one of {RESCORE_AGAINST}, got {rescore_against!r}")
         if empty_predictions not in EMPTY_PREDICTIONS:
             raise ValueError(f"empty_predictions must be one of {EMPTY_PREDICTIONS}, got {empty_predictions!r}")
+        if predict_from not in PREDICT_FROM:
+            raise ValueError(f"predict_from must be one of {PREDICT_FROM}, got {predict_from!r}")
         self.k, self.n, self.h, self.mode, self.metric = k, n, h, mode, metric
         self.bounds = bounds
         self.max_iter = max_iter
         self.cluster_on = cluster_on
         self.rescore_against = rescore_against
         self.empty_predictions = empty_predictions
+        self.predict_from = predict_from
 
     def new_state(self, capacity):
-        model = SurpriseModel(self.k, self.h, self.mode, self.bounds, self.max_iter, self.empty_predictions)
+        model = SurpriseModel(self.k, self.h, self.mode, self.bounds, self.max_iter, self.empty_predictions,
+                              self.predict_from)
         if self.rescore_against == "birth":
             model.birth_scores = np.full(capacity, np.nan)
         return model
@@ -320,6 +328,7 @@ class SurpriseScorer(Scorer):
         self.__dict__.setdefault("cluster_on", "population")  # checkpoints from before the parameters existed
         self.__dict__.setdefault("rescore_against", "latest")
         self.__dict__.setdefault("empty_predictions", "centroid")
+        self.__dict__.setdefault("predict_from", "newest")
 
     def _score_singles(self, states, batches):
         """One query per run: all runs' predictions as one padded ``(R, k, d)`` array, one partition."""

@@ -83,7 +83,8 @@ class SurpriseModel:
     """Per-run surprise state: centroid history and current predictions.
 
     Attributes:
-        history: centroid sets ``(k, d)`` of past generations, newest last (at most ``max(h, 2)`` kept).
+        history: centroid sets ``(k, d)`` of past generations, newest last (at most ``max(h, 2)`` kept, one more
+            with ``predict_from="previous"``).
         predictions: ``(k, d)`` expected behaviours, or ``None`` while fewer than ``h`` generations exist.
         generations: number of model updates so far.
         birth_scores: see the field comment.
@@ -97,7 +98,12 @@ class SurpriseModel:
     #: Prediction of a cluster left empty by this generation: "centroid" = extrapolated from its kept centroid
     #: (which equals that centroid), "hold" = its previous prediction, unmoved (thesis §7.1.1; decision 26).
     empty_predictions: str = "centroid"
+    #: Which clusterings predict (decision 27): "newest" = the last h, this generation's included; "previous" = the
+    #: h before this generation's (Algorithm 2 lines 1 and 6-7: b_g is stored, p comes from b_{g-h} .. b_{g-1}).
+    predict_from: str = "newest"
     history: list[np.ndarray] = field(default_factory=list)
+    #: Per ``history`` entry, newest last: ``(k,)`` bool, the clusters no behaviour of that generation joined.
+    empty_history: list[np.ndarray] = field(default_factory=list)
     predictions: np.ndarray | None = None
     generations: int = 0
     #: ``(capacity,)`` each population slot's surprise at birth (``SurpriseScorer(rescore_against="birth")``), or None.
@@ -112,18 +118,26 @@ class SurpriseModel:
             return
         init = self.history[-1] if self.history else None
         centroids, labels = kmeans(behaviours, self.k, rng, init=init, max_iter=self.max_iter)
+        lag = 1 if self.predict_from == "previous" else 0
+        keep = max(self.h, 2) + lag
         self.history.append(centroids)
-        del self.history[: max(0, len(self.history) - max(self.h, 2))]
+        self.empty_history.append(np.bincount(labels, minlength=self.k) == 0)
+        del self.history[: max(0, len(self.history) - keep)]
+        del self.empty_history[: max(0, len(self.empty_history) - keep)]
         if self.mode == "current":
             self.predictions = centroids.copy()
-        elif len(self.history) >= self.h:
-            predictions = linear_prediction(self.history, self.h)
+        elif len(self.history) - lag >= self.h:
+            predictions = linear_prediction(self.history[: len(self.history) - lag], self.h)
             if self.empty_predictions == "hold" and self.predictions is not None:
-                empty = np.bincount(labels, minlength=self.k) == 0
+                empty = self.empty_history[-1 - lag]  # the newest clustering the prediction used
                 predictions[empty] = self.predictions[empty]
             self.predictions = predictions  # a new array: scorers cache predictions by identity
         else:
             self.predictions = None
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self.__dict__.setdefault("empty_history", [])  # checkpoints from before the field existed
 
     def distances(self, queries: np.ndarray) -> np.ndarray:
         """``(q, k)`` distances to the predictions (for inspection and tests)."""
