@@ -328,6 +328,19 @@ def test_surprise_rescore_birth_keeps_each_score_from_its_generation(algo, colum
     assert sum(changed_latest) > 100  # the default's re-scores move the survivors' scores
 
 
+def test_search_params_pickled_before_a_field_existed_get_its_old_behaviour():
+    import pickle
+
+    p = params("ss")
+    state = dict(p.__dict__)
+    del state["surprise_predict_from"], state["species_refresh"]
+    old = pickle.loads(pickle.dumps(p))
+    old.__dict__.clear()
+    old.__setstate__(state)
+    assert old.surprise_predict_from == "newest"  # BEFORE_IT_EXISTED, not the new default
+    assert p.surprise_predict_from == "previous" and old.species_refresh is False
+
+
 def test_surprise_rescore_is_validated():
     with pytest.raises(InputError, match="surprise-rescore"):
         params("ss", surprise_rescore="never")

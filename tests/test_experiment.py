@@ -186,6 +186,16 @@ def test_a_store_from_before_a_new_parameter_stays_resumable(tmp_path):
         store.db.commit()
         assert store.register_cells(exp.cells, exp.name) == [cell.key]
         assert store.register_cells([dataclasses.replace(cell, seed=cell.seed + 1)], exp.name) == [cell.key]
+    # a field whose default is not the behaviour from before it existed (SearchParams.BEFORE_IT_EXISTED)
+    with Store(tmp_path / "b") as store:
+        older = json.loads(cell.params_json())
+        del older["params"]["surprise_predict_from"]
+        store.register_cells(exp.cells, exp.name)
+        store.db.execute("UPDATE cells SET params = ? WHERE cell = ?", (json.dumps(older, sort_keys=True), cell.key))
+        assert cell.params.surprise_predict_from == "previous"
+        assert store.register_cells(exp.cells, exp.name) == [cell.key]  # stored runs predicted from "newest"
+        pinned = dataclasses.replace(cell, params=dataclasses.replace(cell.params, surprise_predict_from="newest"))
+        assert store.register_cells([pinned], exp.name) == []
 
 
 def test_a_run_equals_run_maze_with_the_cell_seed(taichi_cpu, tmp_path):

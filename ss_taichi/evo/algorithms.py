@@ -41,7 +41,7 @@ import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 from ss_taichi.errors import InputError
 from ss_taichi.evo.neat import NeatParams
@@ -130,9 +130,10 @@ class SearchParams:
     #: prediction, unmoved until the cluster is joined again.
     empty_cluster_prediction: str = "centroid"
     #: Which generations' clusters predict the surprise model's behaviours (docs/algorithms.md decision 27):
-    #: "newest" = the generation just completed and the one before; "previous" = the two before it (Algorithm 2
-    #: lines 6-7 read literally: the generation's own clusters are stored for later and not used).
-    surprise_predict_from: str = "newest"
+    #: "previous" = the two before the boundary population's own (Algorithm 2 lines 1, 6-7: the generation's
+    #: clusters are stored for later, not used to predict it); "newest" = it and the one before (the default
+    #: until 2026-12-15; stores and checkpoints written before the field existed used it).
+    surprise_predict_from: str = "previous"
     n_lc: int = 5                       # local competition n_LC, Tables A.4 / 6.2 (10 for SS-LC)
     #: Neighbours of local competition from population ∪ archive (None = algorithm default: all but SS-LC).
     lc_archive: bool | None = None
@@ -154,6 +155,14 @@ class SearchParams:
     offspring_per_step: int = 1
     record_positions: bool = True
     neat: NeatParams = field(default_factory=NeatParams)
+
+    #: Fields added after results were first stored, with the value that reproduces the behaviour from before
+    #: each existed where that differs from its default. Checkpoints and experiment stores written without the
+    #: field are read with these values (:meth:`__setstate__`, ``Cell.matches_stored``).
+    BEFORE_IT_EXISTED: ClassVar[dict[str, Any]] = {"surprise_predict_from": "newest"}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update({**self.BEFORE_IT_EXISTED, **state})  # frozen: bypass __setattr__, as pickle does
 
     @property
     def max_evaluations(self) -> int:

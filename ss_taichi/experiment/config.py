@@ -83,13 +83,16 @@ class Cell:
 
     def matches_stored(self, stored_json: str) -> bool:
         """Whether ``stored_json`` (this cell's :meth:`params_json` as an earlier version stored it) describes the same
-        runs: equal, or equal except for parameters added since, which this cell leaves at their defaults. New
-        parameters default to the old behaviour, so a long experiment's store stays resumable across versions; a
-        parameter that was removed, or a new one set to a non-default value, is a conflict."""
+        runs: equal, or equal except for parameters added since, which this cell sets to the value that reproduces
+        the behaviour from before they existed (their default, or ``BEFORE_IT_EXISTED`` of the parameter class),
+        so a long experiment's store stays resumable across versions; a parameter that was removed, or a new one
+        set to another value, is a conflict."""
         current = self.params_json()
         if stored_json == current:
             return True
-        defaults = {"params": json.loads(json.dumps(dataclasses.asdict(type(self.params)()))), "options": {}}
+        params_type = type(self.params)
+        before = getattr(params_type, "BEFORE_IT_EXISTED", {})  # where the old behaviour is not the default
+        defaults = {"params": json.loads(json.dumps({**dataclasses.asdict(params_type()), **before})), "options": {}}
         return _agrees_but_new_defaults(json.loads(stored_json), json.loads(current), defaults)
 
     @property
