@@ -274,14 +274,10 @@ def validate(p: SearchParams) -> SearchParams:
          f"must be an integer >= 0, got {p.archive_raise_above!r}")
     need(isinstance(p.kmeans_max_iter, int) and p.kmeans_max_iter >= 1, "kmeans_max_iter",
          f"must be an integer >= 1, got {p.kmeans_max_iter!r}")
-    need(p.surprise_clusters in CLUSTER_SETS, "surprise_clusters",
-         f"expected one of {', '.join(CLUSTER_SETS)}, got {p.surprise_clusters!r}")
-    need(p.surprise_rescore in RESCORE_AGAINST, "surprise_rescore",
-         f"expected one of {', '.join(RESCORE_AGAINST)}, got {p.surprise_rescore!r}")
-    need(p.empty_cluster_prediction in EMPTY_PREDICTIONS, "empty_cluster_prediction",
-         f"expected one of {', '.join(EMPTY_PREDICTIONS)}, got {p.empty_cluster_prediction!r}")
-    need(p.surprise_predict_from in PREDICT_FROM, "surprise_predict_from",
-         f"expected one of {', '.join(PREDICT_FROM)}, got {p.surprise_predict_from!r}")
+    for name, choices in (("surprise_clusters", CLUSTER_SETS), ("surprise_rescore", RESCORE_AGAINST),
+                          ("empty_cluster_prediction", EMPTY_PREDICTIONS), ("surprise_predict_from", PREDICT_FROM)):
+        value = getattr(p, name)
+        need(value in choices, name, f"expected one of {', '.join(choices)}, got {value!r}")
     try:
         (x0, x1), (y0, y1) = p.behaviour_bounds
         bounds_ok = all(math.isfinite(v) for v in (x0, x1, y0, y1)) and x0 < x1 and y0 < y1

@@ -252,14 +252,12 @@ class SurpriseScorer(Scorer):
                  bounds=None, max_iter: int = 100, cluster_on: str = "population",
                  rescore_against: str = "latest", empty_predictions: str = "centroid",
                  predict_from: str = "newest") -> None:
-        if cluster_on not in CLUSTER_SETS:
-            raise ValueError(f"cluster_on must be one of {CLUSTER_SETS}, got {cluster_on!r}")
-        if rescore_against not in RESCORE_AGAINST:
-            raise ValueError(f"rescore_against must be one of {RESCORE_AGAINST}, got {rescore_against!r}")
-        if empty_predictions not in EMPTY_PREDICTIONS:
-            raise ValueError(f"empty_predictions must be one of {EMPTY_PREDICTIONS}, got {empty_predictions!r}")
-        if predict_from not in PREDICT_FROM:
-            raise ValueError(f"predict_from must be one of {PREDICT_FROM}, got {predict_from!r}")
+        for name, value, choices in (("cluster_on", cluster_on, CLUSTER_SETS),
+                                     ("rescore_against", rescore_against, RESCORE_AGAINST),
+                                     ("empty_predictions", empty_predictions, EMPTY_PREDICTIONS),
+                                     ("predict_from", predict_from, PREDICT_FROM)):
+            if value not in choices:
+                raise ValueError(f"{name} must be one of {choices}, got {value!r}")
         self.k, self.n, self.h, self.mode, self.metric = k, n, h, mode, metric
         self.bounds = bounds
         self.max_iter = max_iter
@@ -325,10 +323,10 @@ class SurpriseScorer(Scorer):
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
-        self.__dict__.setdefault("cluster_on", "population")  # checkpoints from before the parameters existed
-        self.__dict__.setdefault("rescore_against", "latest")
-        self.__dict__.setdefault("empty_predictions", "centroid")
-        self.__dict__.setdefault("predict_from", "newest")
+        # checkpoints from before these parameters existed: the behaviour they had then
+        for name, before in (("cluster_on", "population"), ("rescore_against", "latest"),
+                             ("empty_predictions", "centroid"), ("predict_from", "newest")):
+            self.__dict__.setdefault(name, before)
 
     def _score_singles(self, states, batches):
         """One query per run: all runs' predictions as one padded ``(R, k, d)`` array, one partition."""
