@@ -372,22 +372,34 @@ def _cast_rays(walls: ti.template(), m: ti.i32, candidates: ti.template(), first
         ex, ey = bx - ax, by - ay
         acy, acx = ay - cy, ax - cx
         s_top = acy * ex - acx * ey
+        # Exact pre-filter of 0 < r < 1 and 0 < s < 1 (non-zero tops, signs equal to bot's, |top| < |bot|),
+        # evaluated for every ray without branching: most walls are hit by no ray, and a per-ray branch
+        # mispredicts often (measured 12 % of the whole episode).
+        candidate = ti.Vector([0] * 6, dt=ti.i32)
+        any_candidate = 0
         for r in ti.static(range(6)):
-            if r < n_rays:  # lehman2011 never reads the back rangefinder
-                r_top = acy * rdx[r] - acx * rdy[r]
-                bot = ex * rdy[r] - ey * rdx[r]
-                # Exact pre-filter of 0 < r < 1 and 0 < s < 1: non-zero, same signs, |top| < |bot|.
-                if ti.abs(r_top) < ti.abs(bot) and ti.abs(s_top) < ti.abs(bot):
-                    if r_top != 0.0 and s_top != 0.0 and (r_top > 0.0) == (bot > 0.0) and (s_top > 0.0) == (bot > 0.0):
-                        rr = r_top / bot
-                        ss = s_top / bot
-                        if rr > 0.0 and rr < 1.0 and ss > 0.0 and ss < 1.0:
-                            ix = ax + rr * ex
-                            iy = ay + rr * ey
-                            ddx, ddy = ix - cx, iy - cy
-                            d = ti.sqrt(ddx * ddx + ddy * ddy)
-                            if d < dist[r]:
-                                dist[r] = d
+            r_top = acy * rdx[r] - acx * rdy[r]
+            bot = ex * rdy[r] - ey * rdx[r]
+            abs_bot = ti.abs(bot)
+            bot_positive = bot > 0.0
+            candidate[r] = ((ti.abs(r_top) < abs_bot) & (ti.abs(s_top) < abs_bot) & (r_top != 0.0) & (s_top != 0.0)
+                            & ((r_top > 0.0) == bot_positive) & ((s_top > 0.0) == bot_positive)
+                            & (r < n_rays))  # lehman2011 never reads the back rangefinder
+            any_candidate |= candidate[r]
+        if any_candidate != 0:
+            for r in ti.static(range(6)):
+                if candidate[r] != 0:
+                    r_top = acy * rdx[r] - acx * rdy[r]
+                    bot = ex * rdy[r] - ey * rdx[r]
+                    rr = r_top / bot
+                    ss = s_top / bot
+                    if rr > 0.0 and rr < 1.0 and ss > 0.0 and ss < 1.0:
+                        ix = ax + rr * ex
+                        iy = ay + rr * ey
+                        ddx, ddy = ix - cx, iy - cy
+                        d = ti.sqrt(ddx * ddx + ddy * ddy)
+                        if d < dist[r]:
+                            dist[r] = d
     return dist
 
 
