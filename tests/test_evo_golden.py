@@ -159,15 +159,18 @@ def test_remove_worst_matches_population_order_argmin():
         run._join(run.order[-1], run.species[0])
 
 
-def _lc_reference(q, qd, refs, rd, n):
+def _lc_reference(q, qd, refs, rd, n, count="not_better"):
     """Local competition from the full distance matrix (the code before the candidate-only path)."""
     from ss_taichi.evo.novelty import pairwise_distance
     from ss_taichi.evo.scorers import _lc_counts
 
-    return _lc_counts(pairwise_distance(q, refs), np.asarray(rd)[None, :] < np.asarray(qd)[:, None], n)
+    rd, qd = np.asarray(rd)[None, :], np.asarray(qd)[:, None]
+    flags = (rd < qd) if count == "not_better" else (rd > qd) & np.isfinite(rd)
+    return _lc_counts(pairwise_distance(q, refs), flags, n, count)
 
 
-def test_local_competition_candidates_match_full_matrix():
+@pytest.mark.parametrize("count", ["not_better", "worse"])
+def test_local_competition_candidates_match_full_matrix(count):
     """Square roots only at the candidates: the same counts as the full matrix, with ties, NaNs and distinct
     squared distances whose square roots are equal."""
     from ss_taichi.evo.scorers import local_competition
@@ -186,18 +189,19 @@ def test_local_competition_candidates_match_full_matrix():
             rs = np.stack([np.ones(m), np.sqrt(rng.integers(0, 6, m)) * 2.0**-26], axis=1)
         qd, rd = rng.integers(0, 4, q).astype(float), rng.integers(0, 4, m).astype(float)
         rd[rng.random(m) < 0.1] = np.nan
-        got = local_competition(qs, qd, rs, rd, n)
-        assert got.tobytes() == _lc_reference(qs, qd, rs, rd, n).tobytes()
+        got = local_competition(qs, qd, rs, rd, n, count=count)
+        assert got.tobytes() == _lc_reference(qs, qd, rs, rd, n, count).tobytes()
 
 
-def test_local_competition_singles_match_per_run():
+@pytest.mark.parametrize("count", ["not_better", "worse"])
+def test_local_competition_singles_match_per_run(count):
     """The padded all-runs path for one offspring per run counts what the per-run path counts."""
     from ss_taichi.evo.scorers import LocalCompetition, MultiObjectiveScorer, NoveltyScorer, ScoreBatch
 
     rng = np.random.default_rng(3)
     for trial in range(200):
         sc = MultiObjectiveScorer(("novelty", "local_competition"), novelty=NoveltyScorer(3),
-                                  lc=LocalCompetition(int(rng.integers(1, 8)), bool(trial % 2)))
+                                  lc=LocalCompetition(int(rng.integers(1, 8)), bool(trial % 2), count=count))
         states = [sc.new_state(20) for _ in range(int(rng.integers(2, 6)))]
         batches = []
         for st in states:

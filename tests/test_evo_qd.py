@@ -145,6 +145,28 @@ def test_local_competition_hand_built():
     assert local_competition(pop[:1], dist[:1], pop[:0], dist[:0], 5).tolist() == [5.0]
 
 
+def test_local_competition_counting_worse_neighbours():
+    # the line of robots above; "worse" counts the neighbours farther from the goal (ties and itself count for
+    # nobody): robot 0 (itself, 1, 2) beats 2 -> 1; robot 1 beats 0 and 2 -> 2; robot 2 beats nobody -> 0;
+    # robots 3 and 4 (itself, the other at the same distance, 2) beat robot 2 only -> 1
+    pop = np.array([[0.0, 0], [1, 0], [2, 0], [10, 0], [11, 0]])
+    dist = np.array([50.0, 40.0, 60.0, 5.0, 5.0])
+    worse = local_competition(pop, dist, pop, dist, 3, count="worse")
+    assert worse.tolist() == [1.0, 2.0, 0.0, 1.0, 1.0]
+    # = Algorithm 1's score minus the ties among the neighbours (itself included)
+    assert (local_competition(pop, dist, pop, dist, 3) - worse).tolist() == [1.0, 1.0, 1.0, 2.0, 2.0]
+    # clones: five copies of one behaviour score the maximum in Algorithm 1 and nothing when counting worse
+    clones = np.vstack([np.zeros((5, 2)), [[3.0, 0.0]]])
+    cd = np.array([7.0] * 5 + [9.0])
+    assert local_competition(clones[:5], cd[:5], clones, cd, 4).tolist() == [4.0] * 5
+    assert local_competition(clones[:5], cd[:5], clones, cd, 4, count="worse").tolist() == [0.0] * 5
+    assert local_competition(clones[:5], cd[:5], clones, cd, 6, count="worse").tolist() == [1.0] * 5
+    # no references: nobody beaten
+    assert local_competition(pop[:1], dist[:1], pop[:0], dist[:0], 5, count="worse").tolist() == [0.0]
+    with pytest.raises(ValueError, match="count"):
+        local_competition(pop, dist, pop, dist, 3, count="better")
+
+
 def test_local_competition_scorer_uses_archive_unless_population_only():
     nov = NoveltyScorer(k=2)
     pop = np.array([[0.0, 0.0], [50.0, 0.0], [np.inf, np.inf]])  # third slot free
@@ -301,6 +323,23 @@ def test_lc_counts_are_integers_in_range_during_a_run():
     assert d.runs[0].scorer.stats(d.runs[0].scorer_state)["archive_size"] > 0
 
 
+def test_lc_count_parameter_reaches_the_scorer_and_is_validated():
+    from ss_taichi.errors import InputError
+
+    assert build_scorer(defaults_for("medium", "ss-lc")).lc.count == "not_better"  # Algorithm 1 by default
+    p = apply_overrides(defaults_for("medium", "ss-lc"), {"lc_count": "worse"})
+    assert build_scorer(p).lc.count == "worse"
+    with pytest.raises(InputError, match="lc-count"):
+        apply_overrides(defaults_for("medium", "ns-lc"), {"lc_count": "ties"})
+    # in a run, counting worse neighbours gives scores in [0, n_LC - 1] (the individual never beats itself)
+    p = apply_overrides(defaults_for("medium", "ns-lc"),
+                        {"population_size": 20, "generations": 3, "n_lc": 4, "lc_count": "worse"})
+    d = LockstepRuns(p, WeightHashEvaluator(goal=(299.0, 1.0), radius=0.5), root_seed=1, n_runs=1)
+    d.run()
+    lc = d.runs[0].objectives[d.runs[0].order, 1]
+    assert set(np.unique(lc)) <= {0.0, 1.0, 2.0, 3.0} and 0.0 in lc and lc.max() > 0
+
+
 def test_all_pairs_of_small_fronts_exhaustive():
     # every 2-objective population of 3 points on a {0, 1}^2 grid (duplicates included)
     pts = [np.array(p, float) for p in itertools.product([0, 1], repeat=2)]
@@ -309,7 +348,8 @@ def test_all_pairs_of_small_fronts_exhaustive():
         np.testing.assert_array_equal(pareto_ranks(F), brute_ranks(F))
 
 
-def test_local_competition_matches_sorted_reference():
+@pytest.mark.parametrize("count", ["not_better", "worse"])
+def test_local_competition_matches_sorted_reference(count):
     rng = np.random.default_rng(4)
     for _ in range(20):
         m = int(rng.integers(1, 60))
@@ -320,8 +360,11 @@ def test_local_competition_matches_sorted_reference():
         n = int(rng.integers(1, 12))
         d = np.sqrt(((q[:, None] - refs[None]) ** 2).sum(axis=2))
         near = np.argsort(d, axis=1, kind="stable")[:, :n]
-        expect = n - (rd[near] < qd[:, None]).sum(axis=1)
-        np.testing.assert_array_equal(local_competition(q, qd, refs, rd, n), expect)
+        if count == "not_better":
+            expect = n - (rd[near] < qd[:, None]).sum(axis=1)
+        else:
+            expect = (rd[near] > qd[:, None]).sum(axis=1)
+        np.testing.assert_array_equal(local_competition(q, qd, refs, rd, n, count=count), expect)
 
 
 def test_parallel_driver_equals_serial_for_qd():

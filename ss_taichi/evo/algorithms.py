@@ -50,6 +50,7 @@ from ss_taichi.evo.novelty import METRICS, ArchiveParams
 from ss_taichi.evo.scorers import (
     CLUSTER_SETS,
     EMPTY_PREDICTIONS,
+    LC_COUNTS,
     PREDICT_FROM,
     RESCORE_AGAINST,
     LocalCompetition,
@@ -137,6 +138,11 @@ class SearchParams:
     n_lc: int = 5                       # local competition n_LC, Tables A.4 / 6.2 (10 for SS-LC)
     #: Neighbours of local competition from population ∪ archive (None = algorithm default: all but SS-LC).
     lc_archive: bool | None = None
+    #: What local competition counts among the n_LC nearest (docs/algorithms.md decision 28): "not_better" = n_LC
+    #: minus the neighbours closer to the goal (Algorithm 1 as printed: ties, clones included, count for the
+    #: individual); "worse" = the neighbours farther from the goal (the text of §2.3.3 / §3.3.1, Lehman & Stanley
+    #: 2011b: ties count for nobody).
+    lc_count: str = "not_better"
     moea: str = "nsga2"                 # steady-state NSGA-II (§3.3); "nsga3" = pymoo NSGA-III survival (§7.1.3)
     moea_tie_break: str = "newborn"     # equally worst: remove the offspring if it is one of them, else the oldest
     nsga3_partitions: int = 12          # Das-Dennis partitions of the NSGA-III reference directions
@@ -275,7 +281,8 @@ def validate(p: SearchParams) -> SearchParams:
     need(isinstance(p.kmeans_max_iter, int) and p.kmeans_max_iter >= 1, "kmeans_max_iter",
          f"must be an integer >= 1, got {p.kmeans_max_iter!r}")
     for name, choices in (("surprise_clusters", CLUSTER_SETS), ("surprise_rescore", RESCORE_AGAINST),
-                          ("empty_cluster_prediction", EMPTY_PREDICTIONS), ("surprise_predict_from", PREDICT_FROM)):
+                          ("empty_cluster_prediction", EMPTY_PREDICTIONS), ("surprise_predict_from", PREDICT_FROM),
+                          ("lc_count", LC_COUNTS)):
         value = getattr(p, name)
         need(value in choices, name, f"expected one of {', '.join(choices)}, got {value!r}")
     try:
@@ -405,7 +412,7 @@ def build_scorer(p: SearchParams) -> Scorer:
         needs_novelty = bool({"novelty", "novelty_surprise", "surprise_archive"} & set(objectives)) or (
             "local_competition" in objectives and use_archive)
         needs_surprise = bool({"surprise", "novelty_surprise", "surprise_archive"} & set(objectives))
-        lc = LocalCompetition(p.n_lc, use_archive, p.metric) if "local_competition" in objectives else None
+        lc = LocalCompetition(p.n_lc, use_archive, p.metric, p.lc_count) if "local_competition" in objectives else None
         return MultiObjectiveScorer(objectives,
                                     novelty=NoveltyScorer(k=p.n_ns, archive=p.archive) if needs_novelty else None,
                                     surprise=surprise("predict") if needs_surprise else None, lc=lc, lam=p.lam,

@@ -51,6 +51,7 @@ __all__ = [
     "RESCORE_AGAINST",
     "EMPTY_PREDICTIONS",
     "PREDICT_FROM",
+    "LC_COUNTS",
     "SCORERS",
     "make_scorer",
     "objective_fitness",
@@ -231,6 +232,9 @@ RESCORE_AGAINST = ("latest", "birth")
 EMPTY_PREDICTIONS = ("centroid", "hold")
 #: Which clusterings the surprise prediction extrapolates (docs/algorithms.md decision 27).
 PREDICT_FROM = ("newest", "previous")
+#: How local competition counts (docs/algorithms.md decision 28): ``"not_better"`` = n_LC minus the neighbours
+#: closer to the goal (Algorithm 1 as printed); ``"worse"`` = the neighbours farther from it (the thesis' text).
+LC_COUNTS = ("not_better", "worse")
 
 
 class SurpriseScorer(Scorer):
@@ -396,8 +400,13 @@ class NoveltySurpriseScorer(Scorer):
 
 
 def local_competition(queries: np.ndarray, query_distance: np.ndarray, refs: np.ndarray, ref_distance: np.ndarray,
-                      n: int, metric: str = "euclidean") -> np.ndarray:
+                      n: int, metric: str = "euclidean", count: str = "not_better") -> np.ndarray:
     """Local competition, thesis Algorithm 1: ``lc(i) = n - #{j among the n nearest refs : f(i) < f(j)}``.
+
+    ``count="worse"`` scores instead ``#{j among the n nearest refs : f(j) < f(i)}``, the number of neighbours
+    ``i`` outperforms, as the thesis' text says (§2.3.3, §3.3.1) and Lehman & Stanley (2011b) compute it. The two
+    differ only on ties: a neighbour exactly as close to the goal (a clone, the query itself) counts for ``i`` in
+    Algorithm 1 and not in the text (docs/algorithms.md decision 28).
 
     ``f`` is closeness to the goal, so ``f(i) < f(j)`` iff ``d_i > d_j`` for the final distances to the goal ``d``:
     lc counts the nearest neighbours that ``i`` is at least as close to the goal as (equal distances count as
@@ -410,26 +419,44 @@ def local_competition(queries: np.ndarray, query_distance: np.ndarray, refs: np.
         queries: ``(q, d)`` behaviours; query_distance: ``(q,)`` their final distances to the goal.
         refs: ``(m, d)`` neighbour behaviours (finite rows only); ref_distance: ``(m,)``.
         n: neighbourhood size n_LC.
+        count: ``"not_better"`` (Algorithm 1) or ``"worse"`` (:data:`LC_COUNTS`).
     Returns:
-        ``(q,)`` float64 scores in ``[n - min(n, m), n]``.
+        ``(q,)`` float64 scores in ``[n - min(n, m), n]`` (``"worse"``: in ``[0, min(n, m)]``).
     """
     queries = np.asarray(queries, np.float64)
     refs = np.asarray(refs, np.float64)
     q, m = len(queries), len(refs)
     if q == 0:
         return np.zeros(0)
+    if count not in LC_COUNTS:
+        raise ValueError(f"count must be one of {', '.join(LC_COUNTS)}, got {count!r}")
     if m == 0:
-        return np.full(q, float(n))
+        return np.full(q, float(n) if count == "not_better" else 0.0)
     if metric == "euclidean" and n < m:
         return _lc_euclidean(queries, np.asarray(query_distance, np.float64), refs,
-                             np.asarray(ref_distance, np.float64), n)
+                             np.asarray(ref_distance, np.float64), n, count)
     d = pairwise_distance(queries, refs, metric)
-    better = np.asarray(ref_distance, np.float64)[None, :] < np.asarray(query_distance, np.float64)[:, None]
-    return _lc_counts(d, better, n)
+    flags = _lc_flags(np.asarray(query_distance, np.float64), np.asarray(ref_distance, np.float64)[None, :], count)
+    return _lc_counts(d, flags, n, count)
+
+
+def _lc_flags(query_distance: np.ndarray, ref_distance: np.ndarray, count: str) -> np.ndarray:
+    """``(q, m)`` flags of the neighbours each query's score counts: closer to the goal (``"not_better"``, whose
+    score is ``n`` minus their number) or farther from it (``"worse"``, whose score is their number). Reference
+    distances of ``inf`` (padding) are never flagged."""
+    qd = query_distance[:, None]
+    if count == "not_better":
+        return ref_distance < qd
+    return (ref_distance > qd) & np.isfinite(ref_distance)
+
+
+def _lc_score(n: int, counted: np.ndarray, count: str) -> np.ndarray:
+    counted = counted.astype(np.float64)
+    return float(n) - counted if count == "not_better" else counted
 
 
 def _lc_euclidean(queries: np.ndarray, query_distance: np.ndarray, refs: np.ndarray, ref_distance: np.ndarray,
-                  n: int) -> np.ndarray:
+                  n: int, count: str) -> np.ndarray:
     """:func:`_lc_counts` of the Euclidean distances ``d = sqrt(s)`` (``s`` = :func:`squared_distances`), for
     ``n < len(refs)``, with the square roots and the "better" test only at the few candidates of each row.
 
@@ -456,19 +483,20 @@ def _lc_euclidean(queries: np.ndarray, query_distance: np.ndarray, refs: np.ndar
     n_eq = np.bincount(rows[eq], minlength=q)
     eq_rank = np.cumsum(eq) - np.repeat(np.cumsum(n_eq) - n_eq, np.bincount(rows, minlength=q))  # 1, 2, .. in a row
     chosen = near | (eq & (eq_rank <= need[rows]))
-    chosen &= ref_distance[cols] < query_distance[rows]
-    return float(n) - np.bincount(rows[chosen], minlength=q).astype(np.float64)
+    chosen &= _lc_flags(query_distance[rows], ref_distance[cols][:, None], count)[:, 0]
+    return _lc_score(n, np.bincount(rows[chosen], minlength=q), count)
 
 
-def _lc_counts(d: np.ndarray, better: np.ndarray, n: int) -> np.ndarray:
-    """``n - #{j among the min(n, m) nearest columns of row i of d : better[i, j]}`` for ``(q, m)`` behaviour
-    distances ``d`` (nearest with ties at the boundary taken in column order) and ``better`` flags.
+def _lc_counts(d: np.ndarray, flags: np.ndarray, n: int, count: str = "not_better") -> np.ndarray:
+    """Local-competition scores from ``#{j among the min(n, m) nearest columns of row i of d : flags[i, j]}`` for
+    ``(q, m)`` behaviour distances ``d`` (nearest with ties at the boundary taken in column order) and the flags of
+    :func:`_lc_flags`: ``n`` minus that number (``"not_better"``) or the number itself (``"worse"``).
 
-    Columns that are padding (``d = inf``, ``better = False``) never change a count, so rows of different lengths
+    Columns that are padding (``d = inf``, flag False) never change a count, so rows of different lengths
     can share one padded matrix (:meth:`MultiObjectiveScorer._local_competition_singles`)."""
     kk = min(n, d.shape[1])
     if kk == d.shape[1]:
-        return float(n) - better.sum(axis=1).astype(np.float64)
+        return _lc_score(n, flags.sum(axis=1), count)
     # the kk nearest with ties at the boundary taken in reference order (= a stable argsort's first kk), O(q m)
     kth = np.partition(d, kk - 1, axis=1)[:, kk - 1: kk]
     near = d < kth
@@ -479,17 +507,19 @@ def _lc_counts(d: np.ndarray, better: np.ndarray, n: int) -> np.ndarray:
     if tie.any():
         e = eq[tie]
         near[tie] = (d[tie] < kth[tie]) | (e & (np.cumsum(e, axis=1) <= need[tie]))
-    return float(n) - (near & better).sum(axis=1).astype(np.float64)
+    return _lc_score(n, (near & flags).sum(axis=1), count)
 
 
 @dataclass(frozen=True)
 class LocalCompetition:
     """Local-competition settings: ``n`` nearest neighbours; ``use_archive`` = neighbours from population ∪
-    novelty archive (NS-LC, NSS-LC, NS-SS-LC, SSA-LC) or the population only (SS-LC, thesis §3.3.1)."""
+    novelty archive (NS-LC, NSS-LC, NS-SS-LC, SSA-LC) or the population only (SS-LC, thesis §3.3.1); ``count``
+    one of :data:`LC_COUNTS`."""
 
     n: int = 5
     use_archive: bool = True
     metric: str = "euclidean"
+    count: str = "not_better"
 
 
 #: Objective names understood by :class:`MultiObjectiveScorer`.
@@ -596,7 +626,8 @@ class MultiObjectiveScorer(Scorer):
                 arch = st.novelty.archive
                 refs = np.concatenate([refs, arch.points])
                 ref_d = np.concatenate([ref_d, arch.values])
-            out.append(local_competition(b.behaviour, b.distance, refs, ref_d, self.lc.n, self.lc.metric))
+            out.append(local_competition(b.behaviour, b.distance, refs, ref_d, self.lc.n, self.lc.metric,
+                                         self.lc.count))
         return out
 
     def _local_competition_singles(self, states, batches) -> list[np.ndarray] | None:
@@ -635,7 +666,7 @@ class MultiObjectiveScorer(Scorer):
         np.sqrt(d, out=d)
         if np.isnan(d).any() or not np.isfinite(d[np.isfinite(rx)]).all():
             return None  # NaN, or a real reference at distance inf, would not sort as it does alone
-        return list(_lc_counts(d, rd < qd[:, None], self.lc.n)[:, None])
+        return list(_lc_counts(d, _lc_flags(qd, rd, self.lc.count), self.lc.n, self.lc.count)[:, None])
 
     def score(self, states, batches, rngs, *, rescore):
         objs = set(self.objectives)
