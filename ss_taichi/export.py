@@ -12,7 +12,8 @@ in m. GLB holds one node per material with that material's colour (baseColorFact
 STL and OBJ carry no colour (``--split-materials`` writes one closed shell per material, ``<out>_<material>.<ext>``).
 ``--deformed-at T`` simulates the robot for T seconds (thesis parameters) and exports the deformed shape.
 ``--gif`` renders the walk cycle (frames at evenly spaced times of the episode) with matplotlib's Agg backend; no
-display is needed.
+display is needed. The camera follows the body at the scale of its own size (``--view follow``, default) or frames
+the whole trajectory (``--view fixed``).
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from pathlib import Path
 from ss_taichi.cli.common import OneLineErrorParser, add_arch_flag, start_runtime
 from ss_taichi.errors import InputError
 
-__all__ = ["main", "export_mesh", "deformed_positions", "render_gif", "FORMATS"]
+__all__ = ["main", "export_mesh", "deformed_positions", "render_gif", "gif_axes", "GIF_VIEWS", "FORMATS"]
 
 FORMATS = ("glb", "stl", "obj", "ply")
 
@@ -40,6 +41,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--split-materials", action="store_true", help="one closed shell (file) per material")
     p.add_argument("--gif", type=Path, default=None, help="render the walk cycle to this GIF")
     p.add_argument("--frames", type=int, default=20, help="GIF frames (default 20)")
+    p.add_argument("--view", choices=GIF_VIEWS, default="follow",
+                   help="GIF camera: follow the body at its own scale (default) or fixed on the whole trajectory")
     p.add_argument("--duration", type=float, default=None, help="simulated seconds shown in the GIF (default 0.4)")
     p.add_argument("--model", choices=("mass-spring", "fem"), default="mass-spring")
     add_arch_flag(p)
@@ -107,9 +110,39 @@ def export_mesh(materials, out: Path, fmt: str, *, positions=None, lattice=None,
     return written
 
 
+#: GIF camera: ``follow`` keeps the body centred at the scale of its own size and draws its ground track;
+#: ``fixed`` frames the whole trajectory (a robot that travels far is drawn small).
+GIF_VIEWS = ("follow", "fixed")
+
+
+def gif_axes(positions, view: str = "follow"):
+    """Axis limits of each GIF frame: ``(frames, 3, 2)`` (x, y, z) × (low, high), millimetres.
+
+    ``positions``: per frame, ``(n, 3)`` node positions in metres. ``follow``: a cube of the largest body extent seen
+    in any frame (plus 0.5 mm), centred on that frame's body in x and y, floor at z = 0; ``fixed``: one cube that
+    holds every frame."""
+    import numpy as np  # noqa: PLC0415
+
+    if view not in GIF_VIEWS:
+        raise ValueError(f"view must be one of {', '.join(GIF_VIEWS)}, got {view!r}")
+    mm = [np.asarray(p, np.float64) * 1e3 for p in positions]
+    lo = np.array([p.min(axis=0) for p in mm])
+    hi = np.array([p.max(axis=0) for p in mm])
+    if view == "fixed":
+        lo[:], hi[:] = lo.min(axis=0), hi.max(axis=0)
+    half = float((hi - lo).max()) / 2 + 0.5
+    mid = (lo + hi) / 2
+    limits = np.empty((len(mm), 3, 2))
+    limits[:, :2, 0] = mid[:, :2] - half
+    limits[:, :2, 1] = mid[:, :2] + half
+    limits[:, 2] = (0.0, 2 * half)
+    return limits
+
+
 def render_gif(materials, out: Path, *, frames: int = 20, duration: float = 0.4, model: str = "mass-spring",
-               fps: int = 10) -> Path:
-    """Render the walk cycle: ``frames`` views at times ``k·duration/(frames-1)`` (fixed world axes, floor grid)."""
+               fps: int = 10, view: str = "follow") -> Path:
+    """Render the walk cycle: ``frames`` views at times ``k·duration/(frames-1)``, the camera as ``view``
+    (:data:`GIF_VIEWS`, :func:`gif_axes`) says; the ground track of the body's centre so far is drawn in red."""
     import matplotlib  # noqa: PLC0415
 
     matplotlib.use("Agg")
@@ -129,10 +162,8 @@ def render_gif(materials, out: Path, *, frames: int = 20, duration: float = 0.4,
     lookup[(lat[:, 2] * (ny + 1) + lat[:, 1]) * (nx + 1) + lat[:, 0]] = np.arange(len(lat))
     node_of = lookup[(corners[:, 2] * (ny + 1) + corners[:, 1]) * (nx + 1) + corners[:, 0]]
     colors = material_rgba(fmat) / 255.0
-    allpts = np.concatenate(positions) * 1e3  # mm
-    lo, hi = allpts.min(axis=0), allpts.max(axis=0)
-    span = float((hi - lo).max()) / 2 + 0.5
-    mid = (lo + hi) / 2
+    limits = gif_axes(positions, view)
+    track = np.array([p.mean(axis=0) for p in positions]) * 1e3  # mm
     fig = plt.figure(figsize=(4, 4), dpi=80)
     ax = fig.add_subplot(projection="3d")
 
@@ -140,12 +171,17 @@ def render_gif(materials, out: Path, *, frames: int = 20, duration: float = 0.4,
         ax.clear()
         pts = positions[k][node_of] * 1e3
         ax.add_collection3d(Poly3DCollection(pts[quads], facecolors=colors, edgecolors="k", linewidths=0.3))
-        ax.set_xlim(mid[0] - span, mid[0] + span)
-        ax.set_ylim(mid[1] - span, mid[1] + span)
-        ax.set_zlim(0, 2 * span)
+        trail = track[: k + 1, :2].copy()
+        outside = ((trail < limits[k, :2, 0]) | (trail > limits[k, :2, 1])).any(axis=1)
+        trail[outside] = np.nan  # 3-D axes do not clip lines: leave out the part of the track out of view
+        ax.plot(trail[:, 0], trail[:, 1], np.zeros(k + 1), color="tab:red", linewidth=1.0)
+        ax.set_xlim(*limits[k, 0])
+        ax.set_ylim(*limits[k, 1])
+        ax.set_zlim(*limits[k, 2])
         ax.set_xlabel("x (mm)")
         ax.set_ylabel("y (mm)")
-        ax.set_title(f"t = {times[k]:.3f} s")
+        shift = float(np.hypot(*(track[k, :2] - track[0, :2])))
+        ax.set_title(f"t = {times[k]:.3f} s, moved {shift:.1f} mm")
         return []
 
     anim = animation.FuncAnimation(fig, draw, frames=frames, blit=False)
@@ -186,7 +222,7 @@ def _run(args: argparse.Namespace) -> int:
                                 split_materials=args.split_materials):
             print(f"wrote {path}")
     if args.gif is not None:
-        render_gif(materials, args.gif, frames=args.frames, duration=duration, model=args.model)
+        render_gif(materials, args.gif, frames=args.frames, duration=duration, model=args.model, view=args.view)
         print(f"wrote {args.gif}")
     return 0
 

@@ -104,3 +104,22 @@ def test_deformed_export_and_gif(tmp_path, taichi_cpu):
     out = render_gif(robot, tmp_path / "walk.gif", frames=3, duration=0.05)
     with Image.open(out) as im:
         assert im.format == "GIF" and im.n_frames == 3
+    fixed = render_gif(robot, tmp_path / "fixed.gif", frames=3, duration=0.05, view="fixed")
+    with Image.open(fixed) as im:
+        assert im.n_frames == 3
+
+
+def test_gif_axes_follow_the_body_at_its_own_scale():
+    from ss_taichi.export import gif_axes
+
+    body = np.array([[0.0, 0.0, 0.0], [0.002, 0.001, 0.003]])  # 2 x 1 x 3 mm, in metres
+    frames = [body, body + [0.1, 0.0, 0.0]]  # then 100 mm along x
+    follow = gif_axes(frames)
+    # cube of the body's largest extent (3 mm) plus 0.5 mm: half-width 2 mm, centred on each frame's body
+    np.testing.assert_allclose(follow[0], [[-1.0, 3.0], [-1.5, 2.5], [0.0, 4.0]])
+    np.testing.assert_allclose(follow[1], [[99.0, 103.0], [-1.5, 2.5], [0.0, 4.0]])
+    fixed = gif_axes(frames, "fixed")  # one cube for the whole trajectory: 102 mm wide
+    np.testing.assert_allclose(fixed[0], fixed[1])
+    np.testing.assert_allclose(fixed[0], [[-0.5, 102.5], [-51.0, 52.0], [0.0, 103.0]])
+    with pytest.raises(ValueError, match="view"):
+        gif_axes(frames, "orbit")
