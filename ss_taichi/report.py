@@ -1,7 +1,8 @@
 """``python -m ss_taichi.report DIR --out REPORT``: figures (PNG) and tables (Markdown, CSV) from an experiment store.
 
 Reads ``DIR/results.sqlite`` (written by ``python -m ss_taichi.run experiment``) and writes, for the maze runs:
-efficiency (mean evaluations to solve, 95 % CI; Fig. 4.5), robustness (successes over evaluations; Fig. 4.6),
+efficiency (mean evaluations to solve, 95 % CI; Fig. 4.5; next to the thesis' quoted values for the shipped
+thesis experiments, :mod:`ss_taichi.experiment.thesis`), robustness (successes over evaluations; Fig. 4.6),
 the tournament table (Tables 4.3 / 5.2 / 6.3), Tukey's HSD between algorithms, heatmaps of final positions of a
 typical run with their entropy H (Table 4.1) and the entropy of every run, and genomic complexity (Table 4.2);
 for the soft-robot runs: mean best fitness and explored feature-map bins per resolution and algorithm (95 % CI),
@@ -23,6 +24,7 @@ import numpy as np
 
 from ss_taichi.cli.common import OneLineErrorParser
 from ss_taichi.errors import InputError
+from ss_taichi.experiment.thesis import thesis_efficiency
 
 __all__ = ["main", "write_report"]
 
@@ -173,25 +175,34 @@ def _maze_report(store, cells: list[dict], rows: list[dict], out: Path, cell: fl
     sec = ["## Maze navigation\n"]
 
     # -- efficiency ------------------------------------------------------------------------------------------
+    experiment = cells[0]["experiment"] if cells else ""
+    quoted = {(inst, s.key): thesis_efficiency(experiment, inst, s.algorithm) if s.variant == "default" else None
+              for inst, s, _ in _with_runs(instances, series, by)}
+    sources = sorted({q[0] for q in quoted.values() if q})
     header = ["maze", "algorithm", "runs", "successes", "evaluations to solve (solved runs)",
-              "evaluations, unsolved at budget", "budget"]
+              "evaluations, unsolved at budget"] + ([f"thesis ({', '.join(sources)})"] if sources else []) + ["budget"]
     table, csv_rows = [], []
     for inst, s, rr in _with_runs(instances, series, by):
         e = A.efficiency(rr)
+        q = quoted[(inst, s.key)]
         table.append([inst, s.name, e["runs"], e["successes"],
                       _fmt(e["mean_evaluations_to_solve"], e["ci95_evaluations_to_solve"]),
-                      _fmt(e["mean_evaluations_unsolved_at_budget"], e["ci95_evaluations_unsolved_at_budget"]),
-                      f"{e['max_evaluations']:,}"])
+                      _fmt(e["mean_evaluations_unsolved_at_budget"], e["ci95_evaluations_unsolved_at_budget"])]
+                     + ([_fmt(q[1], q[2]) if q else "–"] if sources else []) + [f"{e['max_evaluations']:,}"])
         csv_rows.append([inst, s.algorithm, s.variant, e["runs"], e["successes"], e["mean_evaluations_to_solve"],
                          e["ci95_evaluations_to_solve"], e["mean_evaluations_unsolved_at_budget"],
-                         e["ci95_evaluations_unsolved_at_budget"], e["max_evaluations"]])
+                         e["ci95_evaluations_unsolved_at_budget"], e["max_evaluations"],
+                         q[1] if q else None, q[2] if q else None])
     _write_csv(out / "efficiency.csv", ["maze", "algorithm", "variant", "runs", "successes", "mean_solved",
-                                        "ci95_solved", "mean_at_budget", "ci95_at_budget", "budget"], csv_rows)
+                                        "ci95_solved", "mean_at_budget", "ci95_at_budget", "budget",
+                                        "thesis_mean", "thesis_ci95"], csv_rows)
     (out / "efficiency.md").write_text(_md_table(header, table))
     _efficiency_figure(out / "efficiency.png", instances, series, by)
+    quoted_note = (" The thesis column gives the mean and 95 % CI the dissertation's text quotes for "
+                   f"{', '.join(sources)} (same measure; – where the text gives no number)." if sources else "")
     sec += ["### Efficiency\n",
             "Mean evaluations to solve with 95 % confidence intervals (Student t); the thesis' measure (Fig. 4.5) "
-            "counts runs without a solution at the budget. Table: [efficiency.md](efficiency.md), "
+            "counts runs without a solution at the budget." + quoted_note + " Table: [efficiency.md](efficiency.md), "
             "[efficiency.csv](efficiency.csv).\n", _md_table(header, table), "![efficiency](efficiency.png)\n"]
 
     # -- robustness ------------------------------------------------------------------------------------------

@@ -62,6 +62,36 @@ def test_report_of_a_tiny_experiment(taichi_cpu, tmp_path):
     assert len((rep / "runs.csv").read_text().strip().splitlines()) == 7
     assert "Percentage of the 1 maze with runs of every algorithm" in index
     assert report_main([str(tmp_path / "nothing"), "--out", str(rep)]) == 2
+    assert "thesis" not in (rep / "efficiency.md").read_text()  # "r" is not a thesis experiment
+
+
+def test_efficiency_table_quotes_the_thesis_for_its_experiments(taichi_cpu, tmp_path):
+    import shutil
+    import sqlite3
+
+    from ss_taichi.experiment.thesis import thesis_efficiency
+
+    assert thesis_efficiency("ch4-authored", "hard", "ss") == ("Fig. 4.5", 23.6e3, 3.2e3)
+    assert thesis_efficiency("ch4-authored", "hard", "rs") is None  # figure only
+    assert thesis_efficiency("ch6-qd-authored", "medium", "nss-lc") == ("Fig. 6.7", 10.7e3, 2.3e3)
+    exp = tmp_path / "e.toml"
+    exp.write_text('name = "ch4-authored"\nseed = 3\nruns = 2\nalgorithms = ["ns", "rs"]\n[maze]\n'
+                   'mazes = ["medium"]\n[params]\npopulation_size = 20\ngenerations = 2\nepisode_steps = 50\n')
+    assert main(["experiment", str(exp), "--out", str(tmp_path / "d"), "--no-progress"]) == 0
+    assert report_main([str(tmp_path / "d"), "--out", str(tmp_path / "rep"), "--no-heatmaps"]) == 0
+    table = (tmp_path / "rep" / "efficiency.md").read_text().splitlines()
+    assert "| thesis (Fig. 4.5) |" in table[0]
+    ns = next(line for line in table if line.startswith("| medium | NS |"))
+    rs = next(line for line in table if line.startswith("| medium | RS |"))
+    assert "| 19.8k ± 3.1k |" in ns and "| – |" in rs
+    rows = (tmp_path / "rep" / "efficiency.csv").read_text().splitlines()
+    assert rows[0].endswith(",thesis_mean,thesis_ci95") and any(r.endswith(",19800.0,3100.0") for r in rows)
+    # the same runs under another experiment name: no thesis column
+    shutil.copytree(tmp_path / "d", tmp_path / "d2")
+    with sqlite3.connect(tmp_path / "d2" / "results.sqlite") as con:
+        con.execute("UPDATE cells SET experiment = 'mine'")
+    assert report_main([str(tmp_path / "d2"), "--out", str(tmp_path / "rep2"), "--no-heatmaps"]) == 0
+    assert "thesis" not in (tmp_path / "rep2" / "efficiency.md").read_text()
 
 
 def test_report_of_a_tiny_soft_experiment(taichi_cpu, tmp_path):
