@@ -461,6 +461,9 @@ def test_a_soft_run_equals_run_soft_with_the_cell_seed(soft_straight, tmp_path):
         np.testing.assert_array_equal(arrays["best_fitness"], [float(h.split(",")[column]) for h in history[1:]])
         assert arrays["champion"] == json.loads((d / "best_robot.json").read_text())
         assert arrays["features"] == json.loads((d / "features.json").read_text())
+        trail = np.loadtxt(d / "best_trajectory.csv", delimiter=",", skiprows=1)
+        np.testing.assert_allclose(arrays["champion_trajectory"], trail[:, 1:], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(trail[1, 0], row["metrics"]["sample_interval"])
 
 
 def test_an_interrupted_soft_batch_continues_from_its_checkpoint(soft_straight, tmp_path):

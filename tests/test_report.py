@@ -94,6 +94,23 @@ def test_efficiency_table_quotes_the_thesis_for_its_experiments(taichi_cpu, tmp_
     assert "thesis" not in (tmp_path / "rep2" / "efficiency.md").read_text()
 
 
+def test_trajectory_metrics_hand_computed():
+    from ss_taichi.softbody.analysis import trajectory_metrics
+
+    m = trajectory_metrics(np.array([[0.0, 0.0], [3.0, 4.0], [6.0, 0.0]]), 0.5)
+    # two steps of 5: trail 10; distances 0, 4, 0 from the segment (0,0)-(6,0); 5 per 0.5 s; 10 over 1 s
+    assert m == pytest.approx({"length": 10.0, "deviation": 4.0 / 3.0, "max_velocity": 10.0, "mean_velocity": 10.0})
+    m = trajectory_metrics(np.array([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0]]), 1.0)
+    assert m == pytest.approx({"length": 3.0, "deviation": 0.0, "max_velocity": 2.0, "mean_velocity": 1.5})
+    # a robot that ends where it started: deviation is the distance from that point
+    m = trajectory_metrics(np.array([[0.0, 0.0], [0.0, 2.0], [0.0, 0.0]]), 1.0)
+    assert m["deviation"] == pytest.approx(2.0 / 3.0) and m["length"] == pytest.approx(4.0)
+    with pytest.raises(ValueError, match="shape"):
+        trajectory_metrics(np.zeros((1, 2)), 1.0)
+    with pytest.raises(ValueError, match="interval"):
+        trajectory_metrics(np.zeros((3, 2)), 0.0)
+
+
 def test_report_of_a_tiny_soft_experiment(taichi_cpu, tmp_path):
     import csv
 
@@ -124,3 +141,24 @@ def test_report_of_a_tiny_soft_experiment(taichi_cpu, tmp_path):
             assert float(r["mean_best_fitness"]) == pytest.approx(mean) and int(r["runs"]) == 2
             assert float(r["ci95_best_fitness"]) == pytest.approx(ci)
     assert "± " in (rep / "soft_fitness.md").read_text()
+    # robustness over thresholds (Fig. 4.14), structures (Fig. 4.15-4.16), champions' behaviour (Table 4.5)
+    for name in ("soft_robustness.png", "soft_robustness.md", "soft_explored_bins.png", "soft_feature_maps.png",
+                 "soft_behaviour.md"):
+        assert (rep / name).stat().st_size > 0, name
+        assert name in index, name
+    from ss_taichi.softbody.analysis import trajectory_metrics
+
+    with open(rep / "soft_robustness.csv") as handle:
+        robust = list(csv.DictReader(handle))
+    with open(rep / "soft_behaviour.csv") as handle:
+        behaviour = list(csv.DictReader(handle))
+    with Store(tmp_path / "d") as store:
+        for r, b in zip(robust, behaviour):
+            runs = store.runs(cell=f"soft/{r['resolution']}/{r['algorithm']}/default")
+            assert [int(r[f"ge_{t}"]) for t in (5, 10, 15)] == [sum(x["best"] >= t for x in runs) for t in (5, 10, 15)]
+            traj = [store.array(x["cell"], x["run_index"], "champion_trajectory") for x in runs]
+            assert all(t is not None and t.shape[1] == 2 for t in traj)
+            lengths = [trajectory_metrics(t, x["metrics"]["sample_interval"])["length"] for t, x in zip(traj, runs)]
+            assert (b["resolution"], b["algorithm"]) == (r["resolution"], r["algorithm"])
+            assert float(b["length"]) == pytest.approx(mean_with_ci(lengths)[0])
+            assert runs[0]["metrics"]["sample_interval"] == pytest.approx(0.01)  # 100 Hz

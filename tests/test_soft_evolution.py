@@ -167,3 +167,12 @@ def test_cli_run_and_resume(tmp_path):
     assert np.load(run_dir / "behaviours.npz")["behaviours"].shape == (2, 4, 2 * S)
     feats = json.loads((run_dir / "features.json").read_text())
     assert feats["bins"] == 27 and len(feats["samples"]) == 1
+    checked = 0
+    for d in sorted((full / "runs").iterdir()):  # the champion's trail is the behaviour it was scored with
+        if (d / "best_robot.json").exists():
+            trail = np.loadtxt(d / "best_trajectory.csv", delimiter=",", skiprows=1)
+            assert trail.shape == (S, 3) and trail[0, 0] == 0.0
+            behaviours = np.load(d / "behaviours.npz")["behaviours"].reshape(-1, S, 2)
+            assert np.abs(behaviours - trail[None, :, 1:]).max(axis=(1, 2)).min() < 1e-6
+            checked += 1
+    assert checked >= 1

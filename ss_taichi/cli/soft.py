@@ -6,8 +6,11 @@ them is simulated in one kernel launch. The run directory holds ``config.json`` 
 ``checkpoint.pkl`` (written atomically after every generation and on SIGTERM / Ctrl-C; ``--resume`` continues
 exactly where it stopped), and at the end ``results.json``, ``runs.csv`` and ``runs/<i>-<algo>/`` with
 ``history.csv`` (per-generation best and mean fitness), ``best_robot.json`` (robot format ``ss_taichi.robot/1``),
-``best_cppn.json``, ``behaviours.npz`` (every generation's trajectories) and ``features.json`` (every 10th
-generation's filled fraction, stiff fraction and fitness: the feature maps of thesis §4.2.3).
+``best_cppn.json``, ``best_trajectory.csv`` (the champion's centre-of-mass trail on the ground, its behaviour: time,
+x, y in body lengths from the start, rotated so that the trail's mean lies on the x axis; thesis Table 4.5's
+metrics come from it, ``ss_taichi.softbody.analysis.trajectory_metrics``), ``behaviours.npz`` (every generation's
+trajectories) and ``features.json`` (every 10th generation's filled fraction, stiff fraction and fitness: the
+feature maps of thesis §4.2.3).
 """
 
 from __future__ import annotations
@@ -204,6 +207,12 @@ def write_results(out: Path, search, evaluator, seconds: float) -> dict:
         if outputs["champion"] is not None:
             (d / "best_robot.json").write_text(json.dumps(outputs["champion"]) + "\n")
             (d / "best_cppn.json").write_text(json.dumps(outputs["champion_cppn"]) + "\n")
+        if outputs["champion_trajectory"] is not None:
+            interval = 1.0 / evaluator.params.sample_rate
+            with open(d / "best_trajectory.csv", "w", newline="") as handle:
+                w = csv.writer(handle)
+                w.writerow(["time_s", "x_body_lengths", "y_body_lengths"])
+                w.writerows([round(i * interval, 9), x, y] for i, (x, y) in enumerate(outputs["champion_trajectory"]))
         np.savez_compressed(d / "behaviours.npz", behaviours=np.stack(run.behaviours))
         (d / "features.json").write_text(json.dumps(outputs["features"]) + "\n")
     return summary

@@ -45,7 +45,7 @@ from ss_taichi.evo.scorers import (
 )
 
 __all__ = ["SOFT_ALGORITHMS", "SoftSearchParams", "validate_soft", "SoftRun", "SoftSearch", "feature_bins",
-           "explored_bins"]
+           "feature_map", "explored_bins"]
 
 SOFT_ALGORITHMS = ("os", "ns", "ss", "nss", "ns-ss")
 BODY_LENGTHS = ("lattice", "bbox")
@@ -165,6 +165,19 @@ def feature_bins(filled: np.ndarray, stiff: np.ndarray, bins: int = 27) -> np.nd
     return np.stack([s, f], axis=1)
 
 
+def feature_map(samples: list[dict], bins: int = 27) -> np.ndarray:
+    """``(bins, bins)`` best fitness per feature-map bin (row = stiff fraction, column = filled fraction; NaN =
+    empty) of the sampled individuals ``samples`` (records with ``filled``, ``stiff``, ``fitness``, ``valid``
+    lists, as :class:`SoftRun` keeps every ``feature_every`` generations; thesis §4.2.3, Fig. 4.16)."""
+    out = np.full((bins, bins), np.nan)
+    for rec in samples:
+        idx = feature_bins(np.asarray(rec["filled"]), np.asarray(rec["stiff"]), bins)
+        for (r, c), f, v in zip(idx, rec["fitness"], rec["valid"]):
+            if v and not out[r, c] >= f:
+                out[r, c] = f
+    return out
+
+
 def explored_bins(filled: np.ndarray, stiff: np.ndarray, valid: np.ndarray | None = None, bins: int = 27) -> int:
     """Number of distinct feature-map bins holding at least one (valid) individual."""
     idx = feature_bins(filled, stiff, bins)
@@ -178,6 +191,10 @@ class SoftRun:
 
     Use :meth:`ask` for the genomes to evaluate this generation, then :meth:`tell` with their results.
     """
+
+    #: The champion's behaviour as ``(S, 2)`` ground-plane points (body lengths, start at the origin, rotated as the
+    #: behaviour is); a class default so that runs pickled before it existed read as "not recorded".
+    best_trajectory: np.ndarray | None = None
 
     def __init__(self, params: SoftSearchParams, seed: np.random.SeedSequence, index: int = 0) -> None:
         validate_soft(params)
@@ -339,6 +356,7 @@ class SoftRun:
             self.best_robot = robots[best].copy()
             self.best_genome = genome_to_dict(genomes[best], self.activations.of(genomes[best]))
             self.best_generation = self.generation
+            self.best_trajectory = behaviour[best].reshape(-1, 2).copy()  # (S, 2) body lengths, for Table 4.5
         self.history.append({"generation": self.generation, "best_fitness": float(fitness.max()),
                              "mean_fitness": float(fitness.mean()), "best_so_far": self.best_fitness,
                              "empty": int((~valid).sum())})
@@ -363,14 +381,7 @@ class SoftRun:
 
     def feature_map(self) -> np.ndarray:
         """``(bins, bins)`` best fitness per bin (row = stiff fraction, column = filled fraction; NaN = empty)."""
-        b = self.params.feature_bins
-        out = np.full((b, b), np.nan)
-        for rec in self.features:
-            idx = feature_bins(np.asarray(rec["filled"]), np.asarray(rec["stiff"]), b)
-            for (r, c), f, v in zip(idx, rec["fitness"], rec["valid"]):
-                if v and not out[r, c] >= f:
-                    out[r, c] = f
-        return out
+        return feature_map(self.features, self.params.feature_bins)
 
     def outputs(self) -> dict:
         """What ``run soft`` keeps of a run, as plain (JSON-able) data.
@@ -379,7 +390,8 @@ class SoftRun:
         ``best_so_far``, ``empty`` and the scorer's statistics), ``features`` (``{bins, samples, explored_bins}``,
         the feature-map samples of every ``feature_every``-th generation), ``champion`` (the fittest robot as an
         ``ss_taichi.robot/1`` document) and ``champion_cppn`` (its ``ss_taichi.cppn/1`` genome); both champions
-        are ``None`` when no robot of the run had a voxel.
+        are ``None`` when no robot of the run had a voxel; ``champion_trajectory`` (its ``(S, 2)`` behaviour as
+        nested lists, or ``None``).
         """
         from ss_taichi.softbody.robot import robot_to_dict  # noqa: PLC0415
 
@@ -388,7 +400,9 @@ class SoftRun:
                 "features": {"bins": self.params.feature_bins, "samples": self.features,
                              "explored_bins": self.explored_bins()},
                 "champion": robot_to_dict(self.best_robot) if found else None,
-                "champion_cppn": self.best_genome if found else None}
+                "champion_cppn": self.best_genome if found else None,
+                "champion_trajectory": (self.best_trajectory.tolist()
+                                        if found and self.best_trajectory is not None else None)}
 
     def summary(self) -> dict:
         return {"run": self.index, "algorithm": self.params.algorithm, "generations": self.generation,

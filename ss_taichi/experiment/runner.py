@@ -153,11 +153,12 @@ class _SoftBatch:
     Stored per run (:meth:`record`): ``best`` = best fitness (body lengths), ``solved`` = False (soft robots have no
     goal), ``connections`` / ``hidden_nodes`` of the champion's CPPN; ``metrics``: ``best_fitness``,
     ``best_generation``, ``explored_bins`` (feature-map bins, thesis §4.2.3), ``explored_fraction``, ``bins``,
-    ``generations``; ``arrays``: ``best_fitness`` and ``mean_fitness`` (float64 ``(G,)``, per generation),
-    ``history`` (``run soft``'s ``history.csv`` rows), ``features`` (its ``features.json``), ``champion`` (the
-    fittest robot, ``ss_taichi.robot/1``) and ``champion_cppn`` (its genome, ``ss_taichi.cppn/1``; both absent
-    when no robot had a voxel), and with ``[soft] record_behaviours`` ``behaviours`` (float32 ``(G, P, 2S)``:
-    every generation's trajectories, ``run soft``'s ``behaviours.npz``).
+    ``generations``, ``sample_interval``; ``arrays``: ``best_fitness`` and ``mean_fitness`` (float64 ``(G,)``, per
+    generation), ``history`` (``run soft``'s ``history.csv`` rows), ``features`` (its ``features.json``),
+    ``champion`` (the fittest robot, ``ss_taichi.robot/1``), ``champion_cppn`` (its genome, ``ss_taichi.cppn/1``)
+    and ``champion_trajectory`` (float64 ``(S, 2)``: its behaviour in body lengths, ``sample_interval`` seconds
+    apart; thesis Table 4.5) — the three absent when no robot had a voxel — and with ``[soft] record_behaviours``
+    ``behaviours`` (float32 ``(G, P, 2S)``: every generation's trajectories, ``run soft``'s ``behaviours.npz``).
     """
 
     def __init__(self, batch: Batch, resume: bytes | None) -> None:
@@ -209,11 +210,14 @@ class _SoftBatch:
         cppn = out["champion_cppn"]
         if out["champion"] is not None:
             arrays.update(champion=out["champion"], champion_cppn=cppn)
+        if out["champion_trajectory"] is not None:
+            arrays["champion_trajectory"] = np.asarray(out["champion_trajectory"], np.float64)
         if self.cell.options.get("record_behaviours"):
             arrays["behaviours"] = np.stack(run.behaviours).astype(np.float32)
         metrics = {k: summary[k] for k in ("best_fitness", "best_generation", "explored_bins", "explored_fraction",
                                            "generations")}
         metrics["bins"] = run.params.feature_bins ** 2
+        metrics["sample_interval"] = 1.0 / self.evaluator.params.sample_rate  # of champion_trajectory, seconds
         return RunRecord(
             cell=self.cell.key, run_index=int(run.index), evaluations=int(run.evaluations), solved=False,
             evaluations_to_solve=None, best=float(run.best_fitness),

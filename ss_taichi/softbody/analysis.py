@@ -6,7 +6,8 @@ import numpy as np
 
 from ss_taichi.softbody.robot import body_length
 
-__all__ = ["ground_displacement", "displacement_body_lengths", "trajectory_behaviour", "rotate_to_x_axis"]
+__all__ = ["ground_displacement", "displacement_body_lengths", "trajectory_behaviour", "rotate_to_x_axis",
+           "trajectory_metrics"]
 
 
 def ground_displacement(com_trajectory: np.ndarray) -> np.ndarray:
@@ -62,3 +63,32 @@ def trajectory_behaviour(com_trajectory: np.ndarray, lengths) -> np.ndarray:
     lengths = np.asarray(lengths, dtype=np.float64).reshape(-1, 1, 1)
     xy = (traj[..., :2] - traj[..., :1, :2]) / lengths
     return rotate_to_x_axis(xy).reshape(traj.shape[0], -1)
+
+
+def trajectory_metrics(points: np.ndarray, interval: float) -> dict[str, float]:
+    """Behavioural metrics of one ground-plane trajectory (thesis Table 4.5).
+
+    Args:
+        points: ``(S, 2)`` samples of the path, ``interval`` seconds apart (a robot's behaviour, body lengths).
+        interval: seconds between consecutive samples.
+    Returns:
+        ``length`` (sum of the distances between consecutive samples: the trail's length), ``deviation`` (mean
+        distance of the samples from the straight segment from the first to the last sample, the "shortest
+        path" of Fig. 4.11a), ``max_velocity`` (largest distance between consecutive samples over ``interval``)
+        and ``mean_velocity`` (``length`` over the whole duration); lengths in the points' unit, velocities in
+        that unit per second.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 2:
+        raise ValueError(f"points must have shape (S >= 2, 2), got {pts.shape}")
+    if not interval > 0:
+        raise ValueError(f"interval must be > 0, got {interval!r}")
+    steps = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    a, b = pts[0], pts[-1]
+    ab = b - a
+    denom = float(ab @ ab)
+    t = np.clip((pts - a) @ ab / denom, 0.0, 1.0) if denom > 0 else np.zeros(len(pts))
+    deviation = np.linalg.norm(pts - (a + t[:, None] * ab), axis=1)
+    length = float(steps.sum())
+    return {"length": length, "deviation": float(deviation.mean()),
+            "max_velocity": float(steps.max() / interval), "mean_velocity": length / (interval * (len(pts) - 1))}
