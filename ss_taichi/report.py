@@ -6,7 +6,8 @@ thesis experiments, :mod:`ss_taichi.experiment.thesis`), robustness (successes o
 the tournament table (Tables 4.3 / 5.2 / 6.3), Tukey's HSD between algorithms, heatmaps of final positions of a
 typical run with their entropy H (Table 4.1) and the entropy of every run, and genomic complexity (Table 4.2);
 for the soft-robot runs: mean best fitness and explored feature-map bins per resolution and algorithm (95 % CI),
-fitness over generations and best fitness over resolution (Fig. 4.12-4.13). ``REPORT/index.md`` links everything;
+fitness over generations and best fitness over resolution (Fig. 4.12-4.13), robustness over distance thresholds
+(Fig. 4.14), explored bins and typical feature maps (Fig. 4.15-4.16) and the champions' trail metrics (Table 4.5). ``REPORT/index.md`` links everything;
 the sections of a domain without runs are left out.
 """
 
@@ -278,7 +279,8 @@ def _maze_report(store, cells: list[dict], rows: list[dict], out: Path, cell: fl
 # ---------------------------------------------------------------------------------------------- soft robots
 def _soft_report(store, cells: list[dict], rows: list[dict], out: Path) -> list[str]:
     """Soft-robot section: ``soft_fitness.{md,csv}`` (mean best fitness and explored bins, 95 % CI, per resolution
-    and algorithm), ``soft_generations.png`` (fitness over generations) and ``soft_resolutions.png``."""
+    and algorithm), ``soft_generations.png`` (fitness over generations), ``soft_resolutions.png``, then
+    :func:`_soft_robustness`, :func:`_soft_structures` and :func:`_soft_behaviour`."""
     from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415
 
     cells, instances, series, by = _group(cells, rows, "soft")
