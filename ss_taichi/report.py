@@ -317,6 +317,8 @@ def _soft_report(store, cells: list[dict], rows: list[dict], out: Path) -> list[
 
 def _soft_robustness(out: Path, instances, series, by) -> list[str]:
     """Fig. 4.14: runs whose fittest robot covers at least each distance threshold."""
+    from matplotlib.ticker import MaxNLocator  # noqa: PLC0415
+
     rows, csv_rows = [], []
     plt = _plt()
     nr, nc = _grid(len(instances))
@@ -331,8 +333,6 @@ def _soft_robustness(out: Path, instances, series, by) -> list[str]:
             csv_rows.append([inst, s.algorithm, s.variant, len(best)] + counts)
             ax.plot(SOFT_THRESHOLDS, counts, marker="o", ms=3, color=COLOURS.get(s.algorithm, "tab:brown"),
                     label=f"{s.name} ({len(best)} runs)")
-        from matplotlib.ticker import MaxNLocator  # noqa: PLC0415
-
         n_runs = max((len(by.get((inst, *s.key), [])) for s in series), default=1)
         ax.set_ylim(-0.02 * max(n_runs, 1), max(n_runs, 1) * 1.05)
         ax.yaxis.set_major_locator(MaxNLocator(integer=True))
