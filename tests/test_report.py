@@ -162,3 +162,14 @@ def test_report_of_a_tiny_soft_experiment(taichi_cpu, tmp_path):
             assert (b["resolution"], b["algorithm"]) == (r["resolution"], r["algorithm"])
             assert float(b["length"]) == pytest.approx(mean_with_ci(lengths)[0])
             assert runs[0]["metrics"]["sample_interval"] == pytest.approx(0.01)  # 100 Hz
+    # a store written before the champions' trails were kept: the table says so instead of failing
+    import shutil
+    import sqlite3
+
+    shutil.copytree(tmp_path / "d", tmp_path / "old")
+    with sqlite3.connect(tmp_path / "old" / "results.sqlite") as con:
+        con.execute("DELETE FROM arrays WHERE name = 'champion_trajectory'")
+    assert report_main([str(tmp_path / "old"), "--out", str(tmp_path / "rep_old")]) == 0
+    old_index = (tmp_path / "rep_old" / "index.md").read_text()
+    assert "did not record their champion's trajectory" in old_index
+    assert not (tmp_path / "rep_old" / "soft_behaviour.md").exists()
