@@ -164,6 +164,36 @@ def test_tiny_experiment_store_contents_rerun_and_more_runs(taichi_cpu, tmp_path
     assert run_exp(write(tmp_path, TINY.replace("k_ss = 10", "k_ss = 11"), "b.toml"), out) == 2
 
 
+def test_a_changed_maze_file_under_stored_results_is_refused(taichi_cpu, tmp_path, capsys):
+    import shutil
+
+    from ss_taichi.experiment.runner import instance_digest
+    from ss_taichi.experiment.store import Store
+
+    maze = tmp_path / "m.txt"
+    shutil.copy(Path(__file__).resolve().parents[1] / "mazes" / "medium.txt", maze)
+    text = TINY.replace('mazes = ["medium"]', 'mazes = ["m.txt"]').replace("runs = 3", "runs = 1")
+    path = write(tmp_path, text.replace('algorithms = ["ss", "ns"]', 'algorithms = ["ns"]'))
+    out = tmp_path / "out"
+    assert run_exp(path, out) == 0
+    cell = parse_experiment(path.read_text(), base=tmp_path).cells[0]
+    with Store(out) as store:
+        assert store.meta()[f"instance_digest:{cell.key}"] == instance_digest(cell)
+    original = maze.read_text()
+    lines = original.splitlines()
+    last = next(i for i in range(len(lines) - 1, -1, -1) if lines[i].strip() and not lines[i].startswith("#"))
+    ax, ay, bx, by = lines[last].split()
+    lines[last] = f"{ax} {ay} {float(bx) - 3} {by}"  # one wall 3 units shorter
+    maze.write_text("\n".join(lines) + "\n")
+    capsys.readouterr()
+    assert run_exp(path, out, "--runs", "2") == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "another version of its maze" in err[0] and cell.key in err[0]
+    maze.write_text(original)
+    assert run_exp(path, out, "--runs", "2") == 0  # the same maze again: resumes
+    assert instance_digest(dataclasses.replace(cell, domain="soft")) is None
+
+
 def test_a_store_from_before_a_new_parameter_stays_resumable(tmp_path):
     """A parameter added by a later version (here: removed from the stored JSON, as an older version wrote it) is
     no conflict while the cell leaves it at its default; a non-default value or a removed parameter is."""

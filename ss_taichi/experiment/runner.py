@@ -90,6 +90,21 @@ def resolve_instance(cell_or_source: Cell | str, name: str | None = None):
     return resolve_maze(source)
 
 
+def instance_digest(cell: Cell) -> str | None:
+    """SHA-256 of what a maze cell's instance *is* (its walls, start pose and goal, as float32 bytes), so that a
+    store notices when a maze file has changed under stored results; ``None`` for soft cells (their instance, the
+    resolution, is a parameter and already compared)."""
+    import hashlib  # noqa: PLC0415
+
+    import numpy as np  # noqa: PLC0415
+
+    if cell.domain != "maze":
+        return None
+    maze = resolve_instance(cell)
+    pose = np.array([*maze.start, maze.heading, *maze.goal], np.float32)
+    return hashlib.sha256(np.ascontiguousarray(maze.walls, np.float32).tobytes() + pose.tobytes()).hexdigest()
+
+
 class _MazeBatch:
     """The runs of a maze batch: :class:`~ss_taichi.evo.lockstep.LockstepRuns` on the cell's maze (as ``run maze``);
     its checkpoint is the pickled ``state_dict()``."""
@@ -349,6 +364,10 @@ def run_experiment(exp: Experiment, out: Path, *, backend: str = "local", addres
         if conflicts:
             raise InputError(out, "", f"holds results of cell {conflicts[0]} with other parameters or seed "
                              f"({len(conflicts)} such cells); use another --out")
+        changed = store.check_instances({c.key: instance_digest(c) for c in exp.cells})
+        if changed:
+            raise InputError(out, "", f"holds results of cell {changed[0]} run on another version of its maze (the "
+                             f"maze file changed; {len(changed)} such cells); use another --out")
         meta = store.meta()
         if "experiment" not in meta:
             store.set_meta(experiment=exp.name, experiment_file=exp.path, experiment_text=exp.text,

@@ -177,6 +177,22 @@ class Store:
                     conflicts.append(c.key)
         return conflicts
 
+    def check_instances(self, digests: dict[str, str | None]) -> list[str]:
+        """Compare each cell's instance digest (``cell key -> digest``, ``None`` = nothing to check) with the one
+        recorded in ``meta`` (``instance_digest:<cell>``) and record the ones not seen before. Returns the keys whose
+        recorded digest differs. Stores written before digests were recorded get them on their next run."""
+        changed = []
+        with self.transaction():
+            for key, digest in digests.items():
+                if digest is None:
+                    continue
+                row = self.db.execute("SELECT value FROM meta WHERE key = ?", (f"instance_digest:{key}",)).fetchone()
+                if row is None:
+                    self.db.execute("INSERT INTO meta VALUES (?, ?)", (f"instance_digest:{key}", digest))
+                elif row[0] != digest:
+                    changed.append(key)
+        return changed
+
     def cells(self) -> list[dict]:
         cur = self.db.execute("SELECT * FROM cells ORDER BY rowid")
         names = [d[0] for d in cur.description]
