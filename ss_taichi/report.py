@@ -7,8 +7,8 @@ the tournament table (Tables 4.3 / 5.2 / 6.3), Tukey's HSD between algorithms, h
 typical run with their entropy H (Table 4.1) and the entropy of every run, and genomic complexity (Table 4.2);
 for the soft-robot runs: mean best fitness and explored feature-map bins per resolution and algorithm (95 % CI),
 fitness over generations and best fitness over resolution (Fig. 4.12-4.13), robustness over distance thresholds
-(Fig. 4.14), explored bins and typical feature maps (Fig. 4.15-4.16) and the champions' trail metrics (Table 4.5). ``REPORT/index.md`` links everything;
-the sections of a domain without runs are left out.
+(Fig. 4.14), explored bins and typical feature maps (Fig. 4.15-4.16) and the champions' trail metrics (Table 4.5).
+``REPORT/index.md`` links everything; the sections of a domain without runs are left out.
 """
 
 from __future__ import annotations
@@ -363,7 +363,7 @@ def _soft_structures(store, out: Path, instances, series, by) -> list[str]:
     from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415
 
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(max(5.0, 1.1 * len(instances) * max(1, len(series)) * 0.45 + 2), 3.6))
+    fig, ax = plt.subplots(figsize=(max(5.0, 0.5 * len(instances) * max(1, len(series)) + 2), 3.6))
     width = 0.8 / max(1, len(series))
     x = np.arange(len(instances))
     for j, s in enumerate(series):

@@ -436,18 +436,18 @@ def local_competition(queries: np.ndarray, query_distance: np.ndarray, refs: np.
         return _lc_euclidean(queries, np.asarray(query_distance, np.float64), refs,
                              np.asarray(ref_distance, np.float64), n, count)
     d = pairwise_distance(queries, refs, metric)
-    flags = _lc_flags(np.asarray(query_distance, np.float64), np.asarray(ref_distance, np.float64)[None, :], count)
+    flags = _lc_flags(np.asarray(query_distance, np.float64)[:, None], np.asarray(ref_distance, np.float64)[None, :],
+                      count)
     return _lc_counts(d, flags, n, count)
 
 
 def _lc_flags(query_distance: np.ndarray, ref_distance: np.ndarray, count: str) -> np.ndarray:
-    """``(q, m)`` flags of the neighbours each query's score counts: closer to the goal (``"not_better"``, whose
-    score is ``n`` minus their number) or farther from it (``"worse"``, whose score is their number). Reference
-    distances of ``inf`` (padding) are never flagged."""
-    qd = query_distance[:, None]
+    """Flags (broadcast of the two distance arrays) of the neighbours a query's score counts: closer to the goal
+    (``"not_better"``, whose score is ``n`` minus their number) or farther from it (``"worse"``, whose score is
+    their number). Reference distances of ``inf`` (padding) are never flagged."""
     if count == "not_better":
-        return ref_distance < qd
-    return (ref_distance > qd) & np.isfinite(ref_distance)
+        return ref_distance < query_distance
+    return (ref_distance > query_distance) & np.isfinite(ref_distance)
 
 
 def _lc_score(n: int, counted: np.ndarray, count: str) -> np.ndarray:
@@ -483,7 +483,7 @@ def _lc_euclidean(queries: np.ndarray, query_distance: np.ndarray, refs: np.ndar
     n_eq = np.bincount(rows[eq], minlength=q)
     eq_rank = np.cumsum(eq) - np.repeat(np.cumsum(n_eq) - n_eq, np.bincount(rows, minlength=q))  # 1, 2, .. in a row
     chosen = near | (eq & (eq_rank <= need[rows]))
-    chosen &= _lc_flags(query_distance[rows], ref_distance[cols][:, None], count)[:, 0]
+    chosen &= _lc_flags(query_distance[rows], ref_distance[cols], count)
     return _lc_score(n, np.bincount(rows[chosen], minlength=q), count)
 
 
@@ -666,7 +666,7 @@ class MultiObjectiveScorer(Scorer):
         np.sqrt(d, out=d)
         if np.isnan(d).any() or not np.isfinite(d[np.isfinite(rx)]).all():
             return None  # NaN, or a real reference at distance inf, would not sort as it does alone
-        return list(_lc_counts(d, _lc_flags(qd, rd, self.lc.count), self.lc.n, self.lc.count)[:, None])
+        return list(_lc_counts(d, _lc_flags(qd[:, None], rd, self.lc.count), self.lc.n, self.lc.count)[:, None])
 
     def score(self, states, batches, rngs, *, rescore):
         objs = set(self.objectives)
