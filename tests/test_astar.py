@@ -41,6 +41,32 @@ def test_path_never_passes_closer_than_the_clearance():
     assert point_segment_distance(result.path, maze.walls).min() >= 0.75
 
 
+def test_octile_metric_prices_diagonals_at_sqrt2():
+    # open box: max + (sqrt 2 - 1) * min of the coordinate differences
+    assert shortest_path(box_maze(), metric="octile").length == pytest.approx(80 * np.sqrt(2))
+    assert shortest_path(box_maze(goal=(90, 30)), metric="octile").length == pytest.approx(60 + 20 * np.sqrt(2))
+    # the detour below the wall: (10,10) -> (50,81) is 40 diagonal + 31 straight moves, and back the same
+    maze = box_maze(extra=[(50, 0, 50, 80)], start=(10, 10), goal=(90, 10))
+    result = shortest_path(maze, metric="octile")
+    assert result.length == pytest.approx(2 * (40 * np.sqrt(2) + 31))
+    moves = np.abs(np.diff(result.path, axis=0))
+    assert moves.max() == 1 and result.length == pytest.approx(moves.sum(axis=1).astype(bool).sum()
+                                                                + (np.sqrt(2) - 1) * (moves.min(axis=1) == 1).sum())
+
+
+@pytest.mark.parametrize("name", ["medium", "hard"])
+def test_octile_length_lies_between_chebyshev_and_sqrt2_times_it(name):
+    maze = resolve_maze(name)
+    chebyshev = shortest_path(maze).length
+    octile = shortest_path(maze, metric="octile").length
+    assert chebyshev < octile < np.sqrt(2) * chebyshev
+
+
+def test_unknown_metric_is_rejected():
+    with pytest.raises(ValueError, match="metric"):
+        shortest_path(box_maze(), metric="manhattan")
+
+
 def test_closed_wall_is_unreachable():
     result = shortest_path(box_maze(extra=[(50, 0, 50, 100)]))
     assert not result.solvable and result.length == float("inf")

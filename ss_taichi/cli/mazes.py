@@ -21,6 +21,9 @@ def add_parser(subparsers) -> None:
     path.add_argument("maze", help="authored maze name (medium, hard, very_hard, extremely_hard) or a maze file")
     path.add_argument("--clearance", type=float, default=None,
                       help="minimum distance of grid points from walls (default 0.75; see docs/maze.md)")
+    path.add_argument("--metric", choices=("chebyshev", "octile"), default="chebyshev",
+                      help="chebyshev: every move 1 unit, the thesis' complexity (default); octile: diagonals "
+                      "sqrt(2), the travel length (with --clearance 8, the robot radius; docs/maze.md)")
     path.add_argument("--json", action="store_true", help="print {length, path} as JSON")
     path.set_defaults(func=_path)
 
@@ -88,12 +91,13 @@ def _path(args: argparse.Namespace) -> int:
     if not clearance > 0:
         raise InputError("--clearance", "", f"expected a positive number, got {clearance}")
     maze = resolve_maze(args.maze)
-    result = shortest_path(maze, clearance)
+    result = shortest_path(maze, clearance, args.metric)
     length = result.length if result.solvable else None
     if args.json:
-        print_json({"maze": maze.name, "length": length, "clearance": clearance, "path": result.path.tolist()})
+        print_json({"maze": maze.name, "length": length, "clearance": clearance, "metric": args.metric,
+                    "path": result.path.tolist()})
     else:
-        print("unreachable" if length is None else f"{length:g}")
+        print("unreachable" if length is None else f"{round(length, 1):g}")
     return 0 if result.solvable else 1
 
 

@@ -10,6 +10,11 @@ thesis does not say how it measured, see docs/maze.md):
 * 8-connected moves, every move (diagonal too) costing 1 unit -- the Chebyshev metric, so the
   Chebyshev distance to the goal is an exact-admissible, consistent heuristic;
 * start and goal are rounded to the nearest grid point; the robot radius is ignored.
+
+``metric="octile"`` prices a diagonal move at sqrt(2) instead: the grid's approximation of the Euclidean
+length a robot must travel. With ``clearance`` at the robot radius (8) it is the *travel length* we use to
+judge whether an episode leaves a robot enough steps (docs/maze.md, "Designing mazes"); it is not the
+thesis' complexity measure.
 """
 
 from __future__ import annotations
@@ -21,10 +26,12 @@ import numpy as np
 
 from ss_taichi.maze.mazes import Maze, point_segment_distance
 
-__all__ = ["PathResult", "free_grid", "shortest_path", "DEFAULT_CLEARANCE"]
+__all__ = ["PathResult", "free_grid", "shortest_path", "DEFAULT_CLEARANCE", "METRICS"]
 
 DEFAULT_CLEARANCE = 0.75
+METRICS = ("chebyshev", "octile")
 _MOVES = ((1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1))
+_SQRT2 = float(np.sqrt(2.0))
 
 
 @dataclass(frozen=True)
@@ -54,8 +61,15 @@ def free_grid(maze: Maze, clearance: float = DEFAULT_CLEARANCE) -> tuple[np.ndar
     return free.reshape(gy.shape), x0, y0
 
 
-def shortest_path(maze: Maze, clearance: float = DEFAULT_CLEARANCE) -> PathResult:
-    """A* from ``maze.start`` to ``maze.goal`` under the convention in the module docstring."""
+def shortest_path(maze: Maze, clearance: float = DEFAULT_CLEARANCE, metric: str = "chebyshev") -> PathResult:
+    """A* from ``maze.start`` to ``maze.goal`` under the convention in the module docstring.
+
+    ``metric``: ``"chebyshev"`` (every move costs 1; the thesis' measure) or ``"octile"`` (diagonals cost
+    sqrt(2)). Each heuristic is the exact distance on the open grid, so both are admissible and consistent.
+    """
+    if metric not in METRICS:
+        raise ValueError(f"metric must be one of {METRICS}, got {metric!r}")
+    diagonal = 1.0 if metric == "chebyshev" else _SQRT2
     free, x0, y0 = free_grid(maze, clearance)
     ny, nx = free.shape
     start = (int(round(maze.start[0])) - x0, int(round(maze.start[1])) - y0)
@@ -64,10 +78,15 @@ def shortest_path(maze: Maze, clearance: float = DEFAULT_CLEARANCE) -> PathResul
         if not (0 <= point[0] < nx and 0 <= point[1] < ny) or not free[point[1], point[0]]:
             return PathResult(float("inf"), np.zeros((0, 2)))
     gx, gy = goal
-    best = np.full(free.shape, np.iinfo(np.int32).max, np.int32)
+
+    def heuristic(x: int, y: int) -> float:
+        dx, dy = abs(x - gx), abs(y - gy)
+        return max(dx, dy) + (diagonal - 1.0) * min(dx, dy)
+
+    best = np.full(free.shape, np.inf)
     parent = np.full(free.shape, -1, np.int64)
-    best[start[1], start[0]] = 0
-    heap = [(max(abs(start[0] - gx), abs(start[1] - gy)), 0, start[0], start[1])]
+    best[start[1], start[0]] = 0.0
+    heap = [(heuristic(*start), 0.0, start[0], start[1])]
     while heap:
         _, cost, x, y = heapq.heappop(heap)
         if cost > best[y, x]:
@@ -76,11 +95,12 @@ def shortest_path(maze: Maze, clearance: float = DEFAULT_CLEARANCE) -> PathResul
             break
         for dx, dy in _MOVES:
             u, v = x + dx, y + dy
-            if 0 <= u < nx and 0 <= v < ny and free[v, u] and cost + 1 < best[v, u]:
-                best[v, u] = cost + 1
+            step = diagonal if dx and dy else 1.0
+            if 0 <= u < nx and 0 <= v < ny and free[v, u] and cost + step < best[v, u]:
+                best[v, u] = cost + step
                 parent[v, u] = y * nx + x
-                heapq.heappush(heap, (cost + 1 + max(abs(u - gx), abs(v - gy)), cost + 1, u, v))
-    if best[gy, gx] == np.iinfo(np.int32).max:
+                heapq.heappush(heap, (cost + step + heuristic(u, v), cost + step, u, v))
+    if not np.isfinite(best[gy, gx]):
         return PathResult(float("inf"), np.zeros((0, 2)))
     path = [(gx, gy)]
     node = parent[gy, gx]
