@@ -50,8 +50,9 @@ def test_octile_metric_prices_diagonals_at_sqrt2():
     result = shortest_path(maze, metric="octile")
     assert result.length == pytest.approx(2 * (40 * np.sqrt(2) + 31))
     moves = np.abs(np.diff(result.path, axis=0))
-    assert moves.max() == 1 and result.length == pytest.approx(moves.sum(axis=1).astype(bool).sum()
-                                                                + (np.sqrt(2) - 1) * (moves.min(axis=1) == 1).sum())
+    # the reported length is the cost of the returned moves: sqrt(2) per diagonal, 1 per straight move
+    assert moves.max() == 1
+    assert result.length == pytest.approx(np.where(moves.min(axis=1) == 1, np.sqrt(2), 1.0).sum())
 
 
 @pytest.mark.parametrize("name", ["medium", "hard"])

@@ -14,6 +14,8 @@ __all__ = ["add_parser"]
 
 
 def add_parser(subparsers) -> None:
+    from ss_taichi.maze.astar import METRICS  # noqa: PLC0415
+
     parser = subparsers.add_parser("mazes", help="maze utilities: A* path length, generator, drawing")
     sub = parser.add_subparsers(dest="mazes_command", metavar="ACTION", required=True)
 
@@ -21,7 +23,7 @@ def add_parser(subparsers) -> None:
     path.add_argument("maze", help="authored maze name (medium, hard, very_hard, extremely_hard) or a maze file")
     path.add_argument("--clearance", type=float, default=None,
                       help="minimum distance of grid points from walls (default 0.75; see docs/maze.md)")
-    path.add_argument("--metric", choices=("chebyshev", "octile"), default="chebyshev",
+    path.add_argument("--metric", choices=METRICS, default="chebyshev",
                       help="chebyshev: every move 1 unit, the thesis' complexity (default); octile: diagonals "
                       "sqrt(2), the travel length (with --clearance 8, the robot radius; docs/maze.md)")
     path.add_argument("--json", action="store_true", help="print {length, path} as JSON")

@@ -13,7 +13,7 @@ thesis does not say how it measured, see docs/maze.md):
 
 ``metric="octile"`` prices a diagonal move at sqrt(2) instead: the grid's approximation of the Euclidean
 length a robot must travel. With ``clearance`` at the robot radius (8) it is the *travel length* we use to
-judge whether an episode leaves a robot enough steps (docs/maze.md, "Designing mazes"); it is not the
+judge whether an episode leaves a robot enough steps (docs/maze.md, "Travel length, for designing mazes"); it is not the
 thesis' complexity measure.
 """
 
