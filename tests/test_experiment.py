@@ -179,7 +179,7 @@ def test_a_changed_maze_file_under_stored_results_is_refused(taichi_cpu, tmp_pat
     cell = parse_experiment(path.read_text(), base=tmp_path).cells[0]
     with Store(out) as store:
         assert store.meta()[f"instance_digest:{cell.key}"] == instance_digest(cell)
-    original = maze.read_text()
+    original, original_digest = maze.read_text(), instance_digest(cell)
     lines = original.splitlines()
     last = next(i for i in range(len(lines) - 1, -1, -1) if lines[i].strip() and not lines[i].startswith("#"))
     ax, ay, bx, by = lines[last].split()
@@ -191,6 +191,17 @@ def test_a_changed_maze_file_under_stored_results_is_refused(taichi_cpu, tmp_pat
     assert len(err) == 1 and "another version of its maze" in err[0] and cell.key in err[0]
     maze.write_text(original)
     assert run_exp(path, out, "--runs", "2") == 0  # the same maze again: resumes
+    with Store(out) as store:
+        assert [r["run_index"] for r in store.runs(cell=cell.key)] == [0, 1]
+    maze.write_text("\n".join(lines) + "\n")  # changed again; this time its results are discarded and rerun
+    capsys.readouterr()
+    assert run_exp(path, out, "--runs", "1", "--discard-changed") == 0
+    assert "discarded 2 runs of 1 cells whose maze file changed" in capsys.readouterr().err
+    with Store(out) as store:
+        assert store.meta()[f"instance_digest:{cell.key}"] == instance_digest(cell) != original_digest
+        after = store.runs(cell=cell.key)
+    assert [r["run_index"] for r in after] == [0]  # both old runs deleted, run 0 run again on the changed maze
+    assert run_exp(path, out, "--runs", "1") == 0  # and the store now resumes on the changed maze
     assert instance_digest(dataclasses.replace(cell, domain="soft")) is None
 
 

@@ -40,6 +40,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--checkpoint-every", type=float, default=300.0,
                    help="seconds between checkpoints of a running batch in the store (local backend; default 300)")
     p.add_argument("--dry-run", action="store_true", help="list the cells and pending runs, run nothing")
+    p.add_argument("--discard-changed", action="store_true",
+                   help="delete the stored results of cells whose maze file changed since they ran, and rerun them "
+                        "(without it such a store is refused)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_arch_flag(p)
     p.set_defaults(func=_run)
@@ -89,7 +92,8 @@ def _run(args: argparse.Namespace) -> int:
     try:
         summary = run_experiment(exp, args.out, backend=args.backend, address=args.address, batch_runs=args.batch_runs,
                                  arch=args.arch, threads=args.threads, progress=not args.no_progress,
-                                 ray_workers=args.ray_workers, checkpoint_every=args.checkpoint_every)
+                                 ray_workers=args.ray_workers, checkpoint_every=args.checkpoint_every,
+                                 discard_changed=args.discard_changed)
     except KeyboardInterrupt:
         print(f"interrupted: finished runs are stored; repeat the command to resume ({args.out})", file=sys.stderr)
         return 130

@@ -354,8 +354,13 @@ class Progress:
 # ---------------------------------------------------------------------------------------------- backends
 def run_experiment(exp: Experiment, out: Path, *, backend: str = "local", address: str | None = None,
                    batch_runs: int | None = None, arch: str = "cpu", threads: int | None = None,
-                   progress: bool = True, ray_workers: int | None = None, checkpoint_every: float = 300.0) -> dict:
-    """Run every pending run of ``exp`` into ``out/results.sqlite``; returns counts and timings."""
+                   progress: bool = True, ray_workers: int | None = None, checkpoint_every: float = 300.0,
+                   discard_changed: bool = False) -> dict:
+    """Run every pending run of ``exp`` into ``out/results.sqlite``; returns counts and timings.
+
+    ``discard_changed``: delete the stored results of cells whose maze file changed since they ran (otherwise such a
+    store is refused), then run those cells afresh.
+    """
     from ss_taichi import __version__  # noqa: PLC0415
 
     began = time.perf_counter()
@@ -364,10 +369,17 @@ def run_experiment(exp: Experiment, out: Path, *, backend: str = "local", addres
         if conflicts:
             raise InputError(out, "", f"holds results of cell {conflicts[0]} with other parameters or seed "
                              f"({len(conflicts)} such cells); use another --out")
-        changed = store.check_instances({c.key: instance_digest(c) for c in exp.cells})
-        if changed:
+        digests = {c.key: instance_digest(c) for c in exp.cells}
+        changed = store.check_instances(digests)
+        if changed and not discard_changed:
             raise InputError(out, "", f"holds results of cell {changed[0]} run on another version of its maze (the "
-                             f"maze file changed; {len(changed)} such cells); use another --out")
+                             f"maze file changed; {len(changed)} such cells); use another --out, or "
+                             f"--discard-changed to delete those cells' results")
+        if changed:
+            deleted = store.discard_cells(changed)
+            store.check_instances({key: digests[key] for key in changed})  # record the new mazes' digests
+            print(f"discarded {deleted} runs of {len(changed)} cells whose maze file changed: {', '.join(changed)}",
+                  file=sys.stderr)
         meta = store.meta()
         if "experiment" not in meta:
             store.set_meta(experiment=exp.name, experiment_file=exp.path, experiment_text=exp.text,

@@ -193,6 +193,18 @@ class Store:
                     changed.append(key)
         return changed
 
+    def discard_cells(self, keys: Iterable[str]) -> int:
+        """Delete everything stored for these cells -- runs, arrays, checkpoints and their instance digest -- but keep
+        their registration (same parameters). One transaction; returns the number of runs deleted."""
+        deleted = 0
+        with self.transaction():
+            for key in keys:
+                deleted += self.db.execute("DELETE FROM runs WHERE cell = ?", (key,)).rowcount
+                self.db.execute("DELETE FROM arrays WHERE cell = ?", (key,))
+                self.db.execute("DELETE FROM checkpoints WHERE cell = ?", (key,))
+                self.db.execute("DELETE FROM meta WHERE key = ?", (f"instance_digest:{key}",))
+        return deleted
+
     def cells(self) -> list[dict]:
         cur = self.db.execute("SELECT * FROM cells ORDER BY rowid")
         names = [d[0] for d in cur.description]
