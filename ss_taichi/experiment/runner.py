@@ -376,8 +376,7 @@ def run_experiment(exp: Experiment, out: Path, *, backend: str = "local", addres
                              f"maze file changed; {len(changed)} such cells); use another --out, or "
                              f"--discard-changed to delete those cells' results")
         if changed:
-            deleted = store.discard_cells(changed)
-            store.check_instances({key: digests[key] for key in changed})  # record the new mazes' digests
+            deleted = store.discard_cells({key: digests[key] for key in changed})
             print(f"discarded {deleted} runs of {len(changed)} cells whose maze file changed: {', '.join(changed)}",
                   file=sys.stderr)
         meta = store.meta()

@@ -193,16 +193,17 @@ class Store:
                     changed.append(key)
         return changed
 
-    def discard_cells(self, keys: Iterable[str]) -> int:
-        """Delete everything stored for these cells -- runs, arrays, checkpoints and their instance digest -- but keep
-        their registration (same parameters). One transaction; returns the number of runs deleted."""
+    def discard_cells(self, digests: dict[str, str]) -> int:
+        """Delete everything stored for these cells (``cell key -> its maze's new digest``) -- runs, arrays and
+        checkpoints -- and record the new digest; their registration (same parameters) stays. One transaction, so a
+        kill leaves either the old results or none; returns the number of runs deleted."""
         deleted = 0
         with self.transaction():
-            for key in keys:
+            for key, digest in digests.items():
                 deleted += self.db.execute("DELETE FROM runs WHERE cell = ?", (key,)).rowcount
                 self.db.execute("DELETE FROM arrays WHERE cell = ?", (key,))
                 self.db.execute("DELETE FROM checkpoints WHERE cell = ?", (key,))
-                self.db.execute("DELETE FROM meta WHERE key = ?", (f"instance_digest:{key}",))
+                self.db.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (f"instance_digest:{key}", digest))
         return deleted
 
     def cells(self) -> list[dict]:
