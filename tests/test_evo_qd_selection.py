@@ -164,6 +164,44 @@ def test_tournament_runs_each_algorithm_once_and_resumes(tmp_path):
     before = dict(calls)
     tournament(["ns", "ns-lc"], files, 2, 3, out, overrides=over, evaluator_factory=fac, log=lambda s: None)
     assert calls == before  # finished algorithms are not run again
+    with pytest.raises(ValueError, match="other parameters"):
+        tournament(["ns", "ns-lc"], files, 3, 3, out, overrides=over, evaluator_factory=fac, log=lambda s: None)
+
+
+def test_tournament_split_over_calls_equals_one_call(tmp_path):
+    """Two calls with disjoint algorithms into one folder (two processes or machines), then a call naming all of
+    them, give the table of a single call and run nothing twice."""
+    from ss_taichi.maze.generator import generate_mazes
+    from ss_taichi.maze.selection import tournament
+
+    files = []
+    for m in generate_mazes(3, (5, 6), 1):
+        m.save(tmp_path / f"{m.name}.txt")
+        files.append(tmp_path / f"{m.name}.txt")
+    patterns = {"ns": "os", "ns-lc": "ns-lc", "ss-lc": "x"}
+
+    def factory(calls):
+        return lambda algorithm, mazes, ids, runs, steps: FakeEvaluator(patterns[algorithm], ids, runs, calls)
+
+    over = {"population_size": 12, "generations": 2}
+    algos = ["ns", "ns-lc", "ss-lc"]
+    whole_calls: dict = {}
+    whole = tournament(algos, files, 2, 3, tmp_path / "one", overrides=over, evaluator_factory=factory(whole_calls),
+                       log=lambda s: None)
+    split_calls: dict = {}
+    out = tmp_path / "split"
+    tournament(["ns", "ns-lc"], files, 2, 3, out, overrides=over, evaluator_factory=factory(split_calls),
+               log=lambda s: None)
+    tournament(["ss-lc", "ns"], files, 2, 3, out, overrides=over, evaluator_factory=factory(split_calls),
+               log=lambda s: None)
+    before = dict(split_calls)
+    merged = tournament(algos, files, 2, 3, out, overrides=over, evaluator_factory=factory(split_calls),
+                        log=lambda s: None)
+    assert split_calls == before  # the last call only read results
+    assert merged["results"] == whole["results"]
+    assert (out / "tournament.md").read_text() == (tmp_path / "one" / "tournament.md").read_text()
+    assert (out / "successes.csv").read_text() == (tmp_path / "one" / "successes.csv").read_text()
+    assert not list(out.glob("checkpoint*"))
 
 
 def test_phase_checkpoint_resumes_exactly(tmp_path):

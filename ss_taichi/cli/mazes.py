@@ -68,7 +68,8 @@ def add_parser(subparsers) -> None:
                           "mazes where the row algorithm has strictly more successes); resumable")
     tour.add_argument("mazes", type=Path, help="folder of maze files (e.g. a `mazes select` output)")
     tour.add_argument("--algos", default="ns,ns-lc,nss-lc,ss-lc,ns-ss-lc",
-                      help="comma-separated algorithms (default ns,ns-lc,nss-lc,ss-lc,ns-ss-lc)")
+                      help="comma-separated algorithms (default ns,ns-lc,nss-lc,ss-lc,ns-ss-lc); processes "
+                      "with disjoint --algos may share one --out, and a last call naming them all writes the table")
     tour.add_argument("--runs", type=int, default=50, help="runs per algorithm and maze (default 50)")
     tour.add_argument("--seed", type=int, required=True, help="root seed")
     tour.add_argument("--out", type=Path, required=True, help="output folder; rerun the same command to resume")

@@ -315,43 +315,60 @@ def tournament(algorithms: Sequence[str], maze_files: Sequence[Path], runs: int,
                overrides: dict | None = None, sensor_layout: str = "lehman2011", checkpoint_every: float = 60.0,
                log: Callable[[str], None] = print, evaluator_factory: Callable | None = None) -> dict:
     """Run every algorithm ``runs`` times on every maze (one driver per algorithm, all mazes together) and write
-    ``out/successes.csv`` and ``out/tournament.md`` (thesis Table 6.3). Resumable per algorithm
-    (``out/tournament.json``) and within one (``out/checkpoint.pkl``)."""
+    ``out/successes.csv`` and ``out/tournament.md`` (thesis Table 6.3) for ``algorithms``.
+
+    Each algorithm keeps its own files: its results in ``out/results/ALGO.json`` once it has finished and its
+    running driver in ``out/checkpoint-ALGO.pkl``, so a killed call resumes without repeating finished algorithms,
+    and several processes (or machines sharing the folder) may run disjoint ``algorithms`` into the same ``out``;
+    a last call naming them all finds every result and writes the full table. Run seeds depend on the root seed,
+    the algorithm's name and the maze index only, never on which call ran it. ``out/tournament.json`` holds the
+    parameters every call must share (mazes, runs, seed, overrides, sensor layout) and the seconds per algorithm.
+    Returns ``{"config": ..., "results": {algorithm: {maze name: result}}, "seconds": {...}}``.
+    """
     from ss_taichi.maze.mazes import load_maze  # noqa: PLC0415
 
     out.mkdir(parents=True, exist_ok=True)
+    (out / "results").mkdir(exist_ok=True)
     mazes = [load_maze(f) for f in maze_files]
-    config = {"algorithms": list(algorithms), "mazes": [m.name for m in mazes], "runs": runs, "seed": seed,
-              "overrides": overrides or {}, "sensor_layout": sensor_layout}
+    config = {"mazes": [m.name for m in mazes], "runs": runs, "seed": seed, "overrides": overrides or {},
+              "sensor_layout": sensor_layout}
     path = out / "tournament.json"
-    state = json.loads(path.read_text()) if path.exists() else {"config": config, "results": {}}
-    if state["config"] != config:
-        raise ValueError(f"{path} was written with other parameters; use another --out or the same flags")
+    if path.exists():
+        if json.loads(path.read_text())["config"] != config:
+            raise ValueError(f"{path} was written with other parameters; use another --out or the same flags")
+    else:
+        atomic_write(path, (json.dumps({"config": config}, indent=1) + "\n").encode())
     ids = list(range(len(mazes)))
+    results, seconds = {}, {}
     for algo in algorithms:
-        if algo in state["results"]:
+        result_file = out / "results" / f"{algo}.json"
+        if result_file.exists():
+            done = json.loads(result_file.read_text())
+            results[algo], seconds[algo] = done["results"], done["seconds"]
             continue
         p = apply_overrides(defaults_for("generated", algo), {"stop_at_solution": True, "record_positions": False,
                                                               **(overrides or {})})
         t0 = time.perf_counter()
         ev = None if evaluator_factory is None else evaluator_factory(algo, mazes, ids, runs, p.episode_steps)
-        res = run_on_mazes(p, mazes, ids, runs, algorithm_seed(seed, algo), checkpoint=out / CHECKPOINT,
+        checkpoint = out / f"checkpoint-{algo}.pkl"
+        res = run_on_mazes(p, mazes, ids, runs, algorithm_seed(seed, algo), checkpoint=checkpoint,
                            checkpoint_every=checkpoint_every, tag=f"tournament:{algo}", sensor_layout=sensor_layout,
                            evaluator=ev)
-        state["results"][algo] = {mazes[i].name: r for i, r in res.items()}
-        state.setdefault("seconds", {})[algo] = time.perf_counter() - t0
-        atomic_write(path, (json.dumps(state, indent=1) + "\n").encode())
-        if (out / CHECKPOINT).exists():
-            (out / CHECKPOINT).unlink()
+        results[algo] = {mazes[i].name: r for i, r in res.items()}
+        seconds[algo] = time.perf_counter() - t0
+        atomic_write(result_file, (json.dumps({"results": results[algo], "seconds": seconds[algo]}, indent=1)
+                                   + "\n").encode())
+        if checkpoint.exists():
+            checkpoint.unlink()
         log(f"{algo}: " + ", ".join(f"{mazes[i].name} {r['successes']}/{runs}" for i, r in res.items()))
     names = [m.name for m in mazes]
     with open(out / "successes.csv", "w") as handle:
         handle.write("maze," + ",".join(algorithms) + "\n")
         for n in names:
-            handle.write(n + "," + ",".join(str(state["results"][a][n]["successes"]) for a in algorithms) + "\n")
+            handle.write(n + "," + ",".join(str(results[a][n]["successes"]) for a in algorithms) + "\n")
     (out / "tournament.md").write_text(tournament_table(
-        {a: [state["results"][a][n]["successes"] for n in names] for a in algorithms}) + "\n")
-    return state
+        {a: [results[a][n]["successes"] for n in names] for a in algorithms}) + "\n")
+    return {"config": config, "results": results, "seconds": seconds}
 
 
 def tournament_table(successes: dict[str, Sequence[int]]) -> str:
