@@ -301,11 +301,13 @@ def straight(taichi_cpu, tmp_path_factory):
         return path, result_snapshot(store)
 
 
-def _kill_and_resume(path: Path, out: Path, kills: int, seed: int) -> int:
+def _kill_and_resume(path: Path, out: Path, kills: int, seed: int) -> tuple[int, Path]:
     """Start the experiment in a subprocess, SIGKILL it at random moments ``kills`` times, then let it finish.
 
     The moments are random fractions of the time an uninterrupted subprocess takes on this machine, so that the
-    first kill always lands before the end however fast or slow the machine is."""
+    first kill lands before the end however fast or slow the machine is; when the machine's load changes so much
+    that every attempt finished before its kill, it starts again in a fresh folder with the moments scaled down.
+    Returns the number of kills that landed and the folder of the attempt that was killed."""
     rng = random.Random(seed)
 
     def command(target: Path) -> list[str]:
@@ -317,25 +319,30 @@ def _kill_and_resume(path: Path, out: Path, kills: int, seed: int) -> int:
     assert subprocess.run(command(out.parent / f"{out.name}-timing"), cwd=REPO, env=env,
                           capture_output=True).returncode == 0
     duration = time.perf_counter() - start
-    cmd = command(out)
-    killed = 0
-    for _ in range(kills):
-        proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        time.sleep(rng.uniform(0.3, 0.8) * duration)
-        if proc.poll() is None:
-            os.kill(proc.pid, signal.SIGKILL)
-            killed += 1
-        proc.wait()
-    assert subprocess.run(cmd, cwd=REPO, env=env, capture_output=True).returncode == 0
-    return killed
+    for attempt, scale in enumerate((1.0, 0.5, 0.25, 0.1)):
+        target = out.parent / f"{out.name}-{attempt}"
+        cmd = command(target)
+        killed = 0
+        for _ in range(kills):
+            proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            time.sleep(rng.uniform(0.3, 0.8) * duration * scale)
+            if proc.poll() is None:
+                os.kill(proc.pid, signal.SIGKILL)
+                killed += 1
+            proc.wait()
+        assert subprocess.run(cmd, cwd=REPO, env=env, capture_output=True).returncode == 0
+        if killed:
+            break
+    return killed, target
 
 
 @pytest.mark.parametrize("kills", [2, pytest.param(6, marks=[pytest.mark.slow, pytest.mark.skipif(
     not FULL, reason="six kills only with SS_TAICHI_FULL=1")])])
 def test_killed_at_random_moments_and_resumed_equals_uninterrupted(straight, tmp_path, kills):
     path, sa = straight
-    assert _kill_and_resume(path, tmp_path / "killed", kills, seed=kills) >= 1
-    with Store(tmp_path / "killed") as b:
+    killed, out = _kill_and_resume(path, tmp_path / "killed", kills, seed=kills)
+    assert killed >= 1
+    with Store(out) as b:
         sb = result_snapshot(b)
     assert len(sa) == 8 and snapshots_equal(sa, sb)
 
