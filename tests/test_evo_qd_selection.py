@@ -139,14 +139,21 @@ def test_cli_qd_run_and_select_resume(taichi_cpu, tmp_path, capsys):
     assert len(err) == 1 and "--indices" in err[0] and "0-1" in err[0]
 
 
-def test_tournament_runs_each_algorithm_once_and_resumes(tmp_path):
+def _three_maze_files(folder):
+    """Three small generated mazes saved as files in ``folder``."""
     from ss_taichi.maze.generator import generate_mazes
-    from ss_taichi.maze.selection import tournament
 
     files = []
     for m in generate_mazes(3, (5, 6), 1):
-        m.save(tmp_path / f"{m.name}.txt")
-        files.append(tmp_path / f"{m.name}.txt")
+        m.save(folder / f"{m.name}.txt")
+        files.append(folder / f"{m.name}.txt")
+    return files
+
+
+def test_tournament_runs_each_algorithm_once_and_resumes(tmp_path):
+    from ss_taichi.maze.selection import tournament
+
+    files = _three_maze_files(tmp_path)
     calls: dict = {}
 
     def fac(algorithm, mazes, ids, runs, steps):
@@ -171,13 +178,9 @@ def test_tournament_runs_each_algorithm_once_and_resumes(tmp_path):
 def test_tournament_split_over_calls_equals_one_call(tmp_path):
     """Two calls with disjoint algorithms into one folder (two processes or machines), then a call naming all of
     them, give the table of a single call and run nothing twice."""
-    from ss_taichi.maze.generator import generate_mazes
     from ss_taichi.maze.selection import tournament
 
-    files = []
-    for m in generate_mazes(3, (5, 6), 1):
-        m.save(tmp_path / f"{m.name}.txt")
-        files.append(tmp_path / f"{m.name}.txt")
+    files = _three_maze_files(tmp_path)
     patterns = {"ns": "os", "ns-lc": "ns-lc", "ss-lc": "x"}
 
     def factory(calls):

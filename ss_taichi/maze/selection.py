@@ -322,7 +322,8 @@ def tournament(algorithms: Sequence[str], maze_files: Sequence[Path], runs: int,
     and several processes (or machines sharing the folder) may run disjoint ``algorithms`` into the same ``out``;
     a last call naming them all finds every result and writes the full table. Run seeds depend on the root seed,
     the algorithm's name and the maze index only, never on which call ran it. ``out/tournament.json`` holds the
-    parameters every call must share (mazes, runs, seed, overrides, sensor layout) and the seconds per algorithm.
+    parameters every call must share (mazes, runs, seed, overrides, sensor layout); each ``results/ALGO.json``
+    also records the seconds its run took.
     Returns ``{"config": ..., "results": {algorithm: {maze name: result}}, "seconds": {...}}``.
     """
     from ss_taichi.maze.mazes import load_maze  # noqa: PLC0415
