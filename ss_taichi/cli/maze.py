@@ -13,7 +13,6 @@ import argparse
 import dataclasses
 import json
 import math
-import pickle
 import signal
 import sys
 import time
@@ -22,6 +21,7 @@ from pathlib import Path
 from ss_taichi.files import atomic_write
 from ss_taichi.cli.common import add_arch_flag, add_search_flags, open_run_dir, require_positive, start_runtime
 from ss_taichi.errors import InputError
+from ss_taichi import pickles
 
 __all__ = ["add_parser"]
 
@@ -138,7 +138,7 @@ def _make_driver(args, params, evaluator, seed: int):
     from ss_taichi.evo.parallel import ParallelLockstepRuns  # noqa: PLC0415
 
     if args.resume:
-        state = pickle.loads((args.out / CHECKPOINT).read_bytes())
+        state = pickles.loads((args.out / CHECKPOINT).read_bytes())
         loader = ParallelLockstepRuns if "parallel" in state else LockstepRuns
         return loader.from_state_dict(state, evaluator)
     if args.workers > 1:
@@ -156,7 +156,7 @@ def _drive(args, params, driver, maze) -> int:
     done_before = driver.evaluations
 
     def checkpoint() -> None:
-        atomic_write(args.out / CHECKPOINT, pickle.dumps(driver.state_dict(), protocol=pickle.HIGHEST_PROTOCOL))
+        atomic_write(args.out / CHECKPOINT, pickles.dumps(driver.state_dict()))
 
     previous_term = signal.signal(signal.SIGTERM, _terminate)
     rounds = 0

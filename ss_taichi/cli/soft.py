@@ -19,7 +19,6 @@ import argparse
 import csv
 import dataclasses
 import json
-import pickle
 import signal
 import sys
 import time
@@ -27,6 +26,7 @@ from pathlib import Path
 
 from ss_taichi.cli.common import add_arch_flag, add_search_flags, open_run_dir, require_positive, start_runtime
 from ss_taichi.errors import InputError
+from ss_taichi import pickles
 
 __all__ = ["add_parser"]
 
@@ -115,7 +115,7 @@ def _run(args: argparse.Namespace) -> int:
     from ss_taichi.softbody.evaluate import RobotEvaluator  # noqa: PLC0415
 
     if args.resume:
-        search = pickle.loads((args.out / CHECKPOINT).read_bytes())
+        search = pickles.loads((args.out / CHECKPOINT).read_bytes())
     else:
         search = SoftSearch(params_list, seed)
     evaluator = RobotEvaluator(args.model, body_length=per_algo[0].body_length)
@@ -128,7 +128,7 @@ def _drive(args, search, evaluator, atomic_write) -> int:
     bar = _progress(total, done, disable=args.no_progress, desc=f"soft res{args.resolution} {args.algorithms}")
 
     def checkpoint() -> None:
-        atomic_write(args.out / CHECKPOINT, pickle.dumps(search, protocol=pickle.HIGHEST_PROTOCOL))
+        atomic_write(args.out / CHECKPOINT, pickles.dumps(search))
 
     previous_term = signal.signal(signal.SIGTERM, _terminate)
     steps = 0

@@ -22,7 +22,6 @@ Evaluator protocol::
 
 from __future__ import annotations
 
-import pickle
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -34,6 +33,7 @@ from ss_taichi.evo.algorithms import SearchParams, build_scorer, validate
 from ss_taichi.evo.neat import Layout, SpecBatch
 from ss_taichi.evo.rtneat import DenseStore, RunResult, SteadyStateRun, first_match_many
 from ss_taichi.networks import Network
+from ss_taichi import pickles
 
 __all__ = ["Evaluation", "Evaluator", "LockstepRuns", "WeightHashEvaluator", "STATE_VERSION", "run_rounds"]
 
@@ -324,13 +324,13 @@ class LockstepRuns:
 
     def state_dict(self) -> dict:
         """Everything needed to resume (genomes, archives, surprise models, RNG states), as picklable data."""
-        return {"version": STATE_VERSION, "driver": pickle.dumps(self, protocol=pickle.HIGHEST_PROTOCOL)}
+        return {"version": STATE_VERSION, "driver": pickles.dumps(self)}
 
     @classmethod
     def from_state_dict(cls, state: dict, evaluator: Evaluator | Callable) -> LockstepRuns:
         if state.get("version") != STATE_VERSION:
             raise ValueError(f"unsupported checkpoint version {state.get('version')!r}")
-        obj = pickle.loads(state["driver"])
+        obj = pickles.loads(state["driver"])
         obj.evaluator = evaluator
         return obj
 

@@ -15,7 +15,6 @@ runtime in the parent) and must be closed: use the object as a context manager o
 from __future__ import annotations
 
 import multiprocessing as mp
-import pickle
 import time
 from collections.abc import Callable, Sequence
 
@@ -25,12 +24,13 @@ from ss_taichi.evo.algorithms import SearchParams, validate
 from ss_taichi.evo.lockstep import STATE_VERSION, Evaluation, LockstepRuns, _as_callable, run_rounds
 from ss_taichi.evo.neat import Layout, SpecBatch
 from ss_taichi.evo.rtneat import RunResult
+from ss_taichi import pickles
 
 __all__ = ["ParallelLockstepRuns"]
 
 
 def _worker(conn, blob: bytes) -> None:
-    driver: LockstepRuns = pickle.loads(blob)
+    driver: LockstepRuns = pickles.loads(blob)
     while True:
         cmd, arg = conn.recv()
         try:
@@ -51,7 +51,7 @@ def _worker(conn, blob: bytes) -> None:
             elif cmd == "progress":
                 out = driver.progress()
             elif cmd == "state":
-                out = pickle.dumps(driver, protocol=pickle.HIGHEST_PROTOCOL)
+                out = pickles.dumps(driver)
             elif cmd == "close":
                 conn.send(("ok", None))
                 return
@@ -81,7 +81,7 @@ class ParallelLockstepRuns:
             indices = list(range(n_runs)) if run_indices is None else [int(i) for i in run_indices]
             workers = max(1, min(int(workers), len(indices)))
             shares = [indices[w::workers] for w in range(workers)]
-            _parts = [pickle.dumps(LockstepRuns(self.params, None, root_seed=root_seed, run_indices=sh,
+            _parts = [pickles.dumps(LockstepRuns(self.params, None, root_seed=root_seed, run_indices=sh,
                                                 layout=self.layout)) for sh in shares]
             self.run_indices = indices
         ctx = mp.get_context("spawn")

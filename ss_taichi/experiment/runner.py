@@ -29,6 +29,7 @@ from pathlib import Path
 from ss_taichi.errors import InputError
 from ss_taichi.experiment.config import Cell, Experiment
 from ss_taichi.experiment.store import RunRecord, Store
+from ss_taichi import pickles
 
 __all__ = ["Batch", "plan_batches", "run_batch", "run_experiment", "resolve_instance"]
 
@@ -110,7 +111,6 @@ class _MazeBatch:
     its checkpoint is the pickled ``state_dict()``."""
 
     def __init__(self, batch: Batch, resume: bytes | None) -> None:
-        import pickle  # noqa: PLC0415
 
         from ss_taichi.evo.lockstep import LockstepRuns  # noqa: PLC0415
         from ss_taichi.maze.search import KernelEvaluator  # noqa: PLC0415
@@ -120,7 +120,7 @@ class _MazeBatch:
                                     sensor_layout=cell.options["sensor_layout"],
                                     round_weights=cell.options["round_weights"])
         if resume is not None:
-            self.driver = LockstepRuns.from_state_dict(pickle.loads(resume), evaluator)
+            self.driver = LockstepRuns.from_state_dict(pickles.loads(resume), evaluator)
         else:
             self.driver = LockstepRuns(cell.params, evaluator, root_seed=cell.seed,
                                        run_indices=list(batch.run_indices))
@@ -138,9 +138,8 @@ class _MazeBatch:
         return self.driver.step()
 
     def state(self) -> bytes:
-        import pickle  # noqa: PLC0415
 
-        return pickle.dumps(self.driver.state_dict(), protocol=pickle.HIGHEST_PROTOCOL)
+        return pickles.dumps(self.driver.state_dict())
 
     def finished(self) -> list:
         return [(r.run_index, r) for r in self.driver.runs if not r.active]
@@ -177,7 +176,6 @@ class _SoftBatch:
     """
 
     def __init__(self, batch: Batch, resume: bytes | None) -> None:
-        import pickle  # noqa: PLC0415
 
         from ss_taichi.evo.soft import SoftSearch  # noqa: PLC0415
         from ss_taichi.softbody.evaluate import RobotEvaluator  # noqa: PLC0415
@@ -186,7 +184,7 @@ class _SoftBatch:
         self.cell = cell
         self.evaluator = RobotEvaluator(cell.options["model"], body_length=cell.params.body_length)
         if resume is not None:
-            self.search = pickle.loads(resume)
+            self.search = pickles.loads(resume)
         else:
             self.search = SoftSearch([cell.params] * len(batch.run_indices), cell.seed,
                                      run_indices=list(batch.run_indices))
@@ -206,9 +204,8 @@ class _SoftBatch:
         return True
 
     def state(self) -> bytes:
-        import pickle  # noqa: PLC0415
 
-        return pickle.dumps(self.search, protocol=pickle.HIGHEST_PROTOCOL)
+        return pickles.dumps(self.search)
 
     def finished(self) -> list:
         return [(r.index, r) for r in self.search.runs if r.done]

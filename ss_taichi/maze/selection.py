@@ -28,7 +28,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import pickle
 import signal
 import time
 from collections.abc import Callable, Sequence
@@ -39,6 +38,7 @@ import numpy as np
 
 from ss_taichi.files import atomic_write
 from ss_taichi.evo.algorithms import SearchParams, apply_overrides, defaults_for
+from ss_taichi import pickles
 
 __all__ = ["SelectionParams", "algorithm_seed", "run_on_mazes", "select_mazes", "tournament", "tournament_table"]
 
@@ -120,7 +120,7 @@ def run_on_mazes(params: SearchParams, mazes: Sequence, maze_ids: Sequence[int],
                                     sensor_layout=sensor_layout)
     driver = None
     if checkpoint is not None and checkpoint.exists():
-        state = pickle.loads(checkpoint.read_bytes())
+        state = pickles.loads(checkpoint.read_bytes())
         if state.get("tag") == tag:
             driver = LockstepRuns.from_state_dict(state["driver"], evaluator)
     if driver is None:
@@ -130,8 +130,7 @@ def run_on_mazes(params: SearchParams, mazes: Sequence, maze_ids: Sequence[int],
 
     def save() -> None:
         if checkpoint is not None:
-            atomic_write(checkpoint, pickle.dumps({"tag": tag, "driver": driver.state_dict()},
-                                                   protocol=pickle.HIGHEST_PROTOCOL))
+            atomic_write(checkpoint, pickles.dumps({"tag": tag, "driver": driver.state_dict()}))
 
     def screen() -> None:
         if not stop_maze_on_success:

@@ -1,0 +1,35 @@
+"""Reading pickled run state (checkpoints, experiment-store batches) across moves of the package's classes.
+
+Every checkpoint is a pickle, and a pickle names each object's class by module and name. When a class moves, the
+tables below say where it went, so that a run or experiment started by an earlier version resumes unchanged;
+every load of such state goes through :func:`loads`. Attribute changes of a moved class are handled by the class's
+own ``__setstate__``.
+"""
+
+from __future__ import annotations
+
+import io
+import pickle
+
+__all__ = ["loads", "dumps", "MOVED_MODULES", "MOVED_CLASSES"]
+
+#: Whole modules that moved: old dotted name -> new dotted name (every class in them kept its name).
+MOVED_MODULES: dict[str, str] = {}
+#: Single classes that moved or were renamed: (old module, old name) -> (new module, new name).
+MOVED_CLASSES: dict[tuple[str, str], tuple[str, str]] = {}
+
+
+class _Unpickler(pickle.Unpickler):
+    def find_class(self, module: str, name: str):
+        module, name = MOVED_CLASSES.get((module, name), (MOVED_MODULES.get(module, module), name))
+        return super().find_class(module, name)
+
+
+def loads(data: bytes):
+    """``pickle.loads`` that follows :data:`MOVED_MODULES` and :data:`MOVED_CLASSES`."""
+    return _Unpickler(io.BytesIO(data)).load()
+
+
+def dumps(obj) -> bytes:
+    """``pickle.dumps`` with the highest protocol (the form every checkpoint of the package is written in)."""
+    return pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
