@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-__all__ = ["InputError"]
+__all__ = ["InputError", "flag_of", "require"]
 
 
 class InputError(ValueError):
@@ -22,3 +22,15 @@ class InputError(ValueError):
         self.message = message
         location = f"{self.source}: {where}" if where else self.source
         super().__init__(f"{location}: {message}")
+
+
+def flag_of(name: str) -> str:
+    """The command-line flag of parameter ``name`` (``n_ss`` -> ``--n-ss``)."""
+    return "--" + name.replace("_", "-")
+
+
+def require(ok: bool, name: str, message: str) -> None:
+    """Raise :class:`InputError` naming parameter ``name``'s flag with ``message`` unless ``ok`` (the one
+    parameter check of every parameter class)."""
+    if not ok:
+        raise InputError(flag_of(name), "", message)

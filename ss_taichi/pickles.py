@@ -16,7 +16,9 @@ __all__ = ["loads", "dumps", "MOVED_MODULES", "MOVED_CLASSES"]
 #: Whole modules that moved: old dotted name -> new dotted name (every class in them kept its name).
 MOVED_MODULES: dict[str, str] = {}
 #: Single classes that moved or were renamed: (old module, old name) -> (new module, new name).
-MOVED_CLASSES: dict[tuple[str, str], tuple[str, str]] = {}
+MOVED_CLASSES: dict[tuple[str, str], tuple[str, str]] = {
+    ("ss_taichi.evo.algorithms", "SearchParams"): ("ss_taichi.maze.params", "SearchParams"),
+}
 
 
 class _Unpickler(pickle.Unpickler):

@@ -13,7 +13,9 @@ import hashlib
 import numpy as np
 import pytest
 
-from ss_taichi.evo.algorithms import ALGORITHMS, apply_overrides, defaults_for
+from ss_taichi.evo.algorithms import ALGORITHMS
+from ss_taichi.evo.params import apply_overrides
+from ss_taichi.maze.params import defaults_for
 from ss_taichi.evo.lockstep import LockstepRuns, WeightHashEvaluator
 
 #: (name, overrides, evaluator arguments, root seed, runs)
@@ -45,7 +47,7 @@ def run_digest(run) -> tuple:
     c = res.champion
     m.update(_h(c.innov, c.src, c.dst, c.weight, c.mutnum, c.enabled, c.recurrent, np.array(c.hidden)).encode())
     for g in res.generations:
-        m.update(repr((g.births, g.evaluations, g.best_distance, g.population_best_distance, g.mean_score,
+        m.update(repr((g.births, g.evaluations, -g.best_quality, -g.population_best_quality, g.mean_score,
                        g.n_species, g.compat_threshold, g.archive_size, g.mean_connections,
                        g.mean_hidden)).encode())
     for s in run.order:
@@ -189,7 +191,7 @@ def test_local_competition_candidates_match_full_matrix(count):
             rs = np.stack([np.ones(m), np.sqrt(rng.integers(0, 6, m)) * 2.0**-26], axis=1)
         qd, rd = rng.integers(0, 4, q).astype(float), rng.integers(0, 4, m).astype(float)
         rd[rng.random(m) < 0.1] = np.nan
-        got = local_competition(qs, qd, rs, rd, n, count=count)
+        got = local_competition(qs, -qd, rs, -rd, n, count=count)  # qualities: minus the goal distances
         assert got.tobytes() == _lc_reference(qs, qd, rs, rd, n, count).tobytes()
 
 

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pickle
 
-from ss_taichi.evo.algorithms import apply_overrides, defaults_for
+from ss_taichi.evo.params import apply_overrides
+from ss_taichi.maze.params import defaults_for
 from ss_taichi.evo.lockstep import LockstepRuns, WeightHashEvaluator
 from ss_taichi.evo.parallel import ParallelLockstepRuns
 

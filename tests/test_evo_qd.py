@@ -8,7 +8,9 @@ import itertools
 import numpy as np
 import pytest
 
-from ss_taichi.evo.algorithms import MULTI_OBJECTIVE, apply_overrides, build_policy, build_scorer, defaults_for
+from ss_taichi.evo.algorithms import MULTI_OBJECTIVE, build_policy, build_scorer
+from ss_taichi.evo.params import apply_overrides
+from ss_taichi.maze.params import defaults_for
 from ss_taichi.evo.lockstep import LockstepRuns, WeightHashEvaluator
 from ss_taichi.evo.moo import (
     ParetoReplacement,
@@ -22,6 +24,12 @@ from ss_taichi.evo.rtneat import SteadyStateRun
 from ss_taichi.evo.scorers import LocalCompetition, MultiObjectiveScorer, NoveltyScorer, ScoreBatch, local_competition
 
 # ----------------------------------------------------------------------------- brute-force references
+
+
+def lc_of_distances(queries, query_distance, refs, ref_distance, n, **kwargs):
+    """:func:`local_competition` of maze robots given by their final goal distances (quality = minus distance)."""
+    return local_competition(queries, -np.asarray(query_distance, float), refs, -np.asarray(ref_distance, float), n,
+                             **kwargs)
 
 
 def dominates(a: np.ndarray, b: np.ndarray) -> bool:
@@ -132,17 +140,17 @@ def test_local_competition_hand_built():
     # n = 3, neighbours of robot 0: itself, 1, 2 -> outperformed by 1 (40 < 50): lc = 2
     # robot 1: itself, 0, 2 -> best of its niche: 3; robot 2: itself, 1, 0 -> worst: 1
     # robot 3: itself, 4 (tie counts as outperformed), 2 -> 3; robot 4: itself, 3, 2 -> 3
-    lc = local_competition(pop, dist, pop, dist, 3)
+    lc = lc_of_distances(pop, dist, pop, dist, 3)
     assert lc.tolist() == [2.0, 3.0, 1.0, 3.0, 3.0]
     # ties in behaviour distance at the neighbourhood border: the earlier reference is taken (stable)
     refs = np.array([[0.0, 0.0], [1.0, 0.0], [-1.0, 0.0]])
-    assert local_competition(refs[:1], [50.0], refs, [50.0, 10.0, 90.0], 2).tolist() == [1.0]
-    assert local_competition(refs[:1], [50.0], refs[[0, 2, 1]], [50.0, 90.0, 10.0], 2).tolist() == [2.0]
+    assert lc_of_distances(refs[:1], [50.0], refs, [50.0, 10.0, 90.0], 2).tolist() == [1.0]
+    assert lc_of_distances(refs[:1], [50.0], refs[[0, 2, 1]], [50.0, 90.0, 10.0], 2).tolist() == [2.0]
     # far better robots outside the neighbourhood do not count: robot 2 vs n = 2 -> itself, robot 1 (40 < 60)
-    assert local_competition(pop[2:3], dist[2:3], pop, dist, 2).tolist() == [1.0]
+    assert lc_of_distances(pop[2:3], dist[2:3], pop, dist, 2).tolist() == [1.0]
     # fewer references than n: all of them, relative to n
-    assert local_competition(pop[:1], dist[:1], pop[:2], dist[:2], 5).tolist() == [4.0]
-    assert local_competition(pop[:1], dist[:1], pop[:0], dist[:0], 5).tolist() == [5.0]
+    assert lc_of_distances(pop[:1], dist[:1], pop[:2], dist[:2], 5).tolist() == [4.0]
+    assert lc_of_distances(pop[:1], dist[:1], pop[:0], dist[:0], 5).tolist() == [5.0]
 
 
 def test_local_competition_counting_worse_neighbours():
@@ -151,20 +159,20 @@ def test_local_competition_counting_worse_neighbours():
     # robots 3 and 4 (itself, the other at the same distance, 2) beat robot 2 only -> 1
     pop = np.array([[0.0, 0], [1, 0], [2, 0], [10, 0], [11, 0]])
     dist = np.array([50.0, 40.0, 60.0, 5.0, 5.0])
-    worse = local_competition(pop, dist, pop, dist, 3, count="worse")
+    worse = lc_of_distances(pop, dist, pop, dist, 3, count="worse")
     assert worse.tolist() == [1.0, 2.0, 0.0, 1.0, 1.0]
     # = Algorithm 1's score minus the ties among the neighbours (itself included)
-    assert (local_competition(pop, dist, pop, dist, 3) - worse).tolist() == [1.0, 1.0, 1.0, 2.0, 2.0]
+    assert (lc_of_distances(pop, dist, pop, dist, 3) - worse).tolist() == [1.0, 1.0, 1.0, 2.0, 2.0]
     # clones: five copies of one behaviour score the maximum in Algorithm 1 and nothing when counting worse
     clones = np.vstack([np.zeros((5, 2)), [[3.0, 0.0]]])
     cd = np.array([7.0] * 5 + [9.0])
-    assert local_competition(clones[:5], cd[:5], clones, cd, 4).tolist() == [4.0] * 5
-    assert local_competition(clones[:5], cd[:5], clones, cd, 4, count="worse").tolist() == [0.0] * 5
-    assert local_competition(clones[:5], cd[:5], clones, cd, 6, count="worse").tolist() == [1.0] * 5
+    assert lc_of_distances(clones[:5], cd[:5], clones, cd, 4).tolist() == [4.0] * 5
+    assert lc_of_distances(clones[:5], cd[:5], clones, cd, 4, count="worse").tolist() == [0.0] * 5
+    assert lc_of_distances(clones[:5], cd[:5], clones, cd, 6, count="worse").tolist() == [1.0] * 5
     # no references: nobody beaten
-    assert local_competition(pop[:1], dist[:1], pop[:0], dist[:0], 5, count="worse").tolist() == [0.0]
+    assert lc_of_distances(pop[:1], dist[:1], pop[:0], dist[:0], 5, count="worse").tolist() == [0.0]
     with pytest.raises(ValueError, match="count"):
-        local_competition(pop, dist, pop, dist, 3, count="better")
+        lc_of_distances(pop, dist, pop, dist, 3, count="better")
 
 
 def test_local_competition_scorer_uses_archive_unless_population_only():
@@ -176,7 +184,7 @@ def test_local_competition_scorer_uses_archive_unless_population_only():
     # archive: two points next to robot 0, one better (10) and one worse (90)
     st.novelty.archive.admission_pass(np.array([[1.0, 0.0], [0.0, 100.0]]), np.array([10.0, 90.0]))
     assert st.novelty.archive.values.tolist() == [10.0, 90.0]
-    b = ScoreBatch(np.array([0]), pop[:1], dist[:1], pop, dist)
+    b = ScoreBatch(np.array([0]), pop[:1], -dist[:1], pop, -dist)  # qualities: minus the goal distances
     out = with_archive.score([st], [b], [np.random.default_rng(0)], rescore=False)[0]
     assert out.shape == (1, 2)
     # neighbours of robot 0 (n = 3): itself, archive (1, 0) [better], robot 1 at 50 (tie) -> lc = 2
@@ -192,7 +200,7 @@ def test_archive_values_follow_admission():
     sc = NoveltyScorer(k=2)
     st = sc.new_state(4)
     sc.update_model([st], [np.array([[0.0, 0.0], [100.0, 0.0], [100.5, 0.0]])], [None], initial=True,
-                    distances=[np.array([7.0, 8.0, 9.0])])
+                    qualities=[np.array([7.0, 8.0, 9.0])])
     assert st.archive.points.tolist() == [[0.0, 0.0], [100.0, 0.0]]
     assert st.archive.values.tolist() == [7.0, 8.0]
 
@@ -364,7 +372,7 @@ def test_local_competition_matches_sorted_reference(count):
             expect = n - (rd[near] < qd[:, None]).sum(axis=1)
         else:
             expect = (rd[near] > qd[:, None]).sum(axis=1)
-        np.testing.assert_array_equal(local_competition(q, qd, refs, rd, n, count=count), expect)
+        np.testing.assert_array_equal(lc_of_distances(q, qd, refs, rd, n, count=count), expect)
 
 
 def test_parallel_driver_equals_serial_for_qd():

@@ -34,7 +34,7 @@ class FakeEvaluator:
             reached = np.isin(maze, list(OS_SOLVES))
         else:
             reached = np.isin(maze, list(LC_SOLVES)) & (run % 2 == 0)
-        return Evaluation(ev.behaviour, ev.distance_to_goal, reached)
+        return Evaluation(ev.behaviour, ev.quality, reached)
 
 
 SEL = SelectionParams(candidates=6, keep=10, runs=3, generations=2, population_size=12, batch_mazes=2,

@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 
 from ss_taichi.errors import InputError
-from ss_taichi.evo.algorithms import ALGORITHMS, apply_overrides, defaults_for
+from ss_taichi.evo.algorithms import ALGORITHMS
+from ss_taichi.evo.params import apply_overrides
+from ss_taichi.maze.params import defaults_for
 from ss_taichi.evo.lockstep import Evaluation, LockstepRuns, WeightHashEvaluator
 
 SMALL = {"population_size": 30, "generations": 6, "k_ss": 6, "n_ss": 2, "n_ns": 5}
@@ -30,7 +32,7 @@ def _f(x):
 
 def summary(res):
     return [(r.evaluations, r.evaluations_to_solve, r.champion.innov.tolist(), r.champion.weight.tolist(),
-             [(g.births, g.best_distance, g.mean_score, g.n_species, _f(g.archive_size)) for g in r.generations],
+             [(g.births, -g.best_quality, g.mean_score, g.n_species, _f(g.archive_size)) for g in r.generations],
              r.positions.tobytes()) for r in res]
 
 
@@ -89,7 +91,7 @@ def test_stop_at_solution_and_first_solution_recorded():
     for r in ns:
         assert r.evaluations_to_solve is not None
         assert r.evaluations == max(r.evaluations_to_solve, 30)  # the initial population is evaluated whole
-        assert r.champion_distance < 15.0
+        assert -r.champion_quality < 15.0
     for r in os_:
         assert r.evaluations == 180 and r.evaluations_to_solve is not None  # objective runs do not stop
     keep = LockstepRuns(params("ns", stop_at_solution=False), ev, root_seed=1, n_runs=1).run()
@@ -230,7 +232,7 @@ def test_minibatch_stops_at_first_solution():
     assert solved
     for r in solved:
         assert r.evaluations == max(r.evaluations_to_solve, 30)
-        assert r.champion_distance < 6.0
+        assert -r.champion_quality < 6.0
 
 
 class _RecordingEvaluator(WeightHashEvaluator):

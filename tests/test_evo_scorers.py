@@ -15,21 +15,22 @@ from ss_taichi.evo.scorers import (
     ScoreBatch,
     SurpriseScorer,
     make_scorer,
-    objective_fitness,
 )
 from ss_taichi.evo.surprise import kmeans, linear_prediction, surprise_scores
+from ss_taichi.maze.params import SearchParams, objective_fitness
 
 
 def batch(points, population=None, distance=None):
     points = np.asarray(points, float)
     pop = points if population is None else np.asarray(population, float)
     d = np.zeros(len(points)) if distance is None else np.asarray(distance, float)
-    return ScoreBatch(np.arange(len(points)), points, d, pop)
+    return ScoreBatch(np.arange(len(points)), points, -d, pop)  # the maze's quality: minus the goal distance
 
 
 def test_objective_floor():
     np.testing.assert_allclose(objective_fitness([0.0, 100.0, 299.95, 500.0]), [300.0, 200.0, 0.1, 0.1])
-    out = ObjectiveScorer().score([None], [batch([[0, 0]], distance=[250.0])], [None], rescore=False)
+    out = ObjectiveScorer(SearchParams.OBJECTIVE_OFFSET, SearchParams.OBJECTIVE_FLOOR).score(
+        [None], [batch([[0, 0]], distance=[250.0])], [None], rescore=False)
     assert out[0].tolist() == [50.0]
 
 

@@ -49,7 +49,7 @@ def run_exp(path: Path, out: Path, *extra: str) -> int:
 
 
 def test_every_shipped_experiment_file_parses():
-    from ss_taichi.evo.algorithms import SearchParams
+    from ss_taichi.maze.params import SearchParams
     from ss_taichi.evo.soft import SoftSearchParams
 
     files = sorted((REPO / "experiments").glob("*.toml"))
@@ -65,7 +65,7 @@ def test_every_shipped_experiment_file_parses():
 
 
 def test_chapter_6_and_soft_files_have_the_thesis_parameters():
-    from ss_taichi.evo.algorithms import defaults_for
+    from ss_taichi.maze.params import defaults_for
 
     exp = load_experiment(REPO / "experiments" / "ch6_qd_authored.toml")
     cells = {(c.instance, c.algorithm): c.params for c in exp.cells}

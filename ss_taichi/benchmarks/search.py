@@ -33,7 +33,8 @@ def add_parser(subparsers) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ss_taichi.evo.algorithms import MAZES, apply_overrides, defaults_for  # noqa: PLC0415
+    from ss_taichi.evo.params import apply_overrides  # noqa: PLC0415
+    from ss_taichi.maze.params import MAZES, defaults_for  # noqa: PLC0415
     from ss_taichi.evo.lockstep import LockstepRuns  # noqa: PLC0415
     from ss_taichi.evo.parallel import ParallelLockstepRuns  # noqa: PLC0415
     from ss_taichi.maze.mazes import resolve_maze  # noqa: PLC0415

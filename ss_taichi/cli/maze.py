@@ -88,7 +88,8 @@ def _parse_overrides(items: list[str]) -> dict:
 
 
 def _params(args: argparse.Namespace, maze):
-    from ss_taichi.evo.algorithms import MAZES, apply_overrides, defaults_for  # noqa: PLC0415
+    from ss_taichi.evo.params import apply_overrides  # noqa: PLC0415
+    from ss_taichi.maze.params import MAZES, defaults_for  # noqa: PLC0415
 
     family = maze.name if maze.name in MAZES else "generated"
     params = defaults_for(family, args.algorithm, chapter=args.chapter)

@@ -75,7 +75,7 @@ def _algorithms(text: str) -> list[str]:
 
 def _params(args: argparse.Namespace, algorithm: str):
     from ss_taichi.cli.maze import _parse_overrides  # noqa: PLC0415
-    from ss_taichi.evo.algorithms import apply_overrides  # noqa: PLC0415
+    from ss_taichi.evo.params import apply_overrides  # noqa: PLC0415
     from ss_taichi.evo.soft import SoftSearchParams, validate_soft  # noqa: PLC0415
 
     params = SoftSearchParams(algorithm=algorithm)

@@ -16,8 +16,10 @@ Evaluator protocol::
     evaluator.evaluate(networks: list[Network], run_index: np.ndarray) -> Evaluation
     # or any callable with the same signature
 
-``run_index[j]`` is the run that owns ``networks[j]``; the evaluation holds ``behaviour (n, 2)`` final positions,
-``distance_to_goal (n,)`` and ``reached (n,)`` bool.
+``run_index[j]`` is the run that owns ``networks[j]``; the evaluation holds ``behaviour (n, d)`` (the behaviour
+characterisation, e.g. the maze's final position), ``quality (n,)`` (maximised: what objective search and local
+competition compare; the maze reports minus the final distance to the goal) and ``solved (n,)`` bool. The domain
+(:mod:`ss_taichi.domains`) supplies the evaluator; nothing here knows what a maze or a robot is.
 """
 
 from __future__ import annotations
@@ -29,8 +31,9 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ss_taichi.evo.algorithms import SearchParams, build_scorer, validate
+from ss_taichi.evo.algorithms import build_scorer
 from ss_taichi.evo.neat import Layout, SpecBatch
+from ss_taichi.evo.params import SteadyStateParams
 from ss_taichi.evo.rtneat import DenseStore, RunResult, SteadyStateRun, first_match_many
 from ss_taichi.networks import Network
 from ss_taichi import pickles
@@ -42,11 +45,11 @@ STATE_VERSION = 1
 
 @dataclass
 class Evaluation:
-    """Batch evaluation result: ``behaviour (n, 2)``, ``distance_to_goal (n,)``, ``reached (n,)`` bool."""
+    """Batch evaluation result: ``behaviour (n, d)``, ``quality (n,)`` (maximised), ``solved (n,)`` bool."""
 
     behaviour: np.ndarray
-    distance_to_goal: np.ndarray
-    reached: np.ndarray
+    quality: np.ndarray
+    solved: np.ndarray
 
 
 class Evaluator(Protocol):
@@ -57,7 +60,8 @@ class WeightHashEvaluator:
     """Cheap deterministic stand-in for the simulator (tests and driver benchmarks; no Taichi).
 
     The final position is ``centre + half * tanh(sum_c w_c * (a_c, b_c))`` over enabled connections, with fixed
-    pseudo-random coefficients ``a_c, b_c`` per (src, dst) pair; ``reached`` when within ``radius`` of ``goal``.
+    pseudo-random coefficients ``a_c, b_c`` per (src, dst) pair; quality is minus the distance to ``goal``, and
+    ``solved`` means within ``radius`` of it (a maze-like test problem).
     """
 
     def __init__(self, goal=(270.0, 100.0), box=((0.0, 300.0), (0.0, 150.0)), radius: float = 5.0) -> None:
@@ -81,7 +85,18 @@ class WeightHashEvaluator:
             out[j] = (sx, sy)
         behaviour = self.centre + self.half * np.tanh(out / 2.0)
         dist = np.linalg.norm(behaviour - self.goal, axis=1)
-        return Evaluation(behaviour, dist, dist < self.radius)
+        return Evaluation(behaviour, -dist, dist < self.radius)
+
+
+def checked_evaluation(ev: Evaluation, n: int) -> Evaluation:
+    """``ev`` as float64 / bool arrays, after checking that it answers ``n`` networks (``ValueError`` if not)."""
+    b = np.asarray(ev.behaviour, np.float64)
+    q = np.asarray(ev.quality, np.float64)
+    s = np.asarray(ev.solved, bool)
+    if b.shape != (n, 2) or q.shape != (n,) or s.shape != (n,):
+        raise ValueError(f"evaluator returned shapes {b.shape}, {q.shape}, {s.shape}; expected ({n}, 2), "
+                         f"({n},), ({n},)")
+    return Evaluation(b, q, s)
 
 
 def _as_callable(evaluator) -> Callable[[list[Network], np.ndarray], Evaluation]:
@@ -95,7 +110,7 @@ class LockstepRuns:
     """Many independent runs of one algorithm, advanced together.
 
     Args:
-        params: the experiment (:class:`~ss_taichi.evo.algorithms.SearchParams`).
+        params: the experiment (a domain's :class:`~ss_taichi.evo.params.SteadyStateParams`).
         evaluator: see the module docstring (not pickled; pass it again to :meth:`from_state_dict`).
         root_seed: the experiment's root seed.
         n_runs: number of runs (indices ``0 .. n_runs-1``), or
@@ -106,10 +121,10 @@ class LockstepRuns:
         rounds, eval_seconds, total_seconds: counters for throughput reports.
     """
 
-    def __init__(self, params: SearchParams, evaluator: Evaluator | Callable, *, root_seed: int,
+    def __init__(self, params: SteadyStateParams, evaluator: Evaluator | Callable, *, root_seed: int,
                  n_runs: int | None = None, run_indices: Sequence[int] | None = None,
                  layout: Layout | None = None) -> None:
-        self.params = validate(params)
+        self.params = params.validate()
         if (n_runs is None) == (run_indices is None):
             raise ValueError("give exactly one of n_runs and run_indices")
         indices = list(range(n_runs)) if run_indices is None else [int(i) for i in run_indices]
@@ -143,14 +158,7 @@ class LockstepRuns:
         t = time.perf_counter()
         ev = _as_callable(self.evaluator)(networks, owners)
         self.eval_seconds += time.perf_counter() - t
-        n = len(networks)
-        b = np.asarray(ev.behaviour, np.float64)
-        d = np.asarray(ev.distance_to_goal, np.float64)
-        r = np.asarray(ev.reached, bool)
-        if b.shape != (n, 2) or d.shape != (n,) or r.shape != (n,):
-            raise ValueError(f"evaluator returned shapes {b.shape}, {d.shape}, {r.shape}; expected ({n}, 2), "
-                             f"({n},), ({n},)")
-        return Evaluation(b, d, r)
+        return checked_evaluation(ev, len(networks))
 
     def _score(self, runs: list[SteadyStateRun], slots: list[list[int]], *, rescore: bool) -> None:
         scores = self.scorer.score([r.scorer_state for r in runs], [r.score_batch(s) for r, s in zip(runs, slots)],
@@ -174,7 +182,7 @@ class LockstepRuns:
                     r.log_generation()
             self.scorer.update_model([r.scorer_state for r in up], [r.population_behaviour() for r in up],
                                      [r.rng for r in up], initial=False,
-                                     distances=[r.population_distance() for r in up],
+                                     qualities=[r.population_quality() for r in up],
                                      births=[r.recent_births() for r in up])
             if self.scorer.rescore_after_update:
                 self._rescore(up)
@@ -205,15 +213,15 @@ class LockstepRuns:
         for r in self.runs:
             p = len(r.order)
             sl = slice(start, start + p)
-            r.record_evaluations(list(r.order), ev.behaviour[sl], ev.distance_to_goal[sl], ev.reached[sl])
+            r.record_evaluations(list(r.order), ev.behaviour[sl], ev.quality[sl], ev.solved[sl])
             start += p
         runs = self.runs
         self.scorer.begin([r.scorer_state for r in runs], [r.population_behaviour() for r in runs],
-                          [r.rng for r in runs], distances=[r.population_distance() for r in runs])
+                          [r.rng for r in runs], qualities=[r.population_quality() for r in runs])
         self._score(runs, [list(r.order) for r in runs], rescore=False)
         self.scorer.update_model([r.scorer_state for r in runs], [r.population_behaviour() for r in runs],
                                  [r.rng for r in runs], initial=True,
-                                 distances=[r.population_distance() for r in runs])
+                                 qualities=[r.population_quality() for r in runs])
         for r in runs:
             r.finish_initial()
         self.initialised = True
@@ -250,8 +258,8 @@ class LockstepRuns:
             for j, s in zip(live, new):
                 r = runs[j]
                 row = offsets[j] + i
-                r.record_evaluations([s], ev.behaviour[row: row + 1], ev.distance_to_goal[row: row + 1],
-                                     ev.reached[row: row + 1])
+                r.record_evaluations([s], ev.behaviour[row: row + 1], ev.quality[row: row + 1],
+                                     ev.solved[row: row + 1])
                 slots.append([s])
             self._score(live_runs, slots, rescore=False)
             for r, s in zip(live_runs, slots):
@@ -344,44 +352,3 @@ def run_rounds(driver, max_rounds: int | None = None, callback: Callable[[Any], 
         if callback is not None:
             callback(driver)
     return driver.results()
-
-
-def benchmark(algorithm: str = "ss", maze: str = "medium", n_runs: int = 50, generations: int = 6,
-              offspring_per_step: int = 1, root_seed: int = 0) -> dict[str, float]:
-    """Driver throughput with :class:`WeightHashEvaluator` (goal practically unreachable, so no run stops early).
-
-    Returns evaluations, wall and process-CPU seconds, evaluator seconds, and evaluations per second with and
-    without the evaluator's own time (per wall second and per CPU second).
-    """
-    from ss_taichi.evo.algorithms import apply_overrides, defaults_for
-
-    p = apply_overrides(defaults_for(maze, algorithm), {"generations": generations,
-                                                        "offspring_per_step": offspring_per_step})
-    driver = LockstepRuns(p, WeightHashEvaluator(goal=(299.0, 1.0), radius=0.5), root_seed=root_seed,
-                          n_runs=n_runs)
-    t = time.perf_counter()
-    c = time.process_time()
-    driver.run()
-    wall = time.perf_counter() - t
-    cpu = time.process_time() - c
-    ev = driver.evaluations
-    # CPU time is reported too: on a shared machine wall-clock rates understate the driver's own speed.
-    return {"evaluations": ev, "wall_s": round(wall, 3), "cpu_s": round(cpu, 3),
-            "evaluator_s": round(driver.eval_seconds, 3),
-            "driver_evals_per_s": round(ev / max(wall - driver.eval_seconds, 1e-9)),
-            "driver_evals_per_cpu_s": round(ev / max(cpu - driver.eval_seconds, 1e-9)),
-            "evals_per_s": round(ev / wall)}
-
-
-if __name__ == "__main__":
-    import argparse
-    import json
-
-    ap = argparse.ArgumentParser(description="lockstep driver throughput with the fake evaluator")
-    ap.add_argument("--algorithm", default="ss")
-    ap.add_argument("--maze", default="medium")
-    ap.add_argument("--runs", type=int, default=50)
-    ap.add_argument("--generations", type=int, default=6)
-    ap.add_argument("--offspring-per-step", type=int, default=1)
-    a = ap.parse_args()
-    print(json.dumps(benchmark(a.algorithm, a.maze, a.runs, a.generations, a.offspring_per_step)))

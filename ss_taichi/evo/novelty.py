@@ -142,8 +142,8 @@ class NoveltyArchive:
 
     Attributes:
         points: ``(size, d)`` archived behaviours (a view of the internal buffer).
-        values: ``(size,)`` a value recorded with each point (the final distance to the goal, for local
-            competition against the archive); NaN where :meth:`admission_pass` was given none.
+        values: ``(size,)`` a value recorded with each point (the individual's quality, for local competition
+            against the archive); NaN where :meth:`admission_pass` was given none.
         threshold: current admission threshold.
         added_since_update: admissions since the last :meth:`update_threshold`.
     """
@@ -151,11 +151,17 @@ class NoveltyArchive:
     def __init__(self, params: ArchiveParams, dim: int = 2) -> None:
         self.params = params
         self._buf = np.zeros((64, dim))
-        self._vals = np.full(64, np.nan)
+        self._values = np.full(64, np.nan)
         self.size = 0
         self.threshold = float(params.threshold)
         self.timeout = 0
         self.added_since_update = 0
+
+    def __setstate__(self, state: dict) -> None:
+        if "_vals" in state:  # pickled when the values were the maze's goal distances (quality = minus distance)
+            old = state.pop("_vals")
+            state["_values"] = None if old is None else -old
+        self.__dict__.update(state)
 
     @property
     def points(self) -> np.ndarray:
@@ -163,23 +169,23 @@ class NoveltyArchive:
 
     @property
     def values(self) -> np.ndarray:
-        if getattr(self, "_vals", None) is None:  # archive pickled before values existed
-            self._vals = np.full(len(self._buf), np.nan)
-        return self._vals[: self.size]
+        if getattr(self, "_values", None) is None:  # archive pickled before values existed
+            self._values = np.full(len(self._buf), np.nan)
+        return self._values[: self.size]
 
     def _append(self, point: np.ndarray, value: float = np.nan) -> None:
         if self.size == 0 and self._buf.shape[1] != point.shape[0]:
             self._buf = np.zeros((64, point.shape[0]))  # the first behaviour fixes the dimension
         if self.size == len(self._buf):
             self._buf = np.concatenate([self._buf, np.zeros_like(self._buf)])
-        if getattr(self, "_vals", None) is None or len(self._vals) < len(self._buf):
+        if getattr(self, "_values", None) is None or len(self._values) < len(self._buf):
             vals = np.full(len(self._buf), np.nan)
-            old = getattr(self, "_vals", None)
+            old = getattr(self, "_values", None)
             if old is not None:
                 vals[: len(old)] = old
-            self._vals = vals
+            self._values = vals
         self._buf[self.size] = point
-        self._vals[self.size] = value
+        self._values[self.size] = value
         self.size += 1
         self.added_since_update += 1
 

@@ -20,9 +20,16 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from ss_taichi.evo.algorithms import SearchParams, validate
-from ss_taichi.evo.lockstep import STATE_VERSION, Evaluation, LockstepRuns, _as_callable, run_rounds
+from ss_taichi.evo.lockstep import (
+    STATE_VERSION,
+    Evaluation,
+    LockstepRuns,
+    _as_callable,
+    checked_evaluation,
+    run_rounds,
+)
 from ss_taichi.evo.neat import Layout, SpecBatch
+from ss_taichi.evo.params import SteadyStateParams
 from ss_taichi.evo.rtneat import RunResult
 from ss_taichi import pickles
 
@@ -68,10 +75,10 @@ class ParallelLockstepRuns:
     Runs are dealt round-robin to the workers; per-run results come back in run order.
     """
 
-    def __init__(self, params: SearchParams, evaluator, *, root_seed: int, n_runs: int | None = None,
+    def __init__(self, params: SteadyStateParams, evaluator, *, root_seed: int, n_runs: int | None = None,
                  run_indices: Sequence[int] | None = None, workers: int = 2, layout: Layout | None = None,
                  _parts: list[bytes] | None = None) -> None:
-        self.params = validate(params)
+        self.params = params.validate()
         self.evaluator = evaluator
         self.layout = layout or Layout()
         self.root_seed = int(root_seed)
@@ -126,13 +133,8 @@ class ParallelLockstepRuns:
         t = time.perf_counter()
         ev = _as_callable(self.evaluator)(nets, np.concatenate(owners) if owners else np.zeros(0, np.int64))
         self.eval_seconds += time.perf_counter() - t
-        b = np.asarray(ev.behaviour, np.float64)
-        d = np.asarray(ev.distance_to_goal, np.float64)
-        r = np.asarray(ev.reached, bool)
-        n = len(nets)
-        if b.shape != (n, 2) or d.shape != (n,) or r.shape != (n,):
-            raise ValueError(f"evaluator returned shapes {b.shape}, {d.shape}, {r.shape}; expected ({n}, 2), "
-                             f"({n},), ({n},)")
+        ev = checked_evaluation(ev, len(nets))
+        b, d, r = ev.behaviour, ev.quality, ev.solved
         out, start = [], 0
         for size in sizes:
             out.append(Evaluation(b[start: start + size], d[start: start + size], r[start: start + size])

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ss_taichi.evo.algorithms import SearchParams, build_policy
+from ss_taichi.evo.algorithms import build_policy
 from ss_taichi.evo.neat import (
     Genome,
     InnovationTracker,
@@ -30,9 +30,18 @@ from ss_taichi.evo.neat import (
     spawn_genome,
 )
 from ss_taichi.evo.moo import ReplacementPolicy, SpeciesReplacement
+from ss_taichi.evo.params import SteadyStateParams
 from ss_taichi.evo.scorers import ScoreBatch, Scorer
 
 __all__ = ["Species", "Child", "GenerationStats", "RunResult", "SteadyStateRun", "DenseStore", "first_match_many"]
+
+
+def _distances_to_qualities(state: dict, names: dict[str, str]) -> None:
+    """Convert a pickled state from before qualities (when runs kept the maze's goal distances, quality = minus
+    the distance, exactly) in place: ``names`` maps the old attribute to the new one."""
+    for old, new in names.items():
+        if old in state:
+            state[new] = -state.pop(old)
 
 
 @dataclass
@@ -60,14 +69,19 @@ class GenerationStats:
 
     births: int
     evaluations: int
-    best_distance: float        # best (smallest) final distance to the goal over all evaluations so far
-    population_best_distance: float
+    best_quality: float         # best (largest) quality over all evaluations so far
+    population_best_quality: float
     mean_score: float
     n_species: int
     compat_threshold: float
     archive_size: float = float("nan")
     mean_connections: float = float("nan")
     mean_hidden: float = float("nan")
+
+    def __setstate__(self, state: dict) -> None:
+        _distances_to_qualities(state, {"best_distance": "best_quality",
+                                        "population_best_distance": "population_best_quality"})
+        self.__dict__.update(state)
 
 
 @dataclass
@@ -78,8 +92,8 @@ class RunResult:
         run_index: index of the run (its seed is ``SeedSequence(root, spawn_key=(run_index,))``).
         evaluations: evaluations performed.
         evaluations_to_solve: evaluations up to and including the first solver, or ``None``.
-        champion: the first solver's genome, else the genome with the smallest final distance seen.
-        champion_distance: its final distance to the goal.
+        champion: the first solver's genome, else the genome of the highest quality seen.
+        champion_quality: its quality (the domain's maximised measure, e.g. minus the maze's goal distance).
         generations: per-generation statistics.
         positions: ``(evaluations, 2)`` float32 final positions of every evaluation (empty if not recorded).
         connections, hidden_nodes: champion complexity (enabled links, hidden nodes).
@@ -89,7 +103,7 @@ class RunResult:
     evaluations: int
     evaluations_to_solve: int | None
     champion: Genome
-    champion_distance: float
+    champion_quality: float
     generations: list[GenerationStats]
     positions: np.ndarray
     connections: int
@@ -107,7 +121,8 @@ class SteadyStateRun:
 
     Attributes (``C`` = capacity = population + offspring per step):
         genomes: ``C`` slots (``None`` = free); ``order`` lists the occupied slots in population order.
-        behaviour: ``(C, 2)`` final positions (``inf`` for free slots); ``distance``, ``fitness``: ``(C,)``.
+        behaviour: ``(C, 2)`` final positions (``inf`` for free slots); ``quality`` (the evaluation's, ``-inf`` for
+            free slots), ``fitness`` (the score that selection uses): ``(C,)``.
         species: species in creation order; ``spid``: ``(C,)`` species id of each slot.
         compat: ``(C, C)`` cached compatibilities (NaN = not computed yet).
         objectives: ``(C, m)`` objective vectors of multi-objective scorers (``m = scorer.n_objectives``; unused,
@@ -116,7 +131,7 @@ class SteadyStateRun:
             :func:`~ss_taichi.evo.algorithms.build_policy`); ``policy_state`` its per-run cache.
     """
 
-    def __init__(self, params: SearchParams, scorer: Scorer, run_index: int, seed_sequence: np.random.SeedSequence,
+    def __init__(self, params: SteadyStateParams, scorer: Scorer, run_index: int, seed_sequence: np.random.SeedSequence,
                  layout: Layout | None = None, policy: ReplacementPolicy | None = None) -> None:
         self.params = params
         self.neat = params.neat
@@ -128,7 +143,7 @@ class SteadyStateRun:
         self.capacity = cap = p + params.offspring_per_step
         self.genomes: list[Genome | None] = [None] * cap
         self.behaviour = np.full((cap, 2), np.inf)  # free slots are infinitely far (novelty k-NN)
-        self.distance = np.full(cap, np.inf)
+        self.quality = np.full(cap, -np.inf)
         self.fitness = np.zeros(cap)
         self.objectives = np.zeros((cap, max(1, int(getattr(scorer, "n_objectives", 1)))))
         self.spid = np.full(cap, -1, np.int64)
@@ -153,8 +168,8 @@ class SteadyStateRun:
         self.solved_at: int | None = None
         self.stopped = False
         self.champion: Genome | None = None
-        self.champion_distance = np.inf
-        self.best_distance = np.inf
+        self.champion_quality = -np.inf
+        self.best_quality = -np.inf
         self.stats: list[GenerationStats] = []
         self._positions = np.zeros((0, 2), np.float32)
         self._recent = np.zeros((p, 2))  # ring buffer: behaviours of the last P evaluations (recent_births)
@@ -220,6 +235,8 @@ class SteadyStateRun:
         return state
 
     def __setstate__(self, state: dict) -> None:
+        _distances_to_qualities(state, {"distance": "quality", "champion_distance": "champion_quality",
+                                        "best_distance": "best_quality"})
         self.__dict__.update(state)
         if "policy" not in state:  # checkpoint of an earlier version: rtNEAT
             self.policy = SpeciesReplacement()
@@ -268,9 +285,9 @@ class SteadyStateRun:
         """``(P', 2)`` behaviours in population order."""
         return self.behaviour[self.order]
 
-    def population_distance(self) -> np.ndarray:
-        """``(P',)`` final distances to the goal in population order."""
-        return self.distance[self.order]
+    def population_quality(self) -> np.ndarray:
+        """``(P',)`` qualities in population order."""
+        return self.quality[self.order]
 
     def _compat_block(self, rows: list[int], cols: list[int]) -> np.ndarray:
         """``(len(rows), len(cols))`` compatibilities, filling the cache where unknown."""
@@ -377,9 +394,11 @@ class SteadyStateRun:
         """One randomised seed genome (§7.2 step 1) put into a slot (see :meth:`_take_slot`); returns the slot."""
         return self._take_slot(spawn_genome(self.seed, self.rng, self.neat.spawn_weight_range), invalidate)
 
-    def record_evaluations(self, slots: list[int], behaviour: np.ndarray, distance: np.ndarray,
-                           reached: np.ndarray) -> None:
-        """Store evaluation results for ``slots`` (in birth order) and track solution / champion."""
+    def record_evaluations(self, slots: list[int], behaviour: np.ndarray, quality: np.ndarray,
+                           solved: np.ndarray) -> None:
+        """Store evaluation results for ``slots`` (in birth order) and track solution / champion.
+
+        ``behaviour`` ``(n, d)``, ``quality`` ``(n,)`` (maximised), ``solved`` ``(n,)`` bool."""
         if self.params.record_positions:
             need = self.evaluations + len(slots)
             if need > len(self._positions):
@@ -392,15 +411,15 @@ class SteadyStateRun:
             self._recent[self.evaluations % ring] = behaviour[k]
             self.evaluations += 1
             self.behaviour[s] = behaviour[k]
-            self.distance[s] = distance[k]
-            if self.solved_at is None and reached[k]:
+            self.quality[s] = quality[k]
+            if self.solved_at is None and solved[k]:
                 self.solved_at = self.evaluations
                 self.champion = self.genomes[s]
-                self.champion_distance = float(distance[k])
-            elif self.solved_at is None and distance[k] < self.champion_distance:
+                self.champion_quality = float(quality[k])
+            elif self.solved_at is None and quality[k] > self.champion_quality:
                 self.champion = self.genomes[s]
-                self.champion_distance = float(distance[k])
-            self.best_distance = min(self.best_distance, float(distance[k]))
+                self.champion_quality = float(quality[k])
+            self.best_quality = max(self.best_quality, float(quality[k]))
 
     def recent_births(self) -> np.ndarray:
         """``(min(E, P), 2)`` behaviours of the last ``P`` evaluations, oldest first (at a generation boundary: the
@@ -412,7 +431,7 @@ class SteadyStateRun:
 
     def score_batch(self, slots: list[int]) -> ScoreBatch:
         s = np.asarray(slots, np.int64)
-        return ScoreBatch(s, self.behaviour[s], self.distance[s], self.behaviour, self.distance)
+        return ScoreBatch(s, self.behaviour[s], self.quality[s], self.behaviour, self.quality)
 
     def set_scores(self, slots, scores: np.ndarray) -> None:
         """``(q,)`` scores, or ``(q, m)`` objective vectors (``fitness`` then takes the first objective)."""
@@ -670,8 +689,8 @@ class SteadyStateRun:
         hid = [self.genomes[s].n_hidden for s in order]
         st = self.scorer.stats(self.scorer_state)
         self.stats.append(GenerationStats(
-            births=self.births, evaluations=self.evaluations, best_distance=float(self.best_distance),
-            population_best_distance=float(self.distance[order].min()),
+            births=self.births, evaluations=self.evaluations, best_quality=float(self.best_quality),
+            population_best_quality=float(self.quality[order].max()),
             mean_score=float(self.fitness[order].mean()), n_species=len(self.species),
             compat_threshold=self.compat_threshold, archive_size=st.get("archive_size", float("nan")),
             mean_connections=float(np.mean(conns)), mean_hidden=float(np.mean(hid))))
@@ -687,7 +706,7 @@ class SteadyStateRun:
     def result(self) -> RunResult:
         champ = self.champion if self.champion is not None else self.genomes[self.order[0]]
         pos = self._positions[: self.evaluations].copy() if self.params.record_positions else np.zeros((0, 2))
-        return RunResult(self.run_index, self.evaluations, self.solved_at, champ, float(self.champion_distance),
+        return RunResult(self.run_index, self.evaluations, self.solved_at, champ, float(self.champion_quality),
                          list(self.stats), pos, champ.n_connections, champ.n_hidden)
 
 

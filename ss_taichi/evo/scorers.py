@@ -54,13 +54,7 @@ __all__ = [
     "LC_COUNTS",
     "SCORERS",
     "make_scorer",
-    "objective_fitness",
 ]
-
-
-def objective_fitness(distance: np.ndarray, max_fitness: float = 300.0, floor: float = 0.1) -> np.ndarray:
-    """Objective fitness ``max(300 - d_T, 0.1)`` from the final distance to the goal (maze-domain.md §4)."""
-    return np.maximum(max_fitness - np.asarray(distance, np.float64), floor)
 
 
 @dataclass
@@ -69,19 +63,20 @@ class ScoreBatch:
 
     Attributes:
         slots: ``(q,)`` population slots of the individuals being scored.
-        behaviour: ``(q, 2)`` their behaviours (final positions).
-        distance: ``(q,)`` their final distances to the goal.
+        behaviour: ``(q, 2)`` their behaviours (e.g. the maze's final positions).
+        quality: ``(q,)`` their qualities (maximised; the domain's measure of success, e.g. minus the maze's
+            final distance to the goal).
         population: ``(C, 2)`` behaviours of the current population (queries included); rows of free slots
             hold ``inf`` and must be ignored (they never rank among the nearest).
-        population_distance: ``(C,)`` final distances to the goal of the same slots (local competition), or
-            ``None`` when the driver does not provide them.
+        population_quality: ``(C,)`` qualities of the same slots (local competition), or ``None`` when the
+            driver does not provide them.
     """
 
     slots: np.ndarray
     behaviour: np.ndarray
-    distance: np.ndarray
+    quality: np.ndarray
     population: np.ndarray
-    population_distance: np.ndarray | None = None
+    population_quality: np.ndarray | None = None
 
 
 class Scorer(ABC):
@@ -100,18 +95,18 @@ class Scorer(ABC):
     n_objectives: int = 1
 
     def begin(self, states: list, populations: list[np.ndarray], rngs: list[np.random.Generator], *,
-              distances: list[np.ndarray] | None = None) -> None:
+              qualities: list[np.ndarray] | None = None) -> None:
         """Called once on the evaluated initial population, before its first scoring.
 
-        ``distances`` (optional, aligned with ``populations``): ``(P,)`` final distances to the goal.
+        ``qualities`` (optional, aligned with ``populations``): ``(P,)`` qualities.
         """
 
     def update_model(self, states: list, populations: list[np.ndarray], rngs: list[np.random.Generator],
-                     *, initial: bool, distances: list[np.ndarray] | None = None,
+                     *, initial: bool, qualities: list[np.ndarray] | None = None,
                      births: list[np.ndarray] | None = None) -> None:
         """Generation boundary (every ``P`` births; ``initial`` = right after the initial scoring).
 
-        ``distances`` (optional, aligned with ``populations``): ``(P,)`` final distances to the goal (stored with
+        ``qualities`` (optional, aligned with ``populations``): ``(P,)`` qualities (stored with
         archived behaviours for local competition). ``births`` (optional, steady-state drivers): ``(<= P, 2)``
         behaviours of the individuals evaluated since the previous boundary, oldest first; a generational driver
         omits it (its population *is* the generation).
@@ -128,16 +123,26 @@ class Scorer(ABC):
 
 
 class ObjectiveScorer(Scorer):
-    """Objective search (OS): ``max(300 - d, 0.1)`` (thesis §4.1.2, maze-domain.md §4)."""
+    """Objective search (OS, thesis §4.1.2): fitness ``max(quality + offset, floor)``.
+
+    The domain chooses ``offset`` and ``floor`` (:mod:`ss_taichi.domains`): the maze's quality is minus the final
+    distance to the goal ``d``, and ``offset = 300, floor = 0.1`` give the benchmark's ``max(300 - d, 0.1)``
+    (maze-domain.md §4); the defaults leave the quality as it is.
+    """
 
     name = "objective"
 
-    def __init__(self, max_fitness: float = 300.0, floor: float = 0.1) -> None:
-        self.max_fitness = max_fitness
+    def __init__(self, offset: float = 0.0, floor: float = -np.inf) -> None:
+        self.offset = offset
         self.floor = floor
 
+    def __setstate__(self, state: dict) -> None:
+        if "max_fitness" in state:  # pickled when the scorer took goal distances: max(max_fitness - d, floor)
+            state["offset"] = state.pop("max_fitness")
+        self.__dict__.update(state)
+
     def score(self, states, batches, rngs, *, rescore):
-        return [objective_fitness(b.distance, self.max_fitness, self.floor) for b in batches]
+        return [np.maximum(np.asarray(b.quality, np.float64) + self.offset, self.floor) for b in batches]
 
 
 class RandomScorer(Scorer):
@@ -174,11 +179,11 @@ class NoveltyScorer(Scorer):
     def new_state(self, capacity):
         return _NoveltyState(NoveltyArchive(self.archive_params))
 
-    def update_model(self, states, populations, rngs, *, initial, distances=None, births=None):
+    def update_model(self, states, populations, rngs, *, initial, qualities=None, births=None):
         for j, (st, pop) in enumerate(zip(states, populations)):
             if not initial:
                 st.archive.update_threshold()
-            st.archive.admission_pass(pop, None if distances is None else distances[j])
+            st.archive.admission_pass(pop, None if qualities is None else qualities[j])
 
     def score(self, states, batches, rngs, *, rescore):
         metric = self.archive_params.metric
@@ -277,11 +282,11 @@ class SurpriseScorer(Scorer):
             model.birth_scores = np.full(capacity, np.nan)
         return model
 
-    def begin(self, states, populations, rngs, *, distances=None):
+    def begin(self, states, populations, rngs, *, qualities=None):
         for model, pop, rng in zip(states, populations, rngs):
             model.update(pop, rng)
 
-    def update_model(self, states, populations, rngs, *, initial, distances=None, births=None):
+    def update_model(self, states, populations, rngs, *, initial, qualities=None, births=None):
         if initial:
             return  # the initial update happened in begin(), before the first scoring
         # The generation to cluster: the population at the boundary, or (cluster_on="births", steady-state
@@ -377,11 +382,11 @@ class NoveltySurpriseScorer(Scorer):
         # third entry: running maxima [novelty, surprise] for normalise="running_max"
         return (self.novelty.new_state(capacity), self.surprise.new_state(capacity), np.full(2, 1e-12))
 
-    def begin(self, states, populations, rngs, *, distances=None):
+    def begin(self, states, populations, rngs, *, qualities=None):
         self.surprise.begin([s[1] for s in states], populations, rngs)
 
-    def update_model(self, states, populations, rngs, *, initial, distances=None, births=None):
-        self.novelty.update_model([s[0] for s in states], populations, rngs, initial=initial, distances=distances)
+    def update_model(self, states, populations, rngs, *, initial, qualities=None, births=None):
+        self.novelty.update_model([s[0] for s in states], populations, rngs, initial=initial, qualities=qualities)
         self.surprise.update_model([s[1] for s in states], populations, rngs, initial=initial, births=births)
 
     def score(self, states, batches, rngs, *, rescore):
@@ -399,7 +404,7 @@ class NoveltySurpriseScorer(Scorer):
         return {**self.novelty.stats(state[0]), **self.surprise.stats(state[1])}
 
 
-def local_competition(queries: np.ndarray, query_distance: np.ndarray, refs: np.ndarray, ref_distance: np.ndarray,
+def local_competition(queries: np.ndarray, query_quality: np.ndarray, refs: np.ndarray, ref_quality: np.ndarray,
                       n: int, metric: str = "euclidean", count: str = "not_better") -> np.ndarray:
     """Local competition, thesis Algorithm 1: ``lc(i) = n - #{j among the n nearest refs : f(i) < f(j)}``.
 
@@ -408,16 +413,16 @@ def local_competition(queries: np.ndarray, query_distance: np.ndarray, refs: np.
     differ only on ties: a neighbour exactly as close to the goal (a clone, the query itself) counts for ``i`` in
     Algorithm 1 and not in the text (docs/algorithms.md decision 28).
 
-    ``f`` is closeness to the goal, so ``f(i) < f(j)`` iff ``d_i > d_j`` for the final distances to the goal ``d``:
-    lc counts the nearest neighbours that ``i`` is at least as close to the goal as (equal distances count as
-    outperformed, as ``f(i) < f(T_j)`` is strict in Algorithm 1). When the references hold the query itself (the
+    ``f`` is the quality (the maze's: minus the final distance to the goal, so ``f(i) < f(j)`` iff ``i`` ends
+    farther from the goal): lc counts the nearest neighbours whose quality ``i`` at least equals (equal qualities
+    count as outperformed, as ``f(i) < f(T_j)`` is strict in Algorithm 1). When the references hold the query itself (the
     population does), it is one of its own nearest (distance 0) and always counts, as in Algorithm 1 where
     ``T = Pop ∪ A`` contains ``i``. Neighbours at equal behaviour distance are taken in reference order (stable).
     With fewer than ``n`` references all of them are used and lc is relative to ``n`` as written.
 
     Args:
-        queries: ``(q, d)`` behaviours; query_distance: ``(q,)`` their final distances to the goal.
-        refs: ``(m, d)`` neighbour behaviours (finite rows only); ref_distance: ``(m,)``.
+        queries: ``(q, d)`` behaviours; query_quality: ``(q,)`` their qualities.
+        refs: ``(m, d)`` neighbour behaviours (finite rows only); ref_quality: ``(m,)``.
         n: neighbourhood size n_LC.
         count: ``"not_better"`` (Algorithm 1) or ``"worse"`` (:data:`LC_COUNTS`).
     Returns:
@@ -433,21 +438,21 @@ def local_competition(queries: np.ndarray, query_distance: np.ndarray, refs: np.
     if m == 0:
         return np.full(q, float(n) if count == "not_better" else 0.0)
     if metric == "euclidean" and n < m:
-        return _lc_euclidean(queries, np.asarray(query_distance, np.float64), refs,
-                             np.asarray(ref_distance, np.float64), n, count)
+        return _lc_euclidean(queries, np.asarray(query_quality, np.float64), refs,
+                             np.asarray(ref_quality, np.float64), n, count)
     d = pairwise_distance(queries, refs, metric)
-    flags = _lc_flags(np.asarray(query_distance, np.float64)[:, None], np.asarray(ref_distance, np.float64)[None, :],
+    flags = _lc_flags(np.asarray(query_quality, np.float64)[:, None], np.asarray(ref_quality, np.float64)[None, :],
                       count)
     return _lc_counts(d, flags, n, count)
 
 
-def _lc_flags(query_distance: np.ndarray, ref_distance: np.ndarray, count: str) -> np.ndarray:
-    """Flags (broadcast of the two distance arrays) of the neighbours a query's score counts: closer to the goal
-    (``"not_better"``, whose score is ``n`` minus their number) or farther from it (``"worse"``, whose score is
-    their number). Reference distances of ``inf`` (padding) are never flagged."""
+def _lc_flags(query_quality: np.ndarray, ref_quality: np.ndarray, count: str) -> np.ndarray:
+    """Flags (broadcast of the two quality arrays) of the neighbours a query's score counts: of higher quality
+    (``"not_better"``, whose score is ``n`` minus their number) or of lower quality (``"worse"``, whose score is
+    their number). Reference qualities of ``-inf`` (padding) are never flagged."""
     if count == "not_better":
-        return ref_distance < query_distance
-    return (ref_distance > query_distance) & np.isfinite(ref_distance)
+        return ref_quality > query_quality
+    return (ref_quality < query_quality) & np.isfinite(ref_quality)
 
 
 def _lc_score(n: int, counted: np.ndarray, count: str) -> np.ndarray:
@@ -455,7 +460,7 @@ def _lc_score(n: int, counted: np.ndarray, count: str) -> np.ndarray:
     return float(n) - counted if count == "not_better" else counted
 
 
-def _lc_euclidean(queries: np.ndarray, query_distance: np.ndarray, refs: np.ndarray, ref_distance: np.ndarray,
+def _lc_euclidean(queries: np.ndarray, query_quality: np.ndarray, refs: np.ndarray, ref_quality: np.ndarray,
                   n: int, count: str) -> np.ndarray:
     """:func:`_lc_counts` of the Euclidean distances ``d = sqrt(s)`` (``s`` = :func:`squared_distances`), for
     ``n < len(refs)``, with the square roots and the "better" test only at the few candidates of each row.
@@ -483,7 +488,7 @@ def _lc_euclidean(queries: np.ndarray, query_distance: np.ndarray, refs: np.ndar
     n_eq = np.bincount(rows[eq], minlength=q)
     eq_rank = np.cumsum(eq) - np.repeat(np.cumsum(n_eq) - n_eq, np.bincount(rows, minlength=q))  # 1, 2, .. in a row
     chosen = near | (eq & (eq_rank <= need[rows]))
-    chosen &= _lc_flags(query_distance[rows], ref_distance[cols], count)
+    chosen &= _lc_flags(query_quality[rows], ref_quality[cols], count)
     return _lc_score(n, np.bincount(rows[chosen], minlength=q), count)
 
 
@@ -586,14 +591,14 @@ class MultiObjectiveScorer(Scorer):
         return _MultiState(self.novelty.new_state(capacity) if self.novelty else None,
                            self.surprise.new_state(capacity) if self.surprise else None, np.full(2, 1e-12))
 
-    def begin(self, states, populations, rngs, *, distances=None):
+    def begin(self, states, populations, rngs, *, qualities=None):
         if self.surprise is not None:
             self.surprise.begin([s.surprise for s in states], populations, rngs)
 
-    def update_model(self, states, populations, rngs, *, initial, distances=None, births=None):
+    def update_model(self, states, populations, rngs, *, initial, qualities=None, births=None):
         if self.novelty is not None:
             self.novelty.update_model([s.novelty for s in states], populations, rngs, initial=initial,
-                                      distances=distances)
+                                      qualities=qualities)
         if self.surprise is not None:
             self.surprise.update_model([s.surprise for s in states], populations, rngs, initial=initial,
                                        births=births)
@@ -618,24 +623,24 @@ class MultiObjectiveScorer(Scorer):
                 return got
         out = []
         for st, b in zip(states, batches):
-            if b.population_distance is None:
-                raise ValueError("local competition needs ScoreBatch.population_distance")
+            if b.population_quality is None:
+                raise ValueError("local competition needs ScoreBatch.population_quality")
             live = np.isfinite(b.population[:, 0])
-            refs, ref_d = b.population[live], b.population_distance[live]
+            refs, ref_d = b.population[live], b.population_quality[live]
             if self.lc.use_archive and st.novelty.archive.size:
                 arch = st.novelty.archive
                 refs = np.concatenate([refs, arch.points])
                 ref_d = np.concatenate([ref_d, arch.values])
-            out.append(local_competition(b.behaviour, b.distance, refs, ref_d, self.lc.n, self.lc.metric,
+            out.append(local_competition(b.behaviour, b.quality, refs, ref_d, self.lc.n, self.lc.metric,
                                          self.lc.count))
         return out
 
     def _local_competition_singles(self, states, batches) -> list[np.ndarray] | None:
         """One query per run, all runs at once: each run's references (population slots in slot order, then the
         archive) as one row of a padded ``(R, W)`` matrix. Free slots and padding have behaviour distance ``inf``
-        and are never "better", so every row counts what :func:`local_competition` counts for its run; the
+        and quality ``-inf`` and are never "better", so every row counts what :func:`local_competition` counts for its run; the
         distances are the same elementwise operations (bit for bit). ``None`` (use the per-run path) when a real
-        reference's distance is not finite."""
+        reference's behaviour distance is not finite."""
         use_archive = self.lc.use_archive
         r = len(batches)
         widths = [len(b.population) + (st.novelty.archive.size if use_archive else 0)
@@ -643,21 +648,21 @@ class MultiObjectiveScorer(Scorer):
         width = max(widths)
         rx = np.full((r, width), np.inf)
         ry = np.full((r, width), np.inf)
-        rd = np.full((r, width), np.inf)
+        rd = np.full((r, width), -np.inf)
         for j, (st, b) in enumerate(zip(states, batches)):
-            if b.population_distance is None:
-                raise ValueError("local competition needs ScoreBatch.population_distance")
+            if b.population_quality is None:
+                raise ValueError("local competition needs ScoreBatch.population_quality")
             c = len(b.population)
             rx[j, :c] = b.population[:, 0]
             ry[j, :c] = b.population[:, 1]
-            rd[j, :c] = np.where(np.isfinite(b.population[:, 0]), b.population_distance, np.inf)
+            rd[j, :c] = np.where(np.isfinite(b.population[:, 0]), b.population_quality, -np.inf)
             if c < widths[j]:
                 arch = st.novelty.archive
                 rx[j, c: widths[j]] = arch.points[:, 0]
                 ry[j, c: widths[j]] = arch.points[:, 1]
                 rd[j, c: widths[j]] = arch.values
         q = np.concatenate([b.behaviour for b in batches])
-        qd = np.concatenate([b.distance for b in batches]).astype(np.float64)
+        qd = np.concatenate([b.quality for b in batches]).astype(np.float64)
         d = q[:, 0:1] - rx  # = squared_distances(queries, refs) per row, then sqrt
         d *= d
         dy = q[:, 1:2] - ry

@@ -104,7 +104,7 @@ class SoftSearchParams:
 
 def validate_soft(p: SoftSearchParams) -> SoftSearchParams:
     """Raise :class:`InputError` (source = the flag) for out-of-range values; return ``p``."""
-    from ss_taichi.evo.algorithms import validate_neat  # noqa: PLC0415
+    from ss_taichi.evo.params import validate_neat  # noqa: PLC0415
 
     def need(cond: bool, name: str, message: str) -> None:
         if not cond:
@@ -244,8 +244,8 @@ class SoftRun:
         p = self.params
         surprise = SurpriseScorer(k=p.k_ss, n=p.n_ss, h=p.history, metric="trajectory", max_iter=p.kmeans_max_iter)
         if p.algorithm == "os":
-            # ObjectiveScorer gives max(max_fitness - distance, floor); with distance = -fitness it is the fitness.
-            return ObjectiveScorer(max_fitness=0.0, floor=0.0)
+            # the fitness itself, floored at 0 (ObjectiveScorer: max(quality + offset, floor), quality = fitness)
+            return ObjectiveScorer(offset=0.0, floor=0.0)
         if p.algorithm == "ns":
             return NoveltyScorer(k=p.n_ns, archive=p.archive)
         if p.algorithm == "ss":
@@ -276,7 +276,7 @@ class SoftRun:
     # ---------------------------------------------------------------------------------------------- tell
     def _score(self, scorer: Scorer, state, population: np.ndarray, behaviour: np.ndarray,
                fitness: np.ndarray) -> np.ndarray:
-        batch = ScoreBatch(slots=np.arange(len(behaviour)), behaviour=behaviour, distance=-fitness,
+        batch = ScoreBatch(slots=np.arange(len(behaviour)), behaviour=behaviour, quality=fitness,
                            population=population)
         return scorer.score([state], [batch], [self.rng], rescore=False)[0]
 

@@ -54,7 +54,7 @@ class Cell:
         algorithm: algorithm name (maze: ``ss_taichi.evo.algorithms.ALGORITHMS``; soft:
             ``ss_taichi.evo.soft.SOFT_ALGORITHMS``).
         variant: name of the parameter variant (``default`` without ``[sweep]``/``[[variant]]``).
-        params: the full, validated parameters (:class:`~ss_taichi.evo.algorithms.SearchParams` for the maze,
+        params: the full, validated parameters (:class:`~ss_taichi.maze.params.SearchParams` for the maze,
             :class:`~ss_taichi.evo.soft.SoftSearchParams` for soft robots).
         seed: the cell's root seed (run ``i``: ``SeedSequence(seed, spawn_key=(i,))``).
         runs: number of runs.
@@ -315,7 +315,7 @@ class _Parser:
         return out
 
     def maze_instances(self, table: dict) -> tuple[list[tuple[str, str, str]], dict]:
-        from ss_taichi.evo.algorithms import MAZES  # noqa: PLC0415
+        from ss_taichi.maze.params import MAZES  # noqa: PLC0415
         from ss_taichi.maze.mazes import AUTHORED_MAZES  # noqa: PLC0415
 
         self.keys(table, _MAZE_KEYS, "maze.")
@@ -391,7 +391,8 @@ class _Parser:
         then every layer of overrides; the result is validated once by the domain's validator (so a layer may
         rely on a later one, e.g. ``k_ss`` per algorithm after ``population_size`` for all). Errors name the key
         as the last layer that set it."""
-        from ss_taichi.evo.algorithms import apply_overrides, defaults_for, validate  # noqa: PLC0415
+        from ss_taichi.evo.params import apply_overrides  # noqa: PLC0415
+        from ss_taichi.maze.params import defaults_for, validate  # noqa: PLC0415
         from ss_taichi.evo.soft import SoftSearchParams, validate_soft  # noqa: PLC0415
 
         if domain == "soft":

@@ -145,17 +145,18 @@ class _MazeBatch:
         return [(r.run_index, r) for r in self.driver.runs if not r.active]
 
     def record(self, run, **common) -> RunRecord:
-        import dataclasses  # noqa: PLC0415
+        from ss_taichi.maze.search import distance_of_quality, generation_rows  # noqa: PLC0415
 
         result = run.result()
+        champion_distance = float(distance_of_quality(result.champion_quality))
         return RunRecord(
             cell=self.cell.key, run_index=int(result.run_index), evaluations=int(result.evaluations),
             solved=result.evaluations_to_solve is not None, evaluations_to_solve=result.evaluations_to_solve,
-            best=float(result.champion_distance), connections=float(result.connections),
+            best=champion_distance, connections=float(result.connections),
             hidden_nodes=float(result.hidden_nodes),
-            metrics={"champion_distance": float(result.champion_distance)},
+            metrics={"champion_distance": champion_distance},
             arrays={"positions": result.positions.astype("float32"),
-                    "generations": [dataclasses.asdict(s) for s in result.generations],
+                    "generations": generation_rows(result.generations),
                     "champion": result.champion.to_network().to_dict()}, **common)
 
 

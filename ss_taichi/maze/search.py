@@ -19,7 +19,7 @@ from ss_taichi.evo.lockstep import Evaluation
 from ss_taichi.maze.evaluate import MazeEvaluator
 from ss_taichi.maze.mazes import Maze
 
-__all__ = ["KernelEvaluator", "summarise", "mean_with_ci", "write_results"]
+__all__ = ["KernelEvaluator", "summarise", "mean_with_ci", "write_results", "distance_of_quality", "generation_rows"]
 
 
 class KernelEvaluator:
@@ -39,12 +39,26 @@ class KernelEvaluator:
         self.maze_of_run = None if maze_of_run is None else np.asarray(maze_of_run, np.int32)
 
     def evaluate(self, networks, run_index: np.ndarray) -> Evaluation:
-        """Final positions ``(n, 2)``, distances to the goal ``(n,)`` and goal flags ``(n,)``."""
+        """Final positions ``(n, 2)``, qualities ``(n,)`` (minus the final distance to the goal, exact: see
+        :func:`distance_of_quality`) and goal flags ``(n,)``."""
         maze_index = 0 if self.maze_of_run is None else self.maze_of_run[np.asarray(run_index)]
         rollout = self.simulator.evaluate(networks, maze_index)
         return Evaluation(behaviour=rollout.position.astype(np.float64),
-                          distance_to_goal=rollout.distance_to_goal.astype(np.float64),
-                          reached=rollout.reached_goal.copy())
+                          quality=-rollout.distance_to_goal.astype(np.float64),
+                          solved=rollout.reached_goal.copy())
+
+
+def distance_of_quality(quality):
+    """The maze's final distance to the goal from an evaluation's quality (its negation; exact both ways)."""
+    return -quality
+
+
+def generation_rows(stats) -> list[dict]:
+    """Per-generation log rows of a maze run, with qualities shown as goal distances (``best_distance``,
+    ``population_best_distance``: the columns of ``run_NNN_generations.csv``)."""
+    names = {"best_quality": "best_distance", "population_best_quality": "population_best_distance"}
+    return [{names.get(k, k): (distance_of_quality(v) if k in names else v) for k, v in dataclasses.asdict(g).items()}
+            for g in stats]
 
 
 def mean_with_ci(values: Sequence[float], confidence: float = 0.95) -> tuple[float, float]:
@@ -93,7 +107,7 @@ def write_results(out: Path, results, summary: dict) -> None:
     for r in results:
         stem = f"run_{r.run_index:03d}"
         r.champion.to_network().save(runs_dir / f"{stem}_champion.json")
-        stats = [dataclasses.asdict(s) for s in r.generations]
+        stats = generation_rows(r.generations)
         if stats:
             with open(runs_dir / f"{stem}_generations.csv", "w", newline="") as handle:
                 writer = csv.DictWriter(handle, fieldnames=list(stats[0]))
@@ -101,7 +115,7 @@ def write_results(out: Path, results, summary: dict) -> None:
                 writer.writerows(stats)
         positions[stem] = r.positions
         rows.append({"run": r.run_index, "evaluations": r.evaluations, "evaluations_to_solve": r.evaluations_to_solve,
-                     "solved": r.evaluations_to_solve is not None, "champion_distance": r.champion_distance,
+                     "solved": r.evaluations_to_solve is not None, "champion_distance": distance_of_quality(r.champion_quality),
                      "champion_connections": r.connections, "champion_hidden_nodes": r.hidden_nodes})
     np.savez_compressed(out / "positions.npz", **positions)
     with open(out / "runs.csv", "w", newline="") as handle:
