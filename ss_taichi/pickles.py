@@ -14,10 +14,21 @@ import pickle
 __all__ = ["loads", "dumps", "MOVED_MODULES", "MOVED_CLASSES"]
 
 #: Whole modules that moved: old dotted name -> new dotted name (every class in them kept its name).
-MOVED_MODULES: dict[str, str] = {}
+MOVED_MODULES: dict[str, str] = {
+    "ss_taichi.evo.moo": "ss_taichi.evo.replacement",  # the replacement policies (the NSGA-II helpers: evo.nsga2)
+}
 #: Single classes that moved or were renamed: (old module, old name) -> (new module, new name).
 MOVED_CLASSES: dict[tuple[str, str], tuple[str, str]] = {
     ("ss_taichi.evo.algorithms", "SearchParams"): ("ss_taichi.maze.params", "SearchParams"),
+    # rtneat.py became the population store, speciation and the steady-state loop
+    ("ss_taichi.evo.rtneat", "SteadyStateRun"): ("ss_taichi.evo.steady_state", "SteadyStateRun"),
+    ("ss_taichi.evo.rtneat", "Child"): ("ss_taichi.evo.steady_state", "Child"),
+    ("ss_taichi.evo.rtneat", "GenerationStats"): ("ss_taichi.evo.steady_state", "GenerationStats"),
+    ("ss_taichi.evo.rtneat", "RunResult"): ("ss_taichi.evo.steady_state", "RunResult"),
+    ("ss_taichi.evo.rtneat", "Species"): ("ss_taichi.evo.speciation", "Species"),
+    ("ss_taichi.evo.rtneat", "DenseStore"): ("ss_taichi.evo.population", "DenseStore"),
+    # the generational loop's species record is the one Species
+    ("ss_taichi.evo.generational", "Species"): ("ss_taichi.evo.speciation", "Species"),
 }
 
 

@@ -157,8 +157,8 @@ def test_remove_worst_matches_population_order_argmin():
         expect = int(order[np.argmin(run.fitness[order] / run.sp_size[run.spid[order]])])
         run.remove_worst()
         assert expect not in run.order and run.genomes[expect] is None
-        run._take_slot(run.seed.copy())  # refill (appended last, like a newborn)
-        run._join(run.order[-1], run.species[0])
+        run.take_slot(run.seed.copy())  # refill (appended last, like a newborn)
+        run.join(run.order[-1], run.species[0])
 
 
 def _lc_reference(q, qd, refs, rd, n, count="not_better"):

@@ -173,11 +173,11 @@ def _naive_respeciate(run):
         if target is old:
             continue
         if target is None:
-            target = run._new_species()
-        run._leave(slot, old)
-        run._join(slot, target)
+            target = run.new_species()
+        run.leave(slot, old)
+        run.join(slot, target)
         if not old.members:
-            run._drop_species(old)
+            run.drop_species(old)
 
 
 @pytest.mark.parametrize("threshold", [0.3, 1.0, 2.5, 6.0])

@@ -79,10 +79,10 @@ def test_feature_bins_and_explored_count():
 def test_nsga2_ranks_crowding_and_survival(rng):
     # maximised objectives: three on the first front, one dominated
     f = np.array([[1.0, 0.0], [0.0, 1.0], [0.5, 0.5], [0.2, 0.2]])
-    rank, crowd = nsga2.ranks_and_crowding(f)
+    rank, crowd = nsga2.rank_and_crowding(f)
     assert rank.tolist() == [0, 0, 0, 1]
     # pymoo's oracle [inf, 1, inf] on one front (here written as maximised objectives)
-    _, cd = nsga2.ranks_and_crowding(np.array([[0.0, 100.0], [0.5, 50.0], [1.0, 0.0]]))
+    _, cd = nsga2.rank_and_crowding(np.array([[0.0, 100.0], [0.5, 50.0], [1.0, 0.0]]))
     assert np.isinf(cd[0]) and np.isinf(cd[2]) and np.isclose(cd[1], 1.0)
     keep = nsga2.survival(f, 3, rng)
     assert sorted(keep.tolist()) == [0, 1, 2]

@@ -2,7 +2,7 @@
 
 Each algorithm is a composition of scorers (:mod:`ss_taichi.evo.scorers`) run by the same steady-state NEAT loop
 (:mod:`ss_taichi.evo.steady_state`); :data:`REGISTRY` maps its name to how its scorer and its replacement policy
-(:mod:`ss_taichi.evo.moo`) are built from the run's parameters (:class:`~ss_taichi.evo.params.SteadyStateParams`
+(:mod:`ss_taichi.evo.replacement`) are built from the run's parameters (:class:`~ss_taichi.evo.params.SteadyStateParams`
 or a domain's subclass of it). Nothing here knows a domain: objective search maximises the domain's quality through
 ``OBJECTIVE_OFFSET`` / ``OBJECTIVE_FLOOR`` of the parameter class.
 
@@ -19,7 +19,7 @@ name       scorer                                                    thesis
 =========  ========================================================  =====================
 
 Multi-objective algorithms: a :class:`~ss_taichi.evo.scorers.MultiObjectiveScorer` (one objective vector per
-individual) ranked by steady-state NSGA-II (:class:`~ss_taichi.evo.moo.ParetoReplacement`; ``moea="nsga3"`` for
+individual) ranked by steady-state NSGA-II (:class:`~ss_taichi.evo.replacement.ParetoReplacement`; ``moea="nsga3"`` for
 pymoo's NSGA-III survival):
 
 ============  ==================================================  =====================
@@ -41,7 +41,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from ss_taichi.errors import InputError
-from ss_taichi.evo.moo import ParetoReplacement, ReplacementPolicy, SpeciesReplacement
+from ss_taichi.evo.replacement import ParetoReplacement, ReplacementPolicy, SpeciesReplacement
 from ss_taichi.evo.scorers import (
     LocalCompetition,
     MultiObjectiveScorer,

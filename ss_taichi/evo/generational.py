@@ -31,11 +31,12 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ss_taichi.evo.speciation import Species
 from ss_taichi.evo.neat import (
     Genome, InnovationTracker, NeatParams, compatibility_many, crossover, mutate, spawn_genome,
 )
 
-__all__ = ["GenerationalParams", "Species", "GenerationalNEAT", "soft_neat_params"]
+__all__ = ["GenerationalParams", "GenerationalNEAT", "soft_neat_params"]
 
 
 def soft_neat_params(**changes) -> NeatParams:
@@ -71,18 +72,6 @@ class GenerationalParams:
     dropoff_factor: float = 0.01
     elitism_min_size: int = 5
     copy_champion: bool = True
-
-
-@dataclass
-class Species:
-    """One species: a representative genome plus bookkeeping (members are population indices)."""
-
-    sid: int
-    representative: Genome
-    members: list[int] = field(default_factory=list)
-    age: int = 0
-    best: float = -math.inf
-    stagnant: int = 0
 
 
 class GenerationalNEAT:
@@ -124,11 +113,11 @@ class GenerationalNEAT:
                 if close.size:
                     placed = self.species[int(close[0])]
             if placed is None:
-                placed = Species(self._next_sid, genome)
+                placed = Species(self._next_sid, representative=genome)
                 self._next_sid += 1
                 self.species.append(placed)
             placed.members.append(i)
-            sids.append(placed.sid)
+            sids.append(placed.id)
         self.species = [sp for sp in self.species if sp.members]
         n = len(self.species)
         if n > self.neat.species_target:

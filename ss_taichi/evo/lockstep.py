@@ -34,7 +34,9 @@ import numpy as np
 from ss_taichi.evo.algorithms import build_scorer
 from ss_taichi.evo.neat import Layout, SpecBatch
 from ss_taichi.evo.params import SteadyStateParams
-from ss_taichi.evo.rtneat import DenseStore, RunResult, SteadyStateRun, first_match_many
+from ss_taichi.evo.population import DenseStore
+from ss_taichi.evo.speciation import first_match_many
+from ss_taichi.evo.steady_state import RunResult, SteadyStateRun
 from ss_taichi.networks import Network
 from ss_taichi import pickles
 
@@ -117,7 +119,7 @@ class LockstepRuns:
         run_indices: explicit run indices (e.g. ``[7]`` to replay run 7 alone).
 
     Attributes:
-        runs: the :class:`~ss_taichi.evo.rtneat.SteadyStateRun` objects; :meth:`results` summarises them.
+        runs: the :class:`~ss_taichi.evo.steady_state.SteadyStateRun` objects; :meth:`results` summarises them.
         rounds, eval_seconds, total_seconds: counters for throughput reports.
     """
 
@@ -152,7 +154,7 @@ class LockstepRuns:
         compatibilities of all runs' newborns are computed in one batch (:func:`first_match_many`)."""
         self._store.invalidate(runs, slots)
         for r, s, sp in zip(runs, slots, first_match_many(runs, slots)):
-            r._join(s, sp or r._new_species())
+            r.join(s, sp or r.new_species())
 
     def _evaluate(self, networks: list[Network], owners: np.ndarray) -> Evaluation:
         t = time.perf_counter()
@@ -252,7 +254,7 @@ class LockstepRuns:
             live_runs = [runs[j] for j in live]
             if i > 0:
                 self._events(live_runs)
-            new = [runs[j]._take_slot(kids[j][i].genome, invalidate=False) for j in live]  # r.place(), batched
+            new = [runs[j].take_slot(kids[j][i].genome, invalidate=False) for j in live]  # r.place(), batched
             self._speciate(live_runs, new)
             slots = []
             for j, s in zip(live, new):

@@ -30,7 +30,7 @@ from ss_taichi.evo.lockstep import (
 )
 from ss_taichi.evo.neat import Layout, SpecBatch
 from ss_taichi.evo.params import SteadyStateParams
-from ss_taichi.evo.rtneat import RunResult
+from ss_taichi.evo.steady_state import RunResult
 from ss_taichi import pickles
 
 __all__ = ["ParallelLockstepRuns"]

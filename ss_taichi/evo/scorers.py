@@ -5,7 +5,7 @@ A scorer works on *batches of runs*: each call takes one list entry per run so t
 offspring of many lock-stepped runs together. Per-run state (an archive, a surprise model) is created by
 :meth:`Scorer.new_state` and lives inside the run, so it is pickled with it.
 
-Call protocol used by :class:`ss_taichi.evo.rtneat.SteadyStateRun` (maze-domain.md §7.2–§7.3, thesis Fig. 3.2):
+Call protocol used by :class:`ss_taichi.evo.steady_state.SteadyStateRun` (maze-domain.md §7.2–§7.3, thesis Fig. 3.2):
 
 1. ``begin`` once on the evaluated initial population (surprise: initial model update).
 2. ``score`` on the initial population, then ``update_model(initial=True)`` (novelty: first admission pass).
@@ -91,7 +91,7 @@ class Scorer(ABC):
         return None
 
     #: Number of objectives: 1 = a ``(q,)`` score per individual; ``m > 1`` = ``(q, m)`` objective vectors
-    #: (:class:`MultiObjectiveScorer`, ranked by a Pareto replacement policy, :mod:`ss_taichi.evo.moo`).
+    #: (:class:`MultiObjectiveScorer`, ranked by a Pareto replacement policy, :mod:`ss_taichi.evo.replacement`).
     n_objectives: int = 1
 
     def begin(self, states: list, populations: list[np.ndarray], rngs: list[np.random.Generator], *,

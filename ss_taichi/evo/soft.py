@@ -330,7 +330,7 @@ class SoftRun:
         self._update(self.surprise, self.sur_state, self.parent_behaviour)  # clusters: the surviving generation
         self.history[-1].update(mean_novelty=float(nov.mean()), mean_surprise=float(sur.mean()),
                                 **self.novelty.stats(self.nov_state))
-        rank, crowd = nsga2.ranks_and_crowding(objectives[keep])
+        rank, crowd = nsga2.rank_and_crowding(objectives[keep])
         self.tracker.clear()
         winners = nsga2.tournament(rank, crowd, 2 * p.population_size, self.rng)
         children = []

@@ -1,9 +1,9 @@
-"""Pareto ranking glue (pymoo) and the replacement policies of the steady-state loop.
+"""The replacement policies of the steady-state loop: who breeds and who is removed.
 
 Multi-objective algorithms (NS-SS, NS-LC, SS-LC, NSS-LC, NS-SS-LC, SSA-LC; thesis §3.3, Fig. 3.2, §5.1.1, §6.1.1)
-run the same steady-state NEAT loop as the single-score ones (:mod:`ss_taichi.evo.rtneat`); only *who breeds* and
+run the same steady-state NEAT loop as the single-score ones (:mod:`ss_taichi.evo.steady_state`); only *who breeds* and
 *who is removed* change. That choice is a :class:`ReplacementPolicy` picked by the algorithm
-(:func:`ss_taichi.evo.algorithms.build_policy`):
+(:data:`ss_taichi.evo.algorithms.REGISTRY`):
 
 * :class:`SpeciesReplacement` -- rtNEAT (maze-domain.md §7.3): roulette over species averages, removal of the
   lowest fitness / species size.
@@ -13,10 +13,8 @@ run the same steady-state NEAT loop as the single-score ones (:mod:`ss_taichi.ev
   the offspring itself when it is the worst ("replaced if the offspring is better"). ``survival="nsga3"`` removes
   the individual that pymoo's NSGA-III reference-direction survival drops instead (thesis §7.1.3).
 
-Scores are maximised everywhere in this package; they are negated only at the pymoo calls below (pymoo
-minimises). Ranks come from pymoo's non-dominated sorting (in pymoo 0.6.2 ``NonDominatedSorting`` is
-``moocore.pareto_rank``, called directly here, see :func:`_pareto_rank`; pin ``moocore>=0.3.2`` for duplicate rows),
-crowding distances from pymoo's ``"cd"`` crowding function.
+Ranks and crowding distances come from :mod:`ss_taichi.evo.nsga2` (the pymoo boundary, where the maximised scores
+are negated).
 
 Fronts after an insertion: the removed individual is in the last front, so it dominates nobody and the ranks of
 the others do not change; the ranks of ``P + 1`` individuals are therefore recomputed once per birth (a full sort,
@@ -30,15 +28,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ss_taichi.evo.nsga2 import binary_tournament, crowding_distances, pareto_ranks
+
 if TYPE_CHECKING:  # pragma: no cover
     from ss_taichi.evo.neat import Genome
-    from ss_taichi.evo.rtneat import SteadyStateRun
+    from ss_taichi.evo.steady_state import SteadyStateRun
 
 __all__ = [
-    "pareto_ranks",
-    "crowding_distances",
-    "rank_and_crowding",
-    "binary_tournament",
     "ReplacementPolicy",
     "SpeciesReplacement",
     "ParetoReplacement",
@@ -51,80 +47,8 @@ SURVIVALS = ("nsga2", "nsga3")
 TIE_BREAKS = ("newborn", "oldest")
 
 
-def pareto_ranks(F: np.ndarray) -> np.ndarray:
-    """Non-dominated rank (0 = first front) of each row of the ``(n, m)`` *maximised* objectives ``F``.
-
-    Calls pymoo's :class:`NonDominatedSorting` on ``-F``; equal rows get equal ranks. Returns ``(n,)`` int64.
-    """
-    F = np.asarray(F, np.float64)
-    if len(F) == 0:
-        return np.zeros(0, np.int64)
-    return np.asarray(_pareto_rank()(-F), np.int64)
-
-
-def _pareto_rank():
-    """pymoo 0.6.2's ``NonDominatedSorting().do`` (no dominator) is ``moocore.pareto_rank`` followed by a Python
-    loop that turns ranks into fronts and back; the ranks are taken from ``moocore.pareto_rank`` directly (same
-    numbers, ~4x faster at P = 250; ``tests/test_evo_qd.py`` checks the two agree). Older pymoo without that
-    delegation falls back to ``NonDominatedSorting``."""
-    try:
-        from moocore import pareto_rank  # noqa: PLC0415
-
-        return pareto_rank
-    except ImportError:  # pragma: no cover
-        from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting  # noqa: PLC0415
-
-        return lambda G: NonDominatedSorting().do(G, return_rank=True)[1]
-
-
-def crowding_distances(F: np.ndarray) -> np.ndarray:
-    """Crowding distance of each row of one front ``(n, m)`` (maximised objectives), from pymoo's ``"cd"``.
-
-    pymoo conventions: extremes of each objective get ``inf``; gaps are normalised per objective by its range (an
-    objective with zero range contributes 0) and summed over objectives divided by ``m``; fronts of one or two
-    points are all ``inf``; duplicate rows are not filtered (ties are ordered stably by row).
-    """
-    from pymoo.operators.survival.rank_and_crowding.metrics import get_crowding_function  # noqa: PLC0415
-
-    F = np.asarray(F, np.float64)
-    if len(F) == 0:
-        return np.zeros(0)
-    return np.asarray(get_crowding_function("cd").do(-F), np.float64)
-
-
-def rank_and_crowding(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(ranks, crowding)`` of every row of ``F`` (maximised), crowding computed within each front."""
-    rank = pareto_ranks(F)
-    crowd = np.zeros(len(F))
-    for r in np.unique(rank):
-        idx = np.flatnonzero(rank == r)
-        crowd[idx] = crowding_distances(F[idx])
-    return rank, crowd
-
-
-def binary_tournament(a: int, b: int, rank: np.ndarray, crowding, rng: np.random.Generator) -> int:
-    """NSGA-II's crowded comparison of individuals ``a`` and ``b`` (indices into ``rank``): the lower rank wins,
-    then the larger crowding distance (``crowding(i)`` is called only for equal ranks; ``None`` skips it), then a
-    coin flip (pymoo's ``compare(..., return_random_if_equal=True)`` semantics).
-
-    The comparisons are pymoo's ``compare`` written out (it draws nothing unless values are equal, and then only
-    with ``return_random_if_equal``; calling it costs more than the rest of a tournament)."""
-    ra, rb = rank[a], rank[b]
-    if ra < rb:
-        return int(a)
-    if ra > rb:
-        return int(b)
-    if crowding is not None:
-        ca, cb = crowding(a), crowding(b)
-        if ca > cb:
-            return int(a)
-        if ca < cb:
-            return int(b)
-    return int(a if rng.random() < 0.5 else b)
-
-
 class ReplacementPolicy:
-    """Who breeds and who is removed in a :class:`~ss_taichi.evo.rtneat.SteadyStateRun` (stateless; per-run state
+    """Who breeds and who is removed in a :class:`~ss_taichi.evo.steady_state.SteadyStateRun` (stateless; per-run state
     is created by :meth:`new_state` and kept in ``run.policy_state``)."""
 
     name = ""
@@ -150,12 +74,12 @@ class SpeciesReplacement(ReplacementPolicy):
     name = "rtneat"
 
     def breed(self, run):
-        return run._reproduce_one(run._choose_species())
+        return run.reproduce_one(run.choose_species())
 
     def insert(self, run, slot):
         sp = run.sp_by_id[int(run.spid[slot])]
         if run.remove_worst() is not sp:
-            run._estimate(sp)
+            run.estimate(sp)
 
 
 class _ParetoState:
@@ -186,7 +110,7 @@ class ParetoReplacement(ReplacementPolicy):
 
     Breeding: two parents by independent binary tournaments (NSGA-III: rank, then a coin flip, as pymoo's NSGA-III
     selection has no crowding); NEAT's mutate-only / crossover probabilities apply as in rtNEAT
-    (:meth:`~ss_taichi.evo.rtneat.SteadyStateRun._breed`).
+    (:meth:`~ss_taichi.evo.steady_state.SteadyStateRun.breed`).
     """
 
     name = "nsga"
@@ -245,7 +169,7 @@ class ParetoReplacement(ReplacementPolicy):
 
     def breed(self, run):
         mom, dad = self.parents(run)
-        return run._breed(mom, dad)
+        return run.breed(mom, dad)
 
     # -------------------------------------------------------------------------------------- removal
     def worst(self, run, newborn: int | None = None) -> int:
@@ -275,7 +199,7 @@ class ParetoReplacement(ReplacementPolicy):
         victim = self.worst(run, newborn=slot)
         st = run.policy_state
         newborn_species = run.sp_by_id[int(run.spid[slot])]
-        removed_from = run._remove_slot(victim)
+        removed_from = run.remove(victim)
         st.crowd.pop(int(st.rank[victim]), None)  # ranks stay valid: the victim (last front) dominates nobody
         if newborn_species is not removed_from and victim != slot:
-            run._estimate(newborn_species)  # species averages are only logged under this policy
+            run.estimate(newborn_species)  # species averages are only logged under this policy
