@@ -26,35 +26,35 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--generations", type=int, default=4, help="generations to run (default 4)")
     parser.add_argument("--offspring-per-step", type=int, default=1, help="offspring per run per launch (default 1)")
     parser.add_argument("--workers", type=int, default=1, help="processes for the NEAT bookkeeping (default 1)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0, help="root seed (default 0)")
+    parser.add_argument("--fake-evaluator", action="store_true",
+                        help="time the search driver alone, with a cheap stand-in for the simulator")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     add_arch_flag(parser)
     parser.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
+    from ss_taichi.evo.lockstep import WeightHashEvaluator  # noqa: PLC0415
     from ss_taichi.evo.params import apply_overrides  # noqa: PLC0415
-    from ss_taichi.maze.params import MAZES, defaults_for  # noqa: PLC0415
-    from ss_taichi.evo.lockstep import LockstepRuns  # noqa: PLC0415
-    from ss_taichi.evo.parallel import ParallelLockstepRuns  # noqa: PLC0415
-    from ss_taichi.maze.mazes import resolve_maze  # noqa: PLC0415
-    from ss_taichi.maze.search import KernelEvaluator  # noqa: PLC0415
+    from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415
 
     require_positive(args, "runs", "generations", "workers")
-    maze = resolve_maze(args.maze)
-    params = defaults_for(maze.name if maze.name in MAZES else "generated", args.algorithm)
+    domain = MazeDomain()
+    maze = domain.resolve(args.maze)
+    params = domain.default_params(maze.name, args.algorithm)
     # Never stop early, so every run does the same work; positions are not kept.
     params = apply_overrides(params, {"generations": args.generations, "offspring_per_step": args.offspring_per_step,
                                       "stop_at_solution": False})
     params = dataclasses.replace(params, record_positions=False)
     info = start_runtime(args)
-    evaluator = KernelEvaluator([maze], [params.episode_steps])
-    warm = LockstepRuns(params, evaluator, root_seed=args.seed + 1, n_runs=2)
-    warm.step()  # compile the kernel; not timed
-    if args.workers > 1:
-        driver = ParallelLockstepRuns(params, evaluator, root_seed=args.seed, n_runs=args.runs, workers=args.workers)
+    if args.fake_evaluator:  # the driver alone: a cheap deterministic stand-in whose goal is never reached
+        evaluator = WeightHashEvaluator(goal=(299.0, 1.0), radius=0.5)
     else:
-        driver = LockstepRuns(params, evaluator, root_seed=args.seed, n_runs=args.runs)
+        evaluator = domain.evaluator([maze], params, {})
+        domain.new_driver(params, evaluator, root_seed=args.seed + 1, run_indices=[0, 1]).step()  # compile; untimed
+    driver = domain.new_driver(params, evaluator, root_seed=args.seed, run_indices=list(range(args.runs)),
+                               workers=args.workers)
     began, cpu = time.perf_counter(), time.process_time()
     try:
         driver.run()

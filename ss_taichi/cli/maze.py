@@ -21,7 +21,7 @@ from pathlib import Path
 from ss_taichi.files import atomic_write
 from ss_taichi.cli.common import add_arch_flag, add_search_flags, open_run_dir, require_positive, start_runtime
 from ss_taichi.errors import InputError
-from ss_taichi import pickles
+from ss_taichi.maze.domain import MazeDomain
 
 __all__ = ["add_parser"]
 
@@ -106,7 +106,6 @@ def _params(args: argparse.Namespace, maze):
 def _run(args: argparse.Namespace) -> int:
     from ss_taichi import __version__  # noqa: PLC0415
     from ss_taichi.maze.mazes import resolve_maze  # noqa: PLC0415
-    from ss_taichi.maze.search import KernelEvaluator  # noqa: PLC0415
 
     if args.max_rounds is not None and args.max_rounds < 0:
         raise InputError("--max-rounds", "", f"expected a non-negative integer, got {args.max_rounds}")
@@ -121,8 +120,8 @@ def _run(args: argparse.Namespace) -> int:
         args, CHECKPOINT, lambda s: Path("runs") / f"{maze.name}-{args.algorithm}-seed{s}",
         lambda c: (c["params"], c["runs"], c["maze"]) == (_jsonable(params), args.runs, maze.name), config)
     start_runtime(args)
-    evaluator = KernelEvaluator([maze], [params.episode_steps], sensor_layout=args.sensor_layout,
-                                round_weights=args.round_weights)
+    evaluator = MazeDomain().evaluator([maze], params, {"sensor_layout": args.sensor_layout,
+                                                        "round_weights": args.round_weights})
     driver = _make_driver(args, params, evaluator, seed)
     try:
         return _drive(args, params, driver, maze)
@@ -132,19 +131,14 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _make_driver(args, params, evaluator, seed: int):
-    """The in-process driver, or the process-parallel one with ``--workers`` > 1 (identical results).
+    """The maze domain's driver: in-process, or process-parallel with ``--workers`` > 1 (identical results).
 
     A checkpoint resumes with the driver that wrote it (its format says which)."""
-    from ss_taichi.evo.lockstep import LockstepRuns  # noqa: PLC0415
-    from ss_taichi.evo.parallel import ParallelLockstepRuns  # noqa: PLC0415
-
+    domain = MazeDomain()
     if args.resume:
-        state = pickles.loads((args.out / CHECKPOINT).read_bytes())
-        loader = ParallelLockstepRuns if "parallel" in state else LockstepRuns
-        return loader.from_state_dict(state, evaluator)
-    if args.workers > 1:
-        return ParallelLockstepRuns(params, evaluator, root_seed=seed, n_runs=args.runs, workers=args.workers)
-    return LockstepRuns(params, evaluator, root_seed=seed, n_runs=args.runs)
+        return domain.resume_driver((args.out / CHECKPOINT).read_bytes(), evaluator)
+    return domain.new_driver(params, evaluator, root_seed=seed, run_indices=list(range(args.runs)),
+                             workers=args.workers)
 
 
 def _drive(args, params, driver, maze) -> int:
@@ -157,7 +151,7 @@ def _drive(args, params, driver, maze) -> int:
     done_before = driver.evaluations
 
     def checkpoint() -> None:
-        atomic_write(args.out / CHECKPOINT, pickles.dumps(driver.state_dict()))
+        atomic_write(args.out / CHECKPOINT, MazeDomain().driver_state(driver))
 
     previous_term = signal.signal(signal.SIGTERM, _terminate)
     rounds = 0

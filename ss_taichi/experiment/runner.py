@@ -107,23 +107,20 @@ def instance_digest(cell: Cell) -> str | None:
 
 
 class _MazeBatch:
-    """The runs of a maze batch: :class:`~ss_taichi.evo.lockstep.LockstepRuns` on the cell's maze (as ``run maze``);
-    its checkpoint is the pickled ``state_dict()``."""
+    """The runs of a maze batch: the maze domain's driver on the cell's maze (as ``run maze``); its checkpoint is
+    :meth:`~ss_taichi.maze.domain.MazeDomain.driver_state`."""
 
     def __init__(self, batch: Batch, resume: bytes | None) -> None:
-
-        from ss_taichi.evo.lockstep import LockstepRuns  # noqa: PLC0415
-        from ss_taichi.maze.search import KernelEvaluator  # noqa: PLC0415
+        from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (Taichi import cost)
 
         cell = batch.cell
-        evaluator = KernelEvaluator([resolve_instance(cell)], [cell.params.episode_steps],
-                                    sensor_layout=cell.options["sensor_layout"],
-                                    round_weights=cell.options["round_weights"])
+        self.domain = MazeDomain()
+        self.evaluator = self.domain.evaluator([resolve_instance(cell)], cell.params, cell.options)
         if resume is not None:
-            self.driver = LockstepRuns.from_state_dict(pickles.loads(resume), evaluator)
+            self.driver = self.domain.resume_driver(resume, self.evaluator)
         else:
-            self.driver = LockstepRuns(cell.params, evaluator, root_seed=cell.seed,
-                                       run_indices=list(batch.run_indices))
+            self.driver = self.domain.new_driver(cell.params, self.evaluator, root_seed=cell.seed,
+                                                 run_indices=list(batch.run_indices))
         self.cell = cell
 
     @property
@@ -138,26 +135,13 @@ class _MazeBatch:
         return self.driver.step()
 
     def state(self) -> bytes:
-
-        return pickles.dumps(self.driver.state_dict())
+        return self.domain.driver_state(self.driver)
 
     def finished(self) -> list:
-        return [(r.run_index, r) for r in self.driver.runs if not r.active]
+        return self.domain.finished_runs(self.driver)
 
     def record(self, run, **common) -> RunRecord:
-        from ss_taichi.maze.search import distance_of_quality, generation_rows  # noqa: PLC0415
-
-        result = run.result()
-        champion_distance = float(distance_of_quality(result.champion_quality))
-        return RunRecord(
-            cell=self.cell.key, run_index=int(result.run_index), evaluations=int(result.evaluations),
-            solved=result.evaluations_to_solve is not None, evaluations_to_solve=result.evaluations_to_solve,
-            best=champion_distance, connections=float(result.connections),
-            hidden_nodes=float(result.hidden_nodes),
-            metrics={"champion_distance": champion_distance},
-            arrays={"positions": result.positions.astype("float32"),
-                    "generations": generation_rows(result.generations),
-                    "champion": result.champion.to_network().to_dict()}, **common)
+        return self.domain.store_record(self.cell, run, self.evaluator, **common)
 
 
 class _SoftBatch:

@@ -38,6 +38,7 @@ import numpy as np
 
 from ss_taichi.files import atomic_write
 from ss_taichi.evo.params import apply_overrides
+from ss_taichi.maze.domain import MazeDomain
 from ss_taichi.maze.params import SearchParams, defaults_for
 from ss_taichi import pickles
 
@@ -107,26 +108,22 @@ def run_on_mazes(params: SearchParams, mazes: Sequence, maze_ids: Sequence[int],
     Returns:
         ``{maze_id: {"successes", "runs_finished", "evaluations", "mean_evaluations_to_solve"}}``.
     """
-    from ss_taichi.evo.lockstep import LockstepRuns  # noqa: PLC0415
-
+    domain = MazeDomain()
     ids = [int(i) for i in maze_ids]
     indices = [m * runs + r for m in ids for r in range(runs)]
     if evaluator is None:
-        from ss_taichi.maze.search import KernelEvaluator  # noqa: PLC0415
-
         maze_of_run = np.zeros(max(indices) + 1, np.int32)
         for j, m in enumerate(ids):
             maze_of_run[m * runs: (m + 1) * runs] = j
-        evaluator = KernelEvaluator(list(mazes), [params.episode_steps] * len(mazes), maze_of_run=maze_of_run,
-                                    sensor_layout=sensor_layout)
+        evaluator = domain.evaluator(list(mazes), params, {"sensor_layout": sensor_layout}, instance_of_run=maze_of_run)
     driver = None
     if checkpoint is not None and checkpoint.exists():
         state = pickles.loads(checkpoint.read_bytes())
         if state.get("tag") == tag:
-            driver = LockstepRuns.from_state_dict(state["driver"], evaluator)
+            driver = domain.resume_driver(state["driver"], evaluator)
     if driver is None:
-        make = driver_factory or LockstepRuns
-        driver = make(params, evaluator, root_seed=root_seed, run_indices=indices)
+        driver = (driver_factory(params, evaluator, root_seed=root_seed, run_indices=indices) if driver_factory
+                  else domain.new_driver(params, evaluator, root_seed=root_seed, run_indices=indices))
     maze_of = {m * runs + r: m for m in ids for r in range(runs)}
 
     def save() -> None:

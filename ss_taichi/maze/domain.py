@@ -1,0 +1,94 @@
+"""The maze domain (:class:`~ss_taichi.domains.Domain`): parameters, mazes, the kernel evaluator, lock-stepped
+drivers and their checkpoints, and experiment-store rows.
+
+``run maze``, the experiment runner, maze selection and ``bench search`` all get their driver here.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ss_taichi import pickles
+from ss_taichi.maze.params import MAZES, SearchParams, defaults_for, validate
+
+__all__ = ["MazeDomain"]
+
+
+class MazeDomain:
+    """The maze-navigation domain (thesis chapters 4–6; maze-domain.md)."""
+
+    name = "maze"
+    params_type = SearchParams
+
+    def default_params(self, instance: str, algorithm: str, *, chapter: int | None = None) -> SearchParams:
+        """Thesis parameters for ``algorithm`` on the authored maze ``instance`` (any other name: the generated
+        mazes' row of the tables)."""
+        return defaults_for(instance if instance in MAZES else "generated", algorithm, chapter=chapter)
+
+    def validate(self, params: SearchParams) -> SearchParams:
+        return validate(params)
+
+    def resolve(self, source: str, name: str | None = None):
+        """The :class:`~ss_taichi.maze.mazes.Maze` of an authored name or a maze file."""
+        from ss_taichi.maze.mazes import resolve_maze  # noqa: PLC0415  (maze I/O; kept out of parameter-only use)
+
+        return resolve_maze(source)
+
+    def evaluator(self, instances: list, params: SearchParams, options: dict, *, instance_of_run=None):
+        """One kernel launch per round for the offspring of every run; run ``r`` plays
+        ``instances[instance_of_run[r]]`` (default: all play ``instances[0]``). ``options``: ``sensor_layout``,
+        ``round_weights``."""
+        from ss_taichi.maze.search import KernelEvaluator  # noqa: PLC0415  (Taichi import cost)
+
+        return KernelEvaluator(list(instances), [params.episode_steps] * len(instances),
+                               maze_of_run=instance_of_run,
+                               sensor_layout=options.get("sensor_layout", "lehman2011"),
+                               round_weights=options.get("round_weights", False))
+
+    def new_driver(self, params: SearchParams, evaluator: Any, *, root_seed: int, run_indices: list[int],
+                   workers: int = 1):
+        """:class:`~ss_taichi.evo.lockstep.LockstepRuns`, or the process-parallel driver with ``workers > 1``
+        (identical results)."""
+        from ss_taichi.evo.lockstep import LockstepRuns  # noqa: PLC0415  (multiprocessing start-up cost)
+        from ss_taichi.evo.parallel import ParallelLockstepRuns  # noqa: PLC0415
+
+        if workers > 1:
+            return ParallelLockstepRuns(params, evaluator, root_seed=root_seed, run_indices=run_indices,
+                                        workers=workers)
+        return LockstepRuns(params, evaluator, root_seed=root_seed, run_indices=run_indices)
+
+    def resume_driver(self, state: bytes | dict, evaluator: Any):
+        """The driver of a checkpoint (:meth:`driver_state` bytes, or its unpickled state dict); the checkpoint
+        says which driver wrote it."""
+        from ss_taichi.evo.lockstep import LockstepRuns  # noqa: PLC0415
+        from ss_taichi.evo.parallel import ParallelLockstepRuns  # noqa: PLC0415
+
+        state = pickles.loads(state) if isinstance(state, bytes | bytearray) else state
+        loader = ParallelLockstepRuns if "parallel" in state else LockstepRuns
+        return loader.from_state_dict(state, evaluator)
+
+    def driver_state(self, driver) -> bytes:
+        return pickles.dumps(driver.state_dict())
+
+    def finished_runs(self, driver) -> list[tuple[int, Any]]:
+        return [(r.run_index, r) for r in driver.runs if not r.active]
+
+    def store_record(self, cell, run, evaluator, **common):
+        """Store row of a finished run: ``best`` and ``metrics.champion_distance`` = the champion's final distance
+        to the goal; ``arrays``: every evaluation's final position, the generation log, the champion network."""
+        from ss_taichi.experiment.store import RunRecord  # noqa: PLC0415  (SQLite layer only when storing)
+        from ss_taichi.maze.search import distance_of_quality, generation_rows  # noqa: PLC0415  (Taichi cost)
+
+        result = run.result()
+        champion_distance = float(distance_of_quality(result.champion_quality))
+        return RunRecord(
+            cell=cell.key, run_index=int(result.run_index), evaluations=int(result.evaluations),
+            solved=result.evaluations_to_solve is not None, evaluations_to_solve=result.evaluations_to_solve,
+            best=champion_distance, connections=float(result.connections),
+            hidden_nodes=float(result.hidden_nodes),
+            metrics={"champion_distance": champion_distance},
+            arrays={"positions": result.positions.astype(np.float32),
+                    "generations": generation_rows(result.generations),
+                    "champion": result.champion.to_network().to_dict()}, **common)
