@@ -23,8 +23,9 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from ss_taichi.cli.common import OneLineErrorParser, add_arch_flag, start_runtime
+from ss_taichi.cli.common import OneLineErrorParser, add_arch_flag, dispatch, start_runtime
 from ss_taichi.errors import InputError
+from ss_taichi.physics.softbody_params import SoftBodyParams
 
 __all__ = ["main", "export_mesh", "deformed_positions", "render_gif", "gif_axes", "GIF_VIEWS", "FORMATS"]
 
@@ -53,10 +54,12 @@ def deformed_positions(materials, times, model: str = "mass-spring", params=None
     """Node positions after simulating ``materials`` for each time in ``times`` (s; 0 = rest shape).
 
     Returns ``(positions, layout)``: a list of ``(N, 3)`` arrays in the layout's node order and the
-    :class:`~ss_taichi.softbody.packing.RobotLayout` (``layout.lattice`` maps nodes to lattice corners).
+    :class:`~ss_taichi.physics.softbody_packing.RobotLayout` (``layout.lattice`` maps nodes to lattice corners).
     """
-    from ss_taichi.physics.softbody import SoftBodySimulator  # noqa: PLC0415
+    from ss_taichi.physics.softbody import SoftBodySimulator  # noqa: PLC0415  (Taichi import cost)
+    from ss_taichi.softbody.robot import check_robot  # noqa: PLC0415  (NumPy import cost)
 
+    materials = check_robot(materials)
     sim = SoftBodySimulator(model, params)
     layout = sim.layout(materials)
     out = []
@@ -73,8 +76,8 @@ def export_mesh(materials, out: Path, fmt: str, *, positions=None, lattice=None,
     """Write the robot's surface mesh; returns the files written."""
     import trimesh  # noqa: PLC0415
 
-    from ss_taichi.softbody.mesh import robot_mesh  # noqa: PLC0415
-    from ss_taichi.softbody.robot import MATERIAL_NAMES  # noqa: PLC0415
+    from ss_taichi.softbody.mesh import robot_mesh  # noqa: PLC0415  (NumPy import cost)
+    from ss_taichi.softbody.robot import MATERIAL_NAMES  # noqa: PLC0415  (NumPy import cost)
 
     mesh = robot_mesh(materials, voxel_size=voxel_size, positions=positions, lattice=lattice,
                       split_materials=split_materials)
@@ -82,7 +85,7 @@ def export_mesh(materials, out: Path, fmt: str, *, positions=None, lattice=None,
     colors = mesh.visual.face_colors
     if split_materials and fmt != "glb":
         keys = [tuple(c) for c in colors.tolist()]
-        from ss_taichi.softbody.mesh import material_rgba  # noqa: PLC0415
+        from ss_taichi.softbody.mesh import material_rgba  # noqa: PLC0415  (NumPy import cost)
 
         for mid in range(1, 5):
             rgba = tuple(material_rgba([mid])[0].tolist())
@@ -151,7 +154,7 @@ def render_gif(materials, out: Path, *, frames: int = 20, duration: float = 0.4,
     from matplotlib import pyplot as plt  # noqa: PLC0415
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: PLC0415
 
-    from ss_taichi.softbody.mesh import material_rgba, surface_quads  # noqa: PLC0415
+    from ss_taichi.softbody.mesh import material_rgba, surface_quads  # noqa: PLC0415  (NumPy import cost)
 
     times = np.linspace(0.0, duration, frames)
     positions, layout = deformed_positions(materials, times, model)
@@ -191,8 +194,7 @@ def render_gif(materials, out: Path, *, frames: int = 20, duration: float = 0.4,
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ss_taichi.softbody.params import SoftBodyParams  # noqa: PLC0415
-    from ss_taichi.softbody.robot import load_robot  # noqa: PLC0415
+    from ss_taichi.softbody.robot import load_robot  # noqa: PLC0415  (NumPy import cost)
 
     if args.out is None and args.gif is None:
         raise InputError("--out", "", "give --out FILE for a mesh and/or --gif FILE for a render")
@@ -229,7 +231,6 @@ def _run(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the export command line; returns the exit status (2 for bad input)."""
-    from ss_taichi.cli.common import dispatch  # noqa: PLC0415
 
     parser = build_parser()
     parser.set_defaults(func=_run)

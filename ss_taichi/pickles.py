@@ -14,7 +14,11 @@ import pickle
 __all__ = ["loads", "dumps", "MOVED_MODULES", "MOVED_CLASSES"]
 
 #: Whole modules that moved: old dotted name -> new dotted name (every class in them kept its name).
-MOVED_MODULES: dict[str, str] = {}
+MOVED_MODULES: dict[str, str] = {
+    # soft robots: the simulator's parameters and packing moved from the domain to physics/
+    "ss_taichi.softbody.params": "ss_taichi.physics.softbody_params",
+    "ss_taichi.softbody.packing": "ss_taichi.physics.softbody_packing",
+}
 #: Single classes that moved or were renamed: (old module, old name) -> (new module, new name).
 MOVED_CLASSES: dict[tuple[str, str], tuple[str, str]] = {}
 

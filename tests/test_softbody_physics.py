@@ -1,7 +1,7 @@
 """Validation of the voxel soft-body simulator against analytic values (issue 5), both models.
 
 Each test compares with a closed-form value (free fall, μd·g deceleration, E and ν of a bar,
-commanded actuation strain) or with the NumPy reference in ``ss_taichi.softbody.reference``.
+commanded actuation strain) or with the NumPy reference in ``tests/softbody_reference.py``.
 """
 
 from __future__ import annotations
@@ -11,10 +11,10 @@ import math
 import numpy as np
 import pytest
 
+import softbody_reference as ref
 from conftest import FULL
-from ss_taichi.softbody import reference as ref
-from ss_taichi.softbody.packing import element_eigen_bound, layout_robot, time_step
-from ss_taichi.softbody.params import SoftBodyParams
+from ss_taichi.physics.softbody_packing import element_eigen_bound, layout_robot, time_step
+from ss_taichi.physics.softbody_params import SoftBodyParams
 from ss_taichi.softbody.robot import random_robot
 
 MODELS = ("mass-spring", "fem")

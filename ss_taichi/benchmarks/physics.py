@@ -13,8 +13,11 @@ import argparse
 
 import numpy as np
 
+from ss_taichi import runtime
 from ss_taichi.cli.common import add_arch_flag, print_json, require_positive
 from ss_taichi.errors import InputError
+from ss_taichi.physics.softbody_params import SoftBodyParams
+from ss_taichi.softbody.robot import random_robot
 
 __all__ = ["add_parser", "run"]
 
@@ -36,8 +39,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def _robots(args) -> list[np.ndarray]:
-    from ss_taichi.softbody.robot import random_robot  # noqa: PLC0415
-
     rng = np.random.default_rng(args.seed)
     shape = (args.res,) * 3
     if args.robots == "full":
@@ -49,11 +50,8 @@ def run(args: argparse.Namespace) -> int:
     require_positive(args, "res", "batch", "time")
     if not 0 < args.fill <= 1:
         raise InputError("--fill", "", f"expected a probability in (0, 1], got {args.fill}")
-    from ss_taichi import runtime  # noqa: PLC0415
-    from ss_taichi.softbody.params import SoftBodyParams  # noqa: PLC0415
-
     info = runtime.init(args.arch, threads=args.threads, fast_math=args.fast_math)  # no-op if already running so
-    from ss_taichi.physics.softbody import SoftBodySimulator  # noqa: PLC0415
+    from ss_taichi.physics.softbody import SoftBodySimulator  # noqa: PLC0415  (Taichi import cost)
 
     robots = _robots(args)
     params = SoftBodyParams(duration=args.time)

@@ -13,6 +13,7 @@ import time
 
 from ss_taichi.cli.common import add_arch_flag, print_json, start_runtime
 from ss_taichi.errors import InputError
+from ss_taichi.physics.softbody_params import SoftBodyParams
 
 __all__ = ["add_parser", "run"]
 
@@ -31,9 +32,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ss_taichi.softbody.analysis import displacement_body_lengths, ground_displacement  # noqa: PLC0415
-    from ss_taichi.softbody.params import SoftBodyParams  # noqa: PLC0415
-    from ss_taichi.softbody.robot import body_length, load_robot  # noqa: PLC0415
+    from ss_taichi.softbody.analysis import displacement_body_lengths, ground_displacement  # noqa: PLC0415  (NumPy import cost)
+    from ss_taichi.softbody.robot import body_length, load_robot  # noqa: PLC0415  (NumPy import cost)
 
     robot = load_robot(args.robot)
     changes = {}
@@ -47,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
         changes["sample_rate"] = float(args.sample_rate)
     params = SoftBodyParams(**changes)
     info = start_runtime(args)
-    from ss_taichi.physics.softbody import SoftBodySimulator  # noqa: PLC0415
+    from ss_taichi.physics.softbody import SoftBodySimulator  # noqa: PLC0415  (Taichi import cost)
 
     sim = SoftBodySimulator(args.model, params, max_batch=1)
     t0 = time.perf_counter()

@@ -23,6 +23,11 @@ fixed order (mass-spring: one fused node-order sweep, see docs/softbody.md §5) 
 atomics: a robot's nodes belong to one thread), so results are bit-identical for any thread count
 and any batch composition.
 The price is that a GPU is only filled by large batches (populations of many runs).
+
+Inputs are plain arrays: ``(nx, ny, nz)`` material grids (ids 0..4), packed by
+:mod:`ss_taichi.physics.softbody_packing`, and :class:`~ss_taichi.physics.softbody_params.SoftBodyParams`. This
+layer knows nothing of robot files or evolution; checking that a grid is one valid (6-connected) robot is the
+soft-robot domain's job (:func:`ss_taichi.softbody.robot.check_robot`), done before the grids reach the simulator.
 """
 
 from __future__ import annotations
@@ -35,9 +40,8 @@ import taichi as ti
 
 from ss_taichi import runtime
 from ss_taichi.physics.softbody_kernels import Kernels
-from ss_taichi.softbody.packing import RobotLayout, layout_robot, pack_batch
-from ss_taichi.softbody.params import MODELS, SoftBodyParams
-from ss_taichi.softbody.robot import check_robot
+from ss_taichi.physics.softbody_packing import RobotLayout, layout_robot, material_grid, pack_batch, time_step
+from ss_taichi.physics.softbody_params import MODELS, SoftBodyParams
 
 __all__ = ["SoftBodySimulator", "SoftBodyResult"]
 
@@ -163,13 +167,16 @@ class SoftBodySimulator:
         return np.array([[m.amplitude, m.frequency, m.phase] for m in params.materials], dtype=np.float32)
 
     def layout(self, materials) -> RobotLayout:
-        """Nodes, springs and elements of one robot (node order used by every per-node array)."""
-        return layout_robot(check_robot(materials), self.params)
+        """Nodes, springs and elements of one robot (node order used by every per-node array).
+
+        Args:
+            materials: ``(nx, ny, nz)`` material grid (ids 0..4; see
+                :func:`~ss_taichi.physics.softbody_packing.material_grid`).
+        """
+        return layout_robot(material_grid(materials), self.params)
 
     def time_step(self, materials) -> tuple[float, int, int]:
-        """(dt, steps per sample, steps per episode) for one robot (see ``packing.time_step``)."""
-        from ss_taichi.softbody.packing import time_step  # noqa: PLC0415
-
+        """(dt, steps per sample, steps per episode) for one robot (see ``softbody_packing.time_step``)."""
         return time_step(self.model, self.params, np.asarray(materials).ravel())
 
     # ----------------------------------------------------------------------------------------
@@ -178,8 +185,8 @@ class SoftBodySimulator:
         """Run one episode for every robot.
 
         Args:
-            robots: sequence of ``(nx, ny, nz)`` int arrays (material ids 0..4, 6-connected) or
-                :class:`RobotLayout` objects.
+            robots: sequence of ``(nx, ny, nz)`` int material grids (ids 0..4; the domain checks that each is
+                one 6-connected robot, :func:`ss_taichi.softbody.robot.check_robot`) or :class:`RobotLayout` objects.
             duration: simulated time in s (default ``params.duration``).
             initial_velocity: optional ``(B, 3)`` rigid initial velocity per robot (m/s).
             node_forces: optional list (length B) of ``(N_b, 3)`` constant external node forces
@@ -190,7 +197,7 @@ class SoftBodySimulator:
             :class:`SoftBodyResult`.
         """
         params = self.params if duration is None else self.params.with_(duration=float(duration))
-        robots = [r if isinstance(r, RobotLayout) else check_robot(r) for r in robots]
+        robots = [r if isinstance(r, RobotLayout) else material_grid(r) for r in robots]
         if not robots:
             raise ValueError("simulate() needs at least one robot")
         parts = []
@@ -254,7 +261,7 @@ class SoftBodySimulator:
             list of ``(N_b, 3)`` float64 force arrays (N).
         """
         kernels = self._k()
-        robots = [r if isinstance(r, RobotLayout) else check_robot(r) for r in robots]
+        robots = [r if isinstance(r, RobotLayout) else material_grid(r) for r in robots]
         packed = pack_batch(robots, self.params, self.model, positions=positions)
         if velocities is not None:
             packed.v[:] = np.concatenate([np.asarray(v, dtype=np.float32) for v in velocities])

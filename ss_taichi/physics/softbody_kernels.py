@@ -172,7 +172,8 @@ def _elem_pass(e0, e1, s, L, x: ti.template(), elem_n: ti.template(), elem_f: ti
     Trilinear-hex algebra in edge form: column k of ∂x/∂ξ at a Gauss point is the weighted sum of
     the 4 edge vectors along axis k, with weights (1−g or g)·(1−g or g) of the other two axes;
     the corner forces are the same weights applied to the columns of P and scattered back to the
-    two ends of each edge. This equals Σ_a x_a ⊗ ∇N_a and −⅛h²·P·∇N_a (reference.fem_forces).
+    two ends of each edge. This equals Σ_a x_a ⊗ ∇N_a and −⅛h²·P·∇N_a (``fem_forces`` of the NumPy
+    oracle, tests/softbody_reference.py).
     """
     for e in range(e0, e1):
         mu = elem_f[e, 0]

@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 
 from ss_taichi.softbody.analysis import ground_displacement, trajectory_behaviour
-from ss_taichi.softbody.params import SoftBodyParams
-from ss_taichi.softbody.robot import body_length
+from ss_taichi.physics.softbody_params import SoftBodyParams
+from ss_taichi.softbody.robot import body_length, check_robot
 
 __all__ = ["RobotEvaluator", "body_lengths"]
 
@@ -31,6 +31,9 @@ def body_lengths(robots, voxel_size: float, mode: str = "lattice") -> np.ndarray
 class RobotEvaluator:
     """``evaluator(robots) -> (fitness (n,), behaviour (n, 2S))`` on the Taichi simulator.
 
+    Each robot (an ``(nx, ny, nz)`` material grid) is validated by :func:`ss_taichi.softbody.robot.check_robot`
+    before the batch goes to the simulator.
+
     Args:
         model: ``mass-spring`` or ``fem``.
         params: physical parameters (thesis defaults).
@@ -40,7 +43,7 @@ class RobotEvaluator:
 
     def __init__(self, model: str = "mass-spring", params: SoftBodyParams | None = None, *,
                  body_length: str = "lattice", max_batch: int = 1 << 20) -> None:
-        from ss_taichi.physics.softbody import SoftBodySimulator  # noqa: PLC0415
+        from ss_taichi.physics.softbody import SoftBodySimulator  # noqa: PLC0415  (Taichi import cost)
 
         self.params = params if params is not None else SoftBodyParams()
         self.sim = SoftBodySimulator(model, self.params, max_batch=max_batch)
@@ -59,7 +62,7 @@ class RobotEvaluator:
         robots = list(robots)
         if not robots:
             return np.zeros(0), np.zeros((0, 2 * self.n_samples))
-        result = self.sim.simulate(robots)
+        result = self.sim.simulate([check_robot(r) for r in robots])
         self.launches += 1
         self.simulated += len(robots)
         self.voxel_steps += result.voxel_steps

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ss_taichi.physics.softbody_params import SoftBodyParams
+
 __all__ = ["FACE_CORNERS", "surface_quads", "robot_mesh", "material_rgba"]
 
 #: For each face direction (-x, +x, -y, +y, -z, +z): the 4 corner offsets, counter-clockwise from outside.
@@ -28,9 +30,8 @@ _DIRS = np.array([(-1, 0, 0), (1, 0, 0), (0, -1, 0), (0, 1, 0), (0, 0, -1), (0, 
 
 
 def material_rgba(material_ids, params=None) -> np.ndarray:
-    """``(n, 4)`` uint8 RGBA of material ids 1..4 (palette of :func:`ss_taichi.softbody.params.default_materials`)."""
-    from ss_taichi.softbody.params import SoftBodyParams  # noqa: PLC0415
-
+    """``(n, 4)`` uint8 RGBA of material ids 1..4 (palette of
+    :func:`ss_taichi.physics.softbody_params.default_materials`)."""
     params = params or SoftBodyParams()
     table = np.array([(0.5, 0.5, 0.5)] + [m.color for m in params.materials])
     rgb = np.round(table[np.asarray(material_ids, np.int64)] * 255).astype(np.uint8)
@@ -83,7 +84,7 @@ def robot_mesh(materials: np.ndarray, *, voxel_size: float = 1e-3, positions: np
     Returns:
         ``trimesh.Trimesh`` with ``2F`` triangles, merged vertices and ``visual.face_colors`` by material.
     """
-    import trimesh  # noqa: PLC0415
+    import trimesh  # noqa: PLC0415  (optional dependency)
 
     corners, quads, fmat = surface_quads(materials, split_materials=split_materials)
     if positions is None:

@@ -1,7 +1,10 @@
-"""Plain NumPy references of the soft-body forces and energies (test oracles, dt bounds).
+"""Plain NumPy references of the soft-body forces and energies: the test oracle of the Taichi kernels.
 
-Same formulas as the kernels in :mod:`ss_taichi.physics.softbody`, written for clarity in
-float64; the tests compare the kernels against these on small deformed configurations.
+Same formulas as the kernels in :mod:`ss_taichi.physics.softbody_kernels`, written for clarity in float64; the
+tests compare the kernels against these on small deformed configurations. The element-stiffness maths the packer
+also needs (spring constants, Gauss gradients, Lamé parameters, the ``(24, 24)`` element stiffness matrices) is
+imported from :mod:`ss_taichi.physics.softbody_packing` (re-exported here, so that the tests reach every formula
+through this module). Test code only: the package never imports it.
 """
 
 from __future__ import annotations
@@ -10,11 +13,11 @@ import math
 
 import numpy as np
 
-from ss_taichi.softbody.packing import (
-    CORNERS, PAIR_KIND, PAIRS, EF_ALPHA, EF_LAM, EF_MAT, EF_MU, SF_C, SF_K, SF_L0, SF_W,
-    RobotLayout, gauss_gradients, lame_stable_neo_hookean, spring_constants,
+from ss_taichi.physics.softbody_packing import (
+    EF_ALPHA, EF_LAM, EF_MAT, EF_MU, SF_C, SF_K, SF_L0, SF_W, RobotLayout, gauss_gradients, hex_stiffness,
+    lame_stable_neo_hookean, voxel_spring_stiffness,
 )
-from ss_taichi.softbody.params import SoftBodyParams
+from ss_taichi.physics.softbody_params import SoftBodyParams
 
 __all__ = ["actuation_scales", "spring_forces", "fem_forces", "internal_forces", "spring_energy",
            "fem_energy", "voxel_spring_stiffness", "hex_stiffness", "stable_neo_hookean_pk1",
@@ -100,31 +103,3 @@ def fem_energy(lay: RobotLayout, x: np.ndarray, scales: np.ndarray, voxel_size: 
             psi = 0.5 * mu * (ic - 3) + 0.5 * lam * (np.linalg.det(F) - alpha) ** 2 - 0.5 * mu * math.log(ic + 1)
             total += 0.125 * h ** 3 * (psi - psi0)
     return total
-
-
-def voxel_spring_stiffness(beta: float) -> np.ndarray:
-    """``(24, 24)`` stiffness matrix of one voxel's 28 springs for E = 1, L = 1 (own shares)."""
-    params = SoftBodyParams(body_diagonal_share=beta)
-    const = spring_constants(params)
-    share = np.array([0.0, 0.25, 0.5, 1.0])
-    K = np.zeros((24, 24))
-    for (a, b), kind in zip(PAIRS, PAIR_KIND):
-        k = const[kind - 1] * share[kind]
-        d = (CORNERS[b] - CORNERS[a]).astype(float)
-        n = d / np.linalg.norm(d)
-        blk = k * np.outer(n, n)
-        for p, q, sgn in ((a, a, 1), (b, b, 1), (a, b, -1), (b, a, -1)):
-            K[3 * p:3 * p + 3, 3 * q:3 * q + 3] += sgn * blk
-    return K
-
-
-def hex_stiffness(youngs: float, poisson: float) -> np.ndarray:
-    """``(24, 24)`` linearised stiffness of one hexahedral voxel (L = 1, 2×2×2 Gauss points)."""
-    mu_l = youngs / (2 * (1 + poisson))
-    lam_l = youngs * poisson / ((1 + poisson) * (1 - 2 * poisson))
-    eye = np.eye(3)
-    C = (lam_l * np.einsum("ij,kl->ijkl", eye, eye)
-         + mu_l * (np.einsum("ik,jl->ijkl", eye, eye) + np.einsum("il,jk->ijkl", eye, eye)))
-    G = gauss_gradients()
-    K = 0.125 * np.einsum("qak,ikjl,qbl->aibj", G, C, G).reshape(24, 24)
-    return K

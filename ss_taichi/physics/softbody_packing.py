@@ -1,4 +1,4 @@
-"""Pack a batch of voxel robots into flat node / spring / element arrays (NumPy only).
+"""Pack a batch of voxel robots into flat node / spring / element arrays, and the element-stiffness maths (NumPy only).
 
 Layout (reference §8.5: "the whole population is simulated in one particle system"): every robot
 ``b`` owns a contiguous slice of each flat array, given by ``robot_i[b]``. Node ``n`` is a voxel
@@ -7,6 +7,13 @@ index (x fastest, then y, then z). Springs are the merged node pairs of the 28 c
 each voxel (12 edges, 12 face diagonals, 4 body diagonals); elements are the voxels (x fastest,
 then y, then z). Springs are sorted by (first node, second node). One kernel thread owns one
 robot's slices, so the kernels need no atomics and are bit-deterministic on every thread count.
+
+The packer takes plain ``(nx, ny, nz)`` material grids (ids 0..4, :func:`material_grid` checks the shape and the
+ids); whether a grid is a valid robot (one 6-connected body) is the soft-robot domain's check
+(:func:`ss_taichi.softbody.robot.check_robot`). The per-voxel stiffness maths (spring constants, trilinear-hex
+Gauss gradients, stable neo-Hookean Lamé parameters, the ``(24, 24)`` element stiffness matrices and their largest
+eigenvalue, which bounds the time step) lives here too; the NumPy test oracle (``tests/softbody_reference.py``)
+uses the same functions.
 """
 
 from __future__ import annotations
@@ -17,11 +24,11 @@ from functools import lru_cache
 
 import numpy as np
 
-from ss_taichi.softbody.params import SoftBodyParams
+from ss_taichi.physics.softbody_params import SoftBodyParams
 
-__all__ = ["PackedBatch", "RobotLayout", "pack_batch", "layout_robot", "CORNERS", "PAIRS",
+__all__ = ["PackedBatch", "RobotLayout", "pack_batch", "layout_robot", "material_grid", "CORNERS", "PAIRS",
            "PAIR_KIND", "gauss_gradients", "lame_stable_neo_hookean", "spring_constants",
-           "element_eigen_bound", "time_step"]
+           "voxel_spring_stiffness", "hex_stiffness", "element_eigen_bound", "time_step"]
 
 #: Corner a of a voxel has offset (a & 1, a >> 1 & 1, a >> 2 & 1).
 CORNERS = np.array([[a & 1, (a >> 1) & 1, (a >> 2) & 1] for a in range(8)], dtype=np.int64)
@@ -89,14 +96,55 @@ def lame_stable_neo_hookean(youngs: float, poisson: float) -> tuple[float, float
     return mu, lam, 1.0 + 0.75 * mu / lam
 
 
+def voxel_spring_stiffness(beta: float) -> np.ndarray:
+    """``(24, 24)`` stiffness matrix of one voxel's 28 springs for E = 1, L = 1 (own shares).
+
+    Args:
+        beta: ``body_diagonal_share`` β (see :func:`spring_constants`).
+
+    Returns:
+        ``(24, 24)`` float64, rows and columns ``3·corner + axis`` (corners as in :data:`CORNERS`).
+    """
+    params = SoftBodyParams(body_diagonal_share=beta)
+    const = spring_constants(params)
+    share = np.array([0.0, 0.25, 0.5, 1.0])
+    K = np.zeros((24, 24))
+    for (a, b), kind in zip(PAIRS, PAIR_KIND):
+        k = const[kind - 1] * share[kind]
+        d = (CORNERS[b] - CORNERS[a]).astype(float)
+        n = d / np.linalg.norm(d)
+        blk = k * np.outer(n, n)
+        for p, q, sgn in ((a, a, 1), (b, b, 1), (a, b, -1), (b, a, -1)):
+            K[3 * p:3 * p + 3, 3 * q:3 * q + 3] += sgn * blk
+    return K
+
+
+def hex_stiffness(youngs: float, poisson: float) -> np.ndarray:
+    """``(24, 24)`` linearised stiffness of one hexahedral voxel (L = 1, 2×2×2 Gauss points).
+
+    Args:
+        youngs: Young's modulus E (Pa, or 1 for the unitless bound).
+        poisson: Poisson's ratio ν.
+
+    Returns:
+        ``(24, 24)`` float64, rows and columns ``3·corner + axis`` (corners as in :data:`CORNERS`).
+    """
+    mu_l = youngs / (2 * (1 + poisson))
+    lam_l = youngs * poisson / ((1 + poisson) * (1 - 2 * poisson))
+    eye = np.eye(3)
+    C = (lam_l * np.einsum("ij,kl->ijkl", eye, eye)
+         + mu_l * (np.einsum("ik,jl->ijkl", eye, eye) + np.einsum("il,jk->ijkl", eye, eye)))
+    G = gauss_gradients()
+    K = 0.125 * np.einsum("qak,ikjl,qbl->aibj", G, C, G).reshape(24, 24)
+    return K
+
+
 @lru_cache(maxsize=64)
 def _element_eigen_bound_cached(model: str, beta: float, poisson: float) -> float:
-    from ss_taichi.softbody import reference  # noqa: PLC0415
-
     if model == "mass-spring":
-        k = reference.voxel_spring_stiffness(beta)
+        k = voxel_spring_stiffness(beta)
     else:
-        k = reference.hex_stiffness(1.0, poisson)
+        k = hex_stiffness(1.0, poisson)
     return float(np.linalg.eigvalsh(k).max())
 
 
@@ -172,6 +220,39 @@ class RobotLayout:
     @property
     def mass(self) -> np.ndarray:
         return self.node_f[:, NF_M]
+
+
+def material_grid(materials) -> np.ndarray:
+    """Check the shape and the ids of a material grid; return it as a C-contiguous int8 array.
+
+    Only what the packer needs (plain NumPy): a 3-D lattice, integer ids 0..4 (integral floats are accepted), at
+    least one filled voxel. Connectivity is not checked here (a robot's validity is the domain's
+    :func:`ss_taichi.softbody.robot.check_robot`).
+
+    Args:
+        materials: ``(nx, ny, nz)`` material ids indexed ``[x, y, z]`` (0 empty, 1..4 materials).
+
+    Returns:
+        ``(nx, ny, nz)`` int8.
+
+    Raises:
+        ValueError: wrong dimensionality, a non-integer or out-of-range id, or no filled voxel.
+    """
+    arr = np.asarray(materials)
+    if arr.ndim != 3 or min(arr.shape) < 1:
+        raise ValueError("expected a 3-D material lattice [nx, ny, nz] with every size >= 1, "
+                         f"got shape {list(arr.shape)}")
+    if arr.dtype.kind not in "iub":
+        if not (arr.dtype.kind == "f" and np.all(np.isfinite(arr)) and np.all(arr == np.round(arr))):
+            raise ValueError(f"expected integer material ids 0-4, got dtype {arr.dtype}")
+        arr = arr.astype(np.int64)
+    bad = (arr < 0) | (arr > 4)
+    if bad.any():
+        idx = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise ValueError(f"unknown material {int(arr[idx])} at voxel (x, y, z) = {idx}; expected 0 (empty) or 1-4")
+    if not (arr > 0).any():
+        raise ValueError("empty robot: no voxel is filled (ids 1-4)")
+    return np.ascontiguousarray(arr, dtype=np.int8)
 
 
 def layout_robot(materials: np.ndarray, params: SoftBodyParams) -> RobotLayout:

@@ -1,4 +1,8 @@
-"""Physical parameters of the voxel soft-body simulator (one frozen, validated dataclass).
+"""Physical and numerical parameters of the voxel soft-body simulator (frozen, validated dataclasses).
+
+:class:`SoftBodyParams` (with its :class:`MaterialParams` palette) is what the packer
+(:mod:`ss_taichi.physics.softbody_packing`) and the simulator (:mod:`ss_taichi.physics.softbody`) read; it
+holds no robot (a robot is a plain ``(nx, ny, nz)`` material grid).
 
 Defaults follow the thesis (Gravina 2019, §4.2.1 and Table A.5: gravity −27.6 m/s², 0.4 s, 40 Hz
 actuation, 100 Hz trajectory sampling) and, where the thesis is silent, the VoxCad 2014 /
