@@ -15,7 +15,9 @@ __all__ = ["loads", "dumps", "MOVED_MODULES", "MOVED_CLASSES"]
 
 #: Whole modules that moved: old dotted name -> new dotted name (every class in them kept its name).
 MOVED_MODULES: dict[str, str] = {
-    # soft robots: the simulator's parameters and packing moved from the domain to physics/
+    # soft robots: the search and CPPN decoding moved from evo/ to the domain, parameters and packing to physics/
+    "ss_taichi.evo.soft": "ss_taichi.softbody.search",
+    "ss_taichi.evo.cppn": "ss_taichi.softbody.cppn",
     "ss_taichi.softbody.params": "ss_taichi.physics.softbody_params",
     "ss_taichi.softbody.packing": "ss_taichi.physics.softbody_packing",
 }

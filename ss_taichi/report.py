@@ -359,7 +359,7 @@ def _soft_robustness(out: Path, instances, series, by) -> list[str]:
 
 def _soft_structures(store, out: Path, instances, series, by) -> list[str]:
     """Fig. 4.15 (explored feature-map bins, normalised) and Fig. 4.16 (the feature map of a typical run)."""
-    from ss_taichi.evo.soft import feature_map  # noqa: PLC0415
+    from ss_taichi.softbody.search import feature_map  # noqa: PLC0415  (SciPy import cost)
     from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415
 
     plt = _plt()

@@ -50,7 +50,7 @@ def run_exp(path: Path, out: Path, *extra: str) -> int:
 
 def test_every_shipped_experiment_file_parses():
     from ss_taichi.evo.algorithms import SearchParams
-    from ss_taichi.evo.soft import SoftSearchParams
+    from ss_taichi.softbody.search import SoftSearchParams
 
     files = sorted((REPO / "experiments").glob("*.toml"))
     assert len(files) >= 10

@@ -7,11 +7,11 @@ import json
 import numpy as np
 import pytest
 
-from ss_taichi.evo.cppn import (
+from ss_taichi.evo.neat import Genome
+from ss_taichi.softbody.cppn import (
     CPPN_LAYOUT, ActivationTable, activate, cppn_seed_genome, decode, genome_from_dict, genome_to_dict,
     lattice_inputs,
 )
-from ss_taichi.evo.neat import Genome
 
 BIAS, X, Y, Z, D = 1, 2, 3, 4, 5
 PRESENCE, SOFT, STIFF, ACTIVE, COUNTER = CPPN_LAYOUT.output_ids
@@ -97,7 +97,7 @@ def test_genome_json_round_trip():
 
 
 def test_make_feed_forward_disables_the_newer_link_of_each_cycle():
-    from ss_taichi.evo.cppn import make_feed_forward
+    from ss_taichi.softbody.cppn import make_feed_forward
 
     h1, h2 = 12, 13
     # A -> B (innovation 2) and B -> A (innovation 4), as crossover of two parents can give; a self-loop on h2.
@@ -118,7 +118,7 @@ def test_make_feed_forward_disables_the_newer_link_of_each_cycle():
 def test_search_makes_every_asked_genome_feed_forward(algorithm):
     """A cyclic CPPN (crossover of parents with opposite links; a re-enabled link) used to crash decoding at
     generation 50 of a res-5 run; the search now disables the closing links before decoding."""
-    from ss_taichi.evo.soft import SoftRun, SoftSearchParams
+    from ss_taichi.softbody.search import SoftRun, SoftSearchParams
 
     run = SoftRun(SoftSearchParams(algorithm=algorithm, resolution=3, population_size=6, generations=3, k_ss=2,
                                    n_ss=1), np.random.SeedSequence(1))

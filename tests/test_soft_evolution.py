@@ -13,9 +13,9 @@ import pytest
 from conftest import REPO
 from ss_taichi.errors import InputError
 from ss_taichi.evo.algorithms import apply_overrides
-from ss_taichi.evo.cppn import cppn_seed_genome
 from ss_taichi.evo.generational import GenerationalNEAT, GenerationalParams, soft_neat_params
-from ss_taichi.evo.soft import SOFT_ALGORITHMS, SoftRun, SoftSearch, SoftSearchParams, validate_soft
+from ss_taichi.softbody.cppn import cppn_seed_genome
+from ss_taichi.softbody.search import SOFT_ALGORITHMS, SoftRun, SoftSearch, SoftSearchParams, validate_soft
 
 S = 41
 

@@ -24,9 +24,11 @@ import sys
 import time
 from pathlib import Path
 
+from ss_taichi import __version__, pickles
 from ss_taichi.cli.common import add_arch_flag, add_search_flags, open_run_dir, require_positive, start_runtime
+from ss_taichi.cli.maze import _parse_overrides
 from ss_taichi.errors import InputError
-from ss_taichi import pickles
+from ss_taichi.files import atomic_write
 
 __all__ = ["add_parser"]
 
@@ -60,7 +62,7 @@ def add_parser(subparsers) -> None:
 
 
 def _algorithms(text: str) -> list[str]:
-    from ss_taichi.evo.soft import SOFT_ALGORITHMS  # noqa: PLC0415
+    from ss_taichi.softbody.search import SOFT_ALGORITHMS  # noqa: PLC0415  (SciPy import cost)
 
     names = [a.strip() for a in text.split(",") if a.strip()]
     if not names:
@@ -74,9 +76,8 @@ def _algorithms(text: str) -> list[str]:
 
 
 def _params(args: argparse.Namespace, algorithm: str):
-    from ss_taichi.cli.maze import _parse_overrides  # noqa: PLC0415
-    from ss_taichi.evo.algorithms import apply_overrides  # noqa: PLC0415
-    from ss_taichi.evo.soft import SoftSearchParams, validate_soft  # noqa: PLC0415
+    from ss_taichi.evo.algorithms import apply_overrides  # noqa: PLC0415  (SciPy import cost)
+    from ss_taichi.softbody.search import SoftSearchParams, validate_soft  # noqa: PLC0415  (SciPy import cost)
 
     params = SoftSearchParams(algorithm=algorithm)
     flags = {k: getattr(args, k) for k in ("resolution", "population_size", "generations", "n_ns", "k_ss", "n_ss",
@@ -93,9 +94,6 @@ def _jsonable(obj) -> dict:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ss_taichi import __version__  # noqa: PLC0415
-    from ss_taichi.files import atomic_write  # noqa: PLC0415
-
     require_positive(args, "runs", "resolution")
     if args.max_generations is not None and args.max_generations < 0:
         raise InputError("--max-generations", "", f"expected a non-negative integer, got {args.max_generations}")
@@ -111,8 +109,8 @@ def _run(args: argparse.Namespace) -> int:
         args, CHECKPOINT, lambda s: Path("runs") / f"soft-{'+'.join(algos)}-res{args.resolution}-seed{s}",
         lambda c: (c["params"], c["runs"], c["model"]) == (config_params, args.runs, args.model), config)
     start_runtime(args)
-    from ss_taichi.evo.soft import SoftSearch  # noqa: PLC0415
-    from ss_taichi.softbody.evaluate import RobotEvaluator  # noqa: PLC0415
+    from ss_taichi.softbody.search import SoftSearch  # noqa: PLC0415  (SciPy import cost)
+    from ss_taichi.softbody.evaluate import RobotEvaluator  # noqa: PLC0415  (NumPy import cost)
 
     if args.resume:
         search = pickles.loads((args.out / CHECKPOINT).read_bytes())
@@ -165,7 +163,7 @@ def _drive(args, search, evaluator, atomic_write) -> int:
 
 def summarise(search) -> dict:
     """Per-algorithm mean (95 % CI, Student t) of the fittest robot's fitness and of the explored bins."""
-    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415
+    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415  (SciPy import cost)
 
     rows = [r.summary() for r in search.runs]
     out = {}

@@ -52,10 +52,10 @@ class Cell:
         domain: ``maze`` or ``soft``.
         instance: maze name (authored name, file stem or generated name) or soft-robot lattice (``"4x4x4"``).
         algorithm: algorithm name (maze: ``ss_taichi.evo.algorithms.ALGORITHMS``; soft:
-            ``ss_taichi.evo.soft.SOFT_ALGORITHMS``).
+            ``ss_taichi.softbody.search.SOFT_ALGORITHMS``).
         variant: name of the parameter variant (``default`` without ``[sweep]``/``[[variant]]``).
         params: the full, validated parameters (:class:`~ss_taichi.evo.algorithms.SearchParams` for the maze,
-            :class:`~ss_taichi.evo.soft.SoftSearchParams` for soft robots).
+            :class:`~ss_taichi.softbody.search.SoftSearchParams` for soft robots).
         seed: the cell's root seed (run ``i``: ``SeedSequence(seed, spawn_key=(i,))``).
         runs: number of runs.
         source: where the instance comes from (maze file path, ``generated:<seed>:<index>``, ``resolution:<n>``).
@@ -210,7 +210,7 @@ class _Parser:
     # ------------------------------------------------------------------------------------------------
     def experiment(self, doc: dict, text: str, runs_override: int | None) -> Experiment:
         from ss_taichi.evo.algorithms import ALGORITHMS  # noqa: PLC0415
-        from ss_taichi.evo.soft import SOFT_ALGORITHMS  # noqa: PLC0415
+        from ss_taichi.softbody.search import SOFT_ALGORITHMS  # noqa: PLC0415  (SciPy import cost)
 
         self.keys(doc, _TOP_KEYS)
         name = doc.get("name")
@@ -392,7 +392,7 @@ class _Parser:
         rely on a later one, e.g. ``k_ss`` per algorithm after ``population_size`` for all). Errors name the key
         as the last layer that set it."""
         from ss_taichi.evo.algorithms import apply_overrides, defaults_for, validate  # noqa: PLC0415
-        from ss_taichi.evo.soft import SoftSearchParams, validate_soft  # noqa: PLC0415
+        from ss_taichi.softbody.search import SoftSearchParams, validate_soft  # noqa: PLC0415  (SciPy import cost)
 
         if domain == "soft":
             grid, validator = ("algorithm", "resolution"), validate_soft

@@ -3,7 +3,7 @@
 A *batch* is a set of pending runs of ONE cell (same algorithm, instance and parameters), advanced together by
 the domain's driver: maze cells by :class:`~ss_taichi.evo.lockstep.LockstepRuns` (each lockstep round simulates
 the offspring of every run of the batch in one kernel launch, exactly as ``run maze`` does), soft-robot cells by
-:class:`~ss_taichi.evo.soft.SoftSearch` (each generation of every run of the batch is one simulator launch,
+:class:`~ss_taichi.softbody.search.SoftSearch` (each generation of every run of the batch is one simulator launch,
 exactly as ``run soft`` does). Each run is stored the moment it finishes (one transaction). Runs of a batch are
 independent (each owns its random stream), so a run's result does not depend on which batch, backend or process
 computed it.
@@ -160,7 +160,7 @@ class _MazeBatch:
 
 
 class _SoftBatch:
-    """The runs of a soft-robot batch: one :class:`~ss_taichi.evo.soft.SoftSearch` (as ``run soft``: every
+    """The runs of a soft-robot batch: one :class:`~ss_taichi.softbody.search.SoftSearch` (as ``run soft``: every
     generation of all runs is one simulator launch); its checkpoint is the pickled search, as ``run soft``'s
     ``checkpoint.pkl``.
 
@@ -177,7 +177,7 @@ class _SoftBatch:
 
     def __init__(self, batch: Batch, resume: bytes | None) -> None:
 
-        from ss_taichi.evo.soft import SoftSearch  # noqa: PLC0415
+        from ss_taichi.softbody.search import SoftSearch  # noqa: PLC0415  (SciPy import cost)
         from ss_taichi.softbody.evaluate import RobotEvaluator  # noqa: PLC0415
 
         cell = batch.cell

@@ -1,7 +1,8 @@
-"""The soft-robot domain (thesis §4.2) on the NumPy side: robot files and validity, evaluation on the simulator,
-analysis (displacement in body lengths, trajectory behaviour) and surface meshes.
+"""The soft-robot domain (thesis §4.2): robot files and validity, CPPN body decoding, evaluation on the
+simulator, analysis (displacement in body lengths, trajectory behaviour), surface meshes and the CPPN-NEAT search.
 
-Modules: ``robot`` (files, validity), ``evaluate`` (one simulator launch per batch), ``analysis``, ``mesh`` and
+Modules: ``robot`` (files, validity), ``cppn`` (CPPNs decoded into voxel robots), ``evaluate`` (one simulator
+launch per batch), ``analysis``, ``mesh``, ``search`` (os, ns, ss, nss, ns-ss; see ``docs/soft_evolution.md``) and
 ``demo``. The Taichi simulator, its packing and its parameters are the kernel layer's:
 :class:`ss_taichi.physics.softbody.SoftBodySimulator`, :mod:`ss_taichi.physics.softbody_packing` and
 :class:`ss_taichi.physics.softbody_params.SoftBodyParams`.

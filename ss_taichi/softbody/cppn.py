@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ss_taichi.evo.neat import Genome, Layout
+from ss_taichi.softbody.robot import largest_component
 
 __all__ = [
     "CPPN_LAYOUT", "ACTIVATIONS", "HIDDEN_ACTIVATIONS", "ActivationTable", "cppn_seed_genome", "lattice_inputs",
@@ -192,8 +193,6 @@ def decode(genome: Genome, activations: dict[int, str], res: int, bias_value: fl
     Keeps the largest 6-connected component (:func:`ss_taichi.softbody.robot.largest_component`); returns all
     zeros when no voxel is filled. ``inputs`` may pass a cached :func:`lattice_inputs` array.
     """
-    from ss_taichi.softbody.robot import largest_component  # noqa: PLC0415  (NumPy/SciPy only)
-
     if inputs is None:
         inputs = lattice_inputs(res, bias_value)
     out = activate(genome, activations, inputs)

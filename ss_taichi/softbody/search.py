@@ -28,21 +28,24 @@ trajectory is the start point repeated, its fitness 0, and its score the lowest 
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ss_taichi.errors import InputError
 from ss_taichi.evo import nsga2
-from ss_taichi.evo.cppn import (
-    ActivationTable, cppn_seed_genome, decode, genome_to_dict, lattice_inputs, make_feed_forward,
-)
+from ss_taichi.evo.algorithms import validate_neat
 from ss_taichi.evo.generational import GenerationalNEAT, GenerationalParams, soft_neat_params
 from ss_taichi.evo.neat import InnovationTracker, NeatParams, crossover, mutate, spawn_genome
 from ss_taichi.evo.novelty import ArchiveParams
 from ss_taichi.evo.scorers import (
     NoveltyScorer, NoveltySurpriseScorer, ObjectiveScorer, ScoreBatch, Scorer, SurpriseScorer,
 )
+from ss_taichi.softbody.cppn import (
+    ActivationTable, cppn_seed_genome, decode, genome_to_dict, lattice_inputs, make_feed_forward,
+)
+from ss_taichi.softbody.robot import robot_to_dict
 
 __all__ = ["SOFT_ALGORITHMS", "SoftSearchParams", "validate_soft", "SoftRun", "SoftSearch", "feature_bins",
            "feature_map", "explored_bins"]
@@ -104,8 +107,6 @@ class SoftSearchParams:
 
 def validate_soft(p: SoftSearchParams) -> SoftSearchParams:
     """Raise :class:`InputError` (source = the flag) for out-of-range values; return ``p``."""
-    from ss_taichi.evo.algorithms import validate_neat  # noqa: PLC0415
-
     def need(cond: bool, name: str, message: str) -> None:
         if not cond:
             raise InputError("--" + name.replace("_", "-"), "", message)
@@ -260,7 +261,7 @@ class SoftRun:
     def ask(self) -> list:
         """The genomes to evaluate in this generation (``population_size`` of them), made feed-forward.
 
-        Crossover and re-enabled links can close a cycle; :func:`~ss_taichi.evo.cppn.make_feed_forward` disables
+        Crossover and re-enabled links can close a cycle; :func:`~ss_taichi.softbody.cppn.make_feed_forward` disables
         the closing links in place here, before decoding (no random numbers are drawn, so doing it here rather than
         at birth gives the same runs, and a checkpoint taken before this rule existed resumes like a fresh run)."""
         genomes = self.offspring if self.neat is None else self.neat.population
@@ -393,8 +394,6 @@ class SoftRun:
         are ``None`` when no robot of the run had a voxel; ``champion_trajectory`` (its ``(S, 2)`` behaviour as
         nested lists, or ``None``).
         """
-        from ss_taichi.softbody.robot import robot_to_dict  # noqa: PLC0415
-
         found = self.best_robot is not None and bool((self.best_robot > 0).any())
         return {"history": self.history,
                 "features": {"bins": self.params.feature_bins, "samples": self.features,
@@ -453,8 +452,6 @@ class SoftSearch:
         ``evaluate(robots)`` receives the non-empty lattices of all runs (possibly none) and returns
         ``(fitness (n,), behaviour (n, 2S))``.
         """
-        import time  # noqa: PLC0415
-
         t0 = time.perf_counter()
         active = [r for r in self.runs if not r.done]
         asked = [(r, r.ask()) for r in active]
