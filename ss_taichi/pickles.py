@@ -16,6 +16,11 @@ __all__ = ["loads", "dumps", "MOVED_MODULES", "MOVED_CLASSES"]
 #: Whole modules that moved: old dotted name -> new dotted name (every class in them kept its name).
 MOVED_MODULES: dict[str, str] = {
     "ss_taichi.evo.moo": "ss_taichi.evo.replacement",  # the replacement policies (the NSGA-II helpers: evo.nsga2)
+    # soft robots: the search and CPPN decoding moved from evo/ to the domain, parameters and packing to physics/
+    "ss_taichi.evo.soft": "ss_taichi.softbody.search",
+    "ss_taichi.evo.cppn": "ss_taichi.softbody.cppn",
+    "ss_taichi.softbody.params": "ss_taichi.physics.softbody_params",
+    "ss_taichi.softbody.packing": "ss_taichi.physics.softbody_packing",
 }
 #: Single classes that moved or were renamed: (old module, old name) -> (new module, new name).
 MOVED_CLASSES: dict[tuple[str, str], tuple[str, str]] = {
