@@ -14,8 +14,19 @@ import math
 import numpy as np
 
 from ss_taichi.physics.softbody_packing import (
-    EF_ALPHA, EF_LAM, EF_MAT, EF_MU, SF_C, SF_K, SF_L0, SF_W, RobotLayout, gauss_gradients, hex_stiffness,
-    lame_stable_neo_hookean, voxel_spring_stiffness,
+    EF_ALPHA,
+    EF_LAM,
+    EF_MAT,
+    EF_MU,
+    SF_C,
+    SF_K,
+    SF_L0,
+    SF_W,
+    RobotLayout,
+    gauss_gradients,
+    hex_stiffness,
+    lame_stable_neo_hookean,
+    voxel_spring_stiffness,
 )
 from ss_taichi.physics.softbody_params import SoftBodyParams
 

@@ -7,8 +7,8 @@ import subprocess
 import sys
 
 import numpy as np
-
 from conftest import REPO
+
 from ss_taichi.networks import random_network
 
 

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from ss_taichi.evo.algorithms import ALGORITHMS
+from ss_taichi.evo.lockstep import LockstepRuns, WeightHashEvaluator
 from ss_taichi.evo.params import apply_overrides
 from ss_taichi.maze.params import defaults_for
-from ss_taichi.evo.lockstep import LockstepRuns, WeightHashEvaluator
 
 #: (name, overrides, evaluator arguments, root seed, runs)
 CASES = {

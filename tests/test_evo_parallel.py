@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import pickle
 
-from ss_taichi.evo.params import apply_overrides
-from ss_taichi.maze.params import defaults_for
 from ss_taichi.evo.lockstep import LockstepRuns, WeightHashEvaluator
 from ss_taichi.evo.parallel import ParallelLockstepRuns
+from ss_taichi.evo.params import apply_overrides
+from ss_taichi.maze.params import defaults_for
 
 
 def _key(res):

@@ -10,9 +10,9 @@ import pytest
 
 from ss_taichi.errors import InputError
 from ss_taichi.evo.algorithms import ALGORITHMS
+from ss_taichi.evo.lockstep import Evaluation, LockstepRuns, WeightHashEvaluator
 from ss_taichi.evo.params import apply_overrides
 from ss_taichi.maze.params import defaults_for
-from ss_taichi.evo.lockstep import Evaluation, LockstepRuns, WeightHashEvaluator
 
 SMALL = {"population_size": 30, "generations": 6, "k_ss": 6, "n_ss": 2, "n_ns": 5}
 

@@ -515,7 +515,7 @@ def test_a_soft_run_equals_run_soft_with_the_cell_seed(soft_straight, tmp_path):
 
 
 def test_an_interrupted_soft_batch_continues_from_its_checkpoint(soft_straight, tmp_path):
-    from ss_taichi.experiment.runner import plan_batches, run_batch, run_experiment, Batch
+    from ss_taichi.experiment.runner import Batch, plan_batches, run_batch, run_experiment
 
     path, _, reference = soft_straight
     exp = load_experiment(path)

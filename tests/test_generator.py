@@ -8,8 +8,8 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import REPO
+
 from ss_taichi.maze.astar import shortest_path
 from ss_taichi.maze.generator import GeneratorParams, generate_maze, generate_mazes
 from ss_taichi.maze.mazes import ROBOT_RADIUS, load_maze, parse_maze

@@ -7,8 +7,8 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import REPO, SHARED
+
 from ss_taichi.errors import InputError
 from ss_taichi.maze.mazes import AUTHORED_MAZES, EPISODE_STEPS, episode_steps_for, load_maze, parse_maze, resolve_maze
 

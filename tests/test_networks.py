@@ -8,8 +8,16 @@ import numpy as np
 import pytest
 
 from ss_taichi.errors import InputError
-from ss_taichi.networks import (ACTIVATIONS, Connection, Network, Node, activate_numpy, pack_networks,
-                                random_network, round_weights_like_original)
+from ss_taichi.networks import (
+    ACTIVATIONS,
+    Connection,
+    Network,
+    Node,
+    activate_numpy,
+    pack_networks,
+    random_network,
+    round_weights_like_original,
+)
 
 
 def seed_like_network(weight=0.5):

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import FULL
 from maze_reference import F32, reference_rollout
+
 from ss_taichi.maze.evaluate import MazeEvaluator
 from ss_taichi.maze.mazes import AUTHORED_MAZES, Maze, episode_steps_for, resolve_maze
 from ss_taichi.networks import Connection, Network, Node, pack_networks, random_network

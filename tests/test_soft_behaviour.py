@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from ss_taichi.evo import nsga2
-from ss_taichi.evo.novelty import NoveltyArchive, ArchiveParams, knn_mean, pairwise_distance, trajectory_distance
+from ss_taichi.evo.novelty import ArchiveParams, NoveltyArchive, knn_mean, pairwise_distance, trajectory_distance
 from ss_taichi.softbody.analysis import rotate_to_x_axis, trajectory_behaviour
 from ss_taichi.softbody.evaluate import body_lengths
 from ss_taichi.softbody.search import explored_bins, feature_bins

@@ -9,7 +9,13 @@ import pytest
 
 from ss_taichi.evo.neat import Genome
 from ss_taichi.softbody.cppn import (
-    CPPN_LAYOUT, ActivationTable, activate, cppn_seed_genome, decode, genome_from_dict, genome_to_dict,
+    CPPN_LAYOUT,
+    ActivationTable,
+    activate,
+    cppn_seed_genome,
+    decode,
+    genome_from_dict,
+    genome_to_dict,
     lattice_inputs,
 )
 

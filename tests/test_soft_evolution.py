@@ -9,11 +9,11 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import REPO
+
 from ss_taichi.errors import InputError
-from ss_taichi.evo.params import apply_overrides
 from ss_taichi.evo.generational import GenerationalNEAT, GenerationalParams, soft_neat_params
+from ss_taichi.evo.params import apply_overrides
 from ss_taichi.softbody.cppn import cppn_seed_genome
 from ss_taichi.softbody.search import SOFT_ALGORITHMS, SoftRun, SoftSearch, SoftSearchParams, validate_soft
 

@@ -8,8 +8,8 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import REPO
+
 from ss_taichi.softbody.mesh import material_rgba, robot_mesh, surface_quads
 from ss_taichi.softbody.robot import save_robot
 

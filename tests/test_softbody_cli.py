@@ -9,14 +9,22 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import REPO
+
 from ss_taichi.errors import InputError
 from ss_taichi.physics.softbody_params import SoftBodyParams
 from ss_taichi.softbody import analysis
 from ss_taichi.softbody.robot import (
-    FORMAT, body_length, check_robot, is_connected, largest_component, load_robot, random_robot,
-    robot_from_dict, robot_to_dict, save_robot,
+    FORMAT,
+    body_length,
+    check_robot,
+    is_connected,
+    largest_component,
+    load_robot,
+    random_robot,
+    robot_from_dict,
+    robot_to_dict,
+    save_robot,
 )
 
 WALKER = REPO / "examples" / "robots" / "walker.json"

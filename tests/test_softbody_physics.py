@@ -10,9 +10,9 @@ import math
 
 import numpy as np
 import pytest
-
 import softbody_reference as ref
 from conftest import FULL
+
 from ss_taichi.physics.softbody_packing import element_eigen_bound, layout_robot, time_step
 from ss_taichi.physics.softbody_params import SoftBodyParams
 from ss_taichi.softbody.robot import random_robot

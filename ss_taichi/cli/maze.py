@@ -18,9 +18,9 @@ import sys
 import time
 from pathlib import Path
 
-from ss_taichi.files import atomic_write
 from ss_taichi.cli.common import add_arch_flag, add_search_flags, open_run_dir, require_positive, start_runtime
 from ss_taichi.errors import InputError
+from ss_taichi.files import atomic_write
 from ss_taichi.maze.domain import MazeDomain
 
 __all__ = ["add_parser"]

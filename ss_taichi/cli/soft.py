@@ -76,7 +76,6 @@ def _algorithms(text: str) -> list[str]:
 
 
 def _params(args: argparse.Namespace, algorithm: str):
-    from ss_taichi.cli.maze import _parse_overrides  # noqa: PLC0415
     from ss_taichi.evo.params import apply_overrides  # noqa: PLC0415  (SciPy import cost)
     from ss_taichi.softbody.search import SoftSearchParams, validate_soft  # noqa: PLC0415  (SciPy import cost)
 
@@ -110,8 +109,8 @@ def _run(args: argparse.Namespace) -> int:
         args, CHECKPOINT, lambda s: Path("runs") / f"soft-{'+'.join(algos)}-res{args.resolution}-seed{s}",
         lambda c: (c["params"], c["runs"], c["model"]) == (config_params, args.runs, args.model), config)
     start_runtime(args)
-    from ss_taichi.softbody.search import SoftSearch  # noqa: PLC0415  (SciPy import cost)
     from ss_taichi.softbody.evaluate import RobotEvaluator  # noqa: PLC0415  (NumPy import cost)
+    from ss_taichi.softbody.search import SoftSearch  # noqa: PLC0415  (SciPy import cost)
 
     if args.resume:
         search = pickles.loads((args.out / CHECKPOINT).read_bytes())

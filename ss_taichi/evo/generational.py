@@ -27,14 +27,20 @@ HyperNEAT is replaced by the maze code's weight mutation (:func:`ss_taichi.evo.n
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ss_taichi.evo.speciation import Species
 from ss_taichi.evo.neat import (
-    Genome, InnovationTracker, NeatParams, compatibility_many, crossover, mutate, spawn_genome,
+    Genome,
+    InnovationTracker,
+    NeatParams,
+    compatibility_many,
+    crossover,
+    mutate,
+    spawn_genome,
 )
+from ss_taichi.evo.speciation import Species
 
 __all__ = ["GenerationalParams", "GenerationalNEAT", "soft_neat_params"]
 

@@ -31,6 +31,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from ss_taichi import pickles
 from ss_taichi.evo.algorithms import build_scorer
 from ss_taichi.evo.neat import Layout, SpecBatch
 from ss_taichi.evo.params import SteadyStateParams
@@ -38,7 +39,6 @@ from ss_taichi.evo.population import DenseStore
 from ss_taichi.evo.speciation import first_match_many
 from ss_taichi.evo.steady_state import RunResult, SteadyStateRun
 from ss_taichi.networks import Network
-from ss_taichi import pickles
 
 __all__ = ["Evaluation", "Evaluator", "LockstepRuns", "WeightHashEvaluator", "STATE_VERSION", "run_rounds"]
 

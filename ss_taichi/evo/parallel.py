@@ -20,6 +20,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from ss_taichi import pickles
 from ss_taichi.evo.lockstep import (
     STATE_VERSION,
     Evaluation,
@@ -31,7 +32,6 @@ from ss_taichi.evo.lockstep import (
 from ss_taichi.evo.neat import Layout, SpecBatch
 from ss_taichi.evo.params import SteadyStateParams
 from ss_taichi.evo.steady_state import RunResult
-from ss_taichi import pickles
 
 __all__ = ["ParallelLockstepRuns"]
 

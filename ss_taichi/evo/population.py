@@ -229,7 +229,7 @@ class DenseStore:
     arrays and the driver re-stacks them on load.
     """
 
-    def __init__(self, runs: list[SteadyStateRun]) -> None:
+    def __init__(self, runs: list[PopulationStore]) -> None:
         self.runs = list(runs)
         for r in self.runs:
             r._ensure_dense()
@@ -265,7 +265,7 @@ class DenseStore:
         """Widen every run's tables to at least ``need`` innovations (doubling)."""
         self._allocate(max(need, 2 * self.width))
 
-    def invalidate(self, runs: list[SteadyStateRun], slots: list[int]) -> None:
+    def invalidate(self, runs: list[PopulationStore], slots: list[int]) -> None:
         """Forget the cached compatibilities of newborn ``slots[i]`` in ``runs[i]`` (row and column NaN, self 0)."""
         j = np.array([r._store_index for r in runs], np.int64)
         s = np.array(slots, np.int64)

@@ -19,7 +19,7 @@ import numpy as np
 
 if TYPE_CHECKING:  # pragma: no cover
     from ss_taichi.evo.neat import Genome
-    from ss_taichi.evo.population import PopulationStore
+    from ss_taichi.evo.steady_state import SteadyStateRun
 
 __all__ = ["Species", "Speciation", "first_match_many"]
 

@@ -25,7 +25,7 @@ from ss_taichi.evo.params import SteadyStateParams
 from ss_taichi.evo.population import PopulationStore
 from ss_taichi.evo.replacement import ReplacementPolicy, SpeciesReplacement
 from ss_taichi.evo.scorers import Scorer
-from ss_taichi.evo.speciation import Species, Speciation
+from ss_taichi.evo.speciation import Speciation, Species
 
 __all__ = ["Child", "GenerationStats", "RunResult", "SteadyStateRun"]
 

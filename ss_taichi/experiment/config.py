@@ -315,8 +315,8 @@ class _Parser:
         return out
 
     def maze_instances(self, table: dict) -> tuple[list[tuple[str, str, str]], dict]:
-        from ss_taichi.maze.params import MAZES  # noqa: PLC0415
         from ss_taichi.maze.mazes import AUTHORED_MAZES  # noqa: PLC0415
+        from ss_taichi.maze.params import MAZES  # noqa: PLC0415
 
         self.keys(table, _MAZE_KEYS, "maze.")
         out: list[tuple[str, str, str]] = []

@@ -26,10 +26,10 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
+from ss_taichi import pickles
 from ss_taichi.errors import InputError
 from ss_taichi.experiment.config import Cell, Experiment
 from ss_taichi.experiment.store import RunRecord, Store
-from ss_taichi import pickles
 
 __all__ = ["Batch", "plan_batches", "run_batch", "run_experiment", "resolve_instance"]
 
@@ -162,8 +162,8 @@ class _SoftBatch:
 
     def __init__(self, batch: Batch, resume: bytes | None) -> None:
 
-        from ss_taichi.softbody.search import SoftSearch  # noqa: PLC0415  (SciPy import cost)
         from ss_taichi.softbody.evaluate import RobotEvaluator  # noqa: PLC0415
+        from ss_taichi.softbody.search import SoftSearch  # noqa: PLC0415  (SciPy import cost)
 
         cell = batch.cell
         self.cell = cell

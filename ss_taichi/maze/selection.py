@@ -36,11 +36,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ss_taichi.files import atomic_write
+from ss_taichi import pickles
 from ss_taichi.evo.params import apply_overrides
+from ss_taichi.files import atomic_write
 from ss_taichi.maze.domain import MazeDomain
 from ss_taichi.maze.params import SearchParams, defaults_for
-from ss_taichi import pickles
 
 __all__ = ["SelectionParams", "algorithm_seed", "run_on_mazes", "select_mazes", "tournament", "tournament_table"]
 

@@ -12,8 +12,16 @@ from __future__ import annotations
 
 from ss_taichi.softbody.analysis import displacement_body_lengths, ground_displacement
 from ss_taichi.softbody.robot import (
-    FORMAT, body_length, check_robot, is_connected, largest_component, load_robot, random_robot,
-    robot_from_dict, robot_to_dict, save_robot,
+    FORMAT,
+    body_length,
+    check_robot,
+    is_connected,
+    largest_component,
+    load_robot,
+    random_robot,
+    robot_from_dict,
+    robot_to_dict,
+    save_robot,
 )
 
 __all__ = [

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ss_taichi.softbody.analysis import ground_displacement, trajectory_behaviour
 from ss_taichi.physics.softbody_params import SoftBodyParams
+from ss_taichi.softbody.analysis import ground_displacement, trajectory_behaviour
 from ss_taichi.softbody.robot import body_length, check_robot
 
 __all__ = ["RobotEvaluator", "body_lengths"]

@@ -33,17 +33,27 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ss_taichi.errors import InputError, require
+from ss_taichi.errors import require
 from ss_taichi.evo import nsga2
-from ss_taichi.evo.params import validate_neat
 from ss_taichi.evo.generational import GenerationalNEAT, GenerationalParams, soft_neat_params
 from ss_taichi.evo.neat import InnovationTracker, NeatParams, crossover, mutate, spawn_genome
 from ss_taichi.evo.novelty import ArchiveParams
+from ss_taichi.evo.params import validate_neat
 from ss_taichi.evo.scorers import (
-    NoveltyScorer, NoveltySurpriseScorer, ObjectiveScorer, ScoreBatch, Scorer, SurpriseScorer,
+    NoveltyScorer,
+    NoveltySurpriseScorer,
+    ObjectiveScorer,
+    ScoreBatch,
+    Scorer,
+    SurpriseScorer,
 )
 from ss_taichi.softbody.cppn import (
-    ActivationTable, cppn_seed_genome, decode, genome_to_dict, lattice_inputs, make_feed_forward,
+    ActivationTable,
+    cppn_seed_genome,
+    decode,
+    genome_to_dict,
+    lattice_inputs,
+    make_feed_forward,
 )
 from ss_taichi.softbody.robot import robot_to_dict
 
