@@ -26,7 +26,6 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
-from ss_taichi import pickles
 from ss_taichi.errors import InputError
 from ss_taichi.experiment.config import Cell, Experiment
 from ss_taichi.experiment.store import RunRecord, Store
@@ -161,18 +160,17 @@ class _SoftBatch:
     """
 
     def __init__(self, batch: Batch, resume: bytes | None) -> None:
-
-        from ss_taichi.softbody.evaluate import RobotEvaluator  # noqa: PLC0415
-        from ss_taichi.softbody.search import SoftSearch  # noqa: PLC0415  (SciPy import cost)
+        from ss_taichi.softbody.domain import SoftDomain  # noqa: PLC0415  (Taichi import cost)
 
         cell = batch.cell
         self.cell = cell
-        self.evaluator = RobotEvaluator(cell.options["model"], body_length=cell.params.body_length)
+        self.domain = SoftDomain()
+        self.evaluator = self.domain.evaluator([cell.instance], cell.params, cell.options)
         if resume is not None:
-            self.search = pickles.loads(resume)
+            self.search = self.domain.resume_driver(resume, self.evaluator)
         else:
-            self.search = SoftSearch([cell.params] * len(batch.run_indices), cell.seed,
-                                     run_indices=list(batch.run_indices))
+            self.search = self.domain.new_driver(cell.params, self.evaluator, root_seed=cell.seed,
+                                                 run_indices=list(batch.run_indices))
 
     @property
     def run_indices(self) -> list[int]:
@@ -189,38 +187,13 @@ class _SoftBatch:
         return True
 
     def state(self) -> bytes:
-
-        return pickles.dumps(self.search)
+        return self.domain.driver_state(self.search)
 
     def finished(self) -> list:
-        return [(r.index, r) for r in self.search.runs if r.done]
+        return self.domain.finished_runs(self.search)
 
     def record(self, run, **common) -> RunRecord:
-        import numpy as np  # noqa: PLC0415
-
-        out = run.outputs()
-        summary = run.summary()
-        history = out["history"]
-        arrays = {"best_fitness": np.array([h["best_fitness"] for h in history], np.float64),
-                  "mean_fitness": np.array([h["mean_fitness"] for h in history], np.float64),
-                  "history": history, "features": out["features"]}
-        cppn = out["champion_cppn"]
-        if out["champion"] is not None:
-            arrays.update(champion=out["champion"], champion_cppn=cppn)
-        if out["champion_trajectory"] is not None:
-            arrays["champion_trajectory"] = np.asarray(out["champion_trajectory"], np.float64)
-        if self.cell.options.get("record_behaviours"):
-            arrays["behaviours"] = np.stack(run.behaviours).astype(np.float32)
-        metrics = {k: summary[k] for k in ("best_fitness", "best_generation", "explored_bins", "explored_fraction",
-                                           "generations")}
-        metrics["bins"] = run.params.feature_bins ** 2
-        metrics["sample_interval"] = 1.0 / self.evaluator.params.sample_rate  # of champion_trajectory, seconds
-        return RunRecord(
-            cell=self.cell.key, run_index=int(run.index), evaluations=int(run.evaluations), solved=False,
-            evaluations_to_solve=None, best=float(run.best_fitness),
-            connections=None if cppn is None else float(sum(g["enabled"] for g in cppn["genes"])),
-            hidden_nodes=None if cppn is None else float(len(cppn["hidden"])),
-            metrics=metrics, arrays=arrays, **common)
+        return self.domain.store_record(self.cell, run, self.evaluator, **common)
 
 
 #: Domain -> its batch driver (``step``, ``finished``, ``record``, ``state``, ``evaluations``, ``run_indices``).

@@ -1,0 +1,79 @@
+"""The soft-robot domain (:class:`~ss_taichi.domains.Domain`): the CPPN-NEAT search of many runs, the simulator
+evaluator, checkpoints and experiment-store rows (thesis chapters 4-5, §4.2, §5.2; docs/soft_evolution.md).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ss_taichi import pickles
+from ss_taichi.evo.params import apply_overrides
+from ss_taichi.softbody.search import SoftSearch, SoftSearchParams, validate_soft
+
+__all__ = ["SoftDomain"]
+
+
+class SoftDomain:
+    """Voxel soft-robot locomotion; an instance is a lattice resolution ``n`` (``n x n x n`` voxels)."""
+
+    name = "soft"
+    params_type = SoftSearchParams
+
+    def default_params(self, instance: str, algorithm: str, *, chapter: int | None = None) -> SoftSearchParams:
+        """Table A.5 parameters for ``algorithm`` at resolution ``instance`` (``"10"`` or ``"10x10x10"``)."""
+        resolution = int(str(instance).split("x")[0])
+        return apply_overrides(SoftSearchParams(algorithm=algorithm, resolution=resolution), {}, validate_soft)
+
+    def validate(self, params: SoftSearchParams) -> SoftSearchParams:
+        return validate_soft(params)
+
+    def resolve(self, source: str, name: str | None = None) -> int:
+        return int(str(source).split("x")[0])
+
+    def evaluator(self, instances: list, params: SoftSearchParams, options: dict, *, instance_of_run=None):
+        """The simulator (``options["model"]``: mass-spring or fem); one launch per generation of all runs."""
+        from ss_taichi.softbody.evaluate import RobotEvaluator  # noqa: PLC0415  (Taichi import cost)
+
+        return RobotEvaluator(options.get("model", "mass-spring"), body_length=params.body_length)
+
+    def new_driver(self, params: SoftSearchParams, evaluator: Any, *, root_seed: int, run_indices: list[int],
+                   workers: int = 1) -> SoftSearch:
+        return SoftSearch([params] * len(run_indices), root_seed, run_indices=list(run_indices))
+
+    def resume_driver(self, state: bytes, evaluator: Any) -> SoftSearch:
+        return pickles.loads(state)
+
+    def driver_state(self, driver: SoftSearch) -> bytes:
+        return pickles.dumps(driver)
+
+    def finished_runs(self, driver: SoftSearch) -> list[tuple[int, Any]]:
+        return [(r.index, r) for r in driver.runs if r.done]
+
+    def store_record(self, cell, run, evaluator, **common):
+        from ss_taichi.experiment.store import RunRecord  # noqa: PLC0415  (SQLite layer only when storing)
+
+        out = run.outputs()
+        summary = run.summary()
+        history = out["history"]
+        arrays = {"best_fitness": np.array([h["best_fitness"] for h in history], np.float64),
+                  "mean_fitness": np.array([h["mean_fitness"] for h in history], np.float64),
+                  "history": history, "features": out["features"]}
+        cppn = out["champion_cppn"]
+        if out["champion"] is not None:
+            arrays.update(champion=out["champion"], champion_cppn=cppn)
+        if out["champion_trajectory"] is not None:
+            arrays["champion_trajectory"] = np.asarray(out["champion_trajectory"], np.float64)
+        if cell.options.get("record_behaviours"):
+            arrays["behaviours"] = np.stack(run.behaviours).astype(np.float32)
+        metrics = {k: summary[k] for k in ("best_fitness", "best_generation", "explored_bins", "explored_fraction",
+                                           "generations")}
+        metrics["bins"] = run.params.feature_bins ** 2
+        metrics["sample_interval"] = 1.0 / evaluator.params.sample_rate  # of champion_trajectory, seconds
+        return RunRecord(
+            cell=cell.key, run_index=int(run.index), evaluations=int(run.evaluations), solved=False,
+            evaluations_to_solve=None, best=float(run.best_fitness),
+            connections=None if cppn is None else float(sum(g["enabled"] for g in cppn["genes"])),
+            hidden_nodes=None if cppn is None else float(len(cppn["hidden"])),
+            metrics=metrics, arrays=arrays, **common)
