@@ -23,6 +23,8 @@ class Domain(Protocol):
 
     #: The name used in experiment files (``domain = "maze"``) and store rows.
     name: str
+    #: The parameter fields an experiment's grid sets (its parameter tables may not override them).
+    grid_fields: tuple[str, ...]
 
     def default_params(self, instance: str, algorithm: str, *, chapter: int | None = None) -> Any:
         """The thesis parameters of ``algorithm`` on ``instance`` (validated, frozen)."""

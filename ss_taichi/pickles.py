@@ -15,7 +15,8 @@ __all__ = ["loads", "dumps", "MOVED_MODULES", "MOVED_CLASSES"]
 
 #: Whole modules that moved: old dotted name -> new dotted name (every class in them kept its name).
 MOVED_MODULES: dict[str, str] = {
-    "ss_taichi.evo.moo": "ss_taichi.evo.replacement",  # the replacement policies (the NSGA-II helpers: evo.nsga2)
+    "ss_taichi.evo.moo": "ss_taichi.evo.replacement",
+    "ss_taichi.maze.mazes": "ss_taichi.maze.instances",  # the replacement policies (the NSGA-II helpers: evo.nsga2)
     # soft robots: the search and CPPN decoding moved from evo/ to the domain, parameters and packing to physics/
     "ss_taichi.evo.soft": "ss_taichi.softbody.search",
     "ss_taichi.evo.cppn": "ss_taichi.softbody.cppn",
@@ -32,6 +33,7 @@ MOVED_CLASSES: dict[tuple[str, str], tuple[str, str]] = {
     ("ss_taichi.evo.rtneat", "RunResult"): ("ss_taichi.evo.steady_state", "RunResult"),
     ("ss_taichi.evo.rtneat", "Species"): ("ss_taichi.evo.speciation", "Species"),
     ("ss_taichi.evo.rtneat", "DenseStore"): ("ss_taichi.evo.population", "DenseStore"),
+    ("ss_taichi.evo.scorers", "LocalCompetition"): ("ss_taichi.evo.local_competition", "LocalCompetition"),
     # the generational loop's species record is the one Species
     ("ss_taichi.evo.generational", "Species"): ("ss_taichi.evo.speciation", "Species"),
 }

@@ -18,11 +18,11 @@ __all__ = ["main", "COMMANDS"]
 #: command name -> module under ss_taichi.cli that implements it.
 COMMANDS: dict[str, str] = {
     "experiment": "ss_taichi.cli.experiment",
-    "maze": "ss_taichi.cli.maze",
-    "mazes": "ss_taichi.cli.mazes",
+    "maze": "ss_taichi.cli.evolve_maze",
+    "mazes": "ss_taichi.cli.maze_tools",
     "replay": "ss_taichi.cli.replay",
     "simulate": "ss_taichi.cli.simulate",
-    "soft": "ss_taichi.cli.soft",
+    "soft": "ss_taichi.cli.evolve_soft",
 }
 
 

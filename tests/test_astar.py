@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from ss_taichi.maze.astar import shortest_path
-from ss_taichi.maze.mazes import Maze, resolve_maze
+from ss_taichi.maze.instances import Maze, resolve_maze
 
 BOX = [(0, 0, 100, 0), (100, 0, 100, 100), (100, 100, 0, 100), (0, 100, 0, 0)]
 
@@ -35,7 +35,7 @@ def test_wall_with_a_gap_forces_a_detour():
 
 def test_path_never_passes_closer_than_the_clearance():
     maze = box_maze(extra=[(50, 0, 50, 80)], goal=(90, 10))
-    from ss_taichi.maze.mazes import point_segment_distance
+    from ss_taichi.maze.instances import point_segment_distance
 
     result = shortest_path(maze)
     assert point_segment_distance(result.path, maze.walls).min() >= 0.75

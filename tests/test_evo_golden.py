@@ -163,19 +163,19 @@ def test_remove_worst_matches_population_order_argmin():
 
 def _lc_reference(q, qd, refs, rd, n, count="not_better"):
     """Local competition from the full distance matrix (the code before the candidate-only path)."""
+    from ss_taichi.evo.local_competition import lc_counts
     from ss_taichi.evo.novelty import pairwise_distance
-    from ss_taichi.evo.scorers import _lc_counts
 
     rd, qd = np.asarray(rd)[None, :], np.asarray(qd)[:, None]
     flags = (rd < qd) if count == "not_better" else (rd > qd) & np.isfinite(rd)
-    return _lc_counts(pairwise_distance(q, refs), flags, n, count)
+    return lc_counts(pairwise_distance(q, refs), flags, n, count)
 
 
 @pytest.mark.parametrize("count", ["not_better", "worse"])
 def test_local_competition_candidates_match_full_matrix(count):
     """Square roots only at the candidates: the same counts as the full matrix, with ties, NaNs and distinct
     squared distances whose square roots are equal."""
-    from ss_taichi.evo.scorers import local_competition
+    from ss_taichi.evo.local_competition import local_competition
 
     rng = np.random.default_rng(5)
     for trial in range(600):
@@ -198,7 +198,8 @@ def test_local_competition_candidates_match_full_matrix(count):
 @pytest.mark.parametrize("count", ["not_better", "worse"])
 def test_local_competition_singles_match_per_run(count):
     """The padded all-runs path for one offspring per run counts what the per-run path counts."""
-    from ss_taichi.evo.scorers import LocalCompetition, MultiObjectiveScorer, NoveltyScorer, ScoreBatch
+    from ss_taichi.evo.local_competition import LocalCompetition
+    from ss_taichi.evo.scorers import MultiObjectiveScorer, NoveltyScorer, ScoreBatch
 
     rng = np.random.default_rng(3)
     for trial in range(200):

@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 
 from ss_taichi.evo.algorithms import MULTI_OBJECTIVE, build_policy, build_scorer
+from ss_taichi.evo.local_competition import LocalCompetition, local_competition
 from ss_taichi.evo.lockstep import LockstepRuns, WeightHashEvaluator
 from ss_taichi.evo.nsga2 import binary_tournament, crowding_distances, pareto_ranks, rank_and_crowding
 from ss_taichi.evo.params import apply_overrides
 from ss_taichi.evo.replacement import ParetoReplacement, SpeciesReplacement
-from ss_taichi.evo.scorers import LocalCompetition, MultiObjectiveScorer, NoveltyScorer, ScoreBatch, local_competition
+from ss_taichi.evo.scorers import MultiObjectiveScorer, NoveltyScorer, ScoreBatch
 from ss_taichi.evo.steady_state import SteadyStateRun
 from ss_taichi.maze.params import defaults_for
 

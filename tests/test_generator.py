@@ -12,7 +12,7 @@ from conftest import REPO
 
 from ss_taichi.maze.astar import shortest_path
 from ss_taichi.maze.generator import GeneratorParams, generate_maze, generate_mazes
-from ss_taichi.maze.mazes import ROBOT_RADIUS, load_maze, parse_maze
+from ss_taichi.maze.instances import ROBOT_RADIUS, load_maze, parse_maze
 
 
 @pytest.mark.parametrize("seed", range(6))

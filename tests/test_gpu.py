@@ -20,7 +20,7 @@ info = runtime.init(sys.argv[1])
 if sys.argv[1] == "gpu" and not info.is_gpu:
     print(json.dumps({"arch": info.arch})); sys.exit(0)
 from ss_taichi.maze.evaluate import MazeEvaluator
-from ss_taichi.maze.mazes import resolve_maze
+from ss_taichi.maze.instances import resolve_maze
 from ss_taichi.networks import random_network
 rng = np.random.default_rng(0)
 nets = [random_network(rng, max_hidden=4, max_links=30) for _ in range(256)]

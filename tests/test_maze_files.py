@@ -10,7 +10,14 @@ import pytest
 from conftest import REPO, SHARED
 
 from ss_taichi.errors import InputError
-from ss_taichi.maze.mazes import AUTHORED_MAZES, EPISODE_STEPS, episode_steps_for, load_maze, parse_maze, resolve_maze
+from ss_taichi.maze.instances import (
+    AUTHORED_MAZES,
+    EPISODE_STEPS,
+    episode_steps_for,
+    load_maze,
+    parse_maze,
+    resolve_maze,
+)
 
 GOOD = """2
 10 10

@@ -8,7 +8,7 @@ from conftest import FULL
 from maze_reference import F32, reference_rollout
 
 from ss_taichi.maze.evaluate import MazeEvaluator
-from ss_taichi.maze.mazes import AUTHORED_MAZES, Maze, episode_steps_for, resolve_maze
+from ss_taichi.maze.instances import AUTHORED_MAZES, Maze, episode_steps_for, resolve_maze
 from ss_taichi.networks import Connection, Network, Node, pack_networks, random_network
 from ss_taichi.physics.maze_raycaster import pack_mazes, simulate
 

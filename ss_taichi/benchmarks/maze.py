@@ -66,7 +66,7 @@ def neat_sized_networks(count: int, rng: np.random.Generator, max_mutations: int
 
 def _run(args: argparse.Namespace) -> int:
     from ss_taichi.maze.evaluate import MazeEvaluator  # noqa: PLC0415
-    from ss_taichi.maze.mazes import episode_steps_for, resolve_maze  # noqa: PLC0415
+    from ss_taichi.maze.instances import episode_steps_for, resolve_maze  # noqa: PLC0415
 
     require_positive(args, "batch", "repeats")
     maze = resolve_maze(args.maze)

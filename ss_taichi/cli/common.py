@@ -6,10 +6,11 @@ import argparse
 import json
 import sys
 
+from ss_taichi.errors import InputError
 from ss_taichi.runtime import ARCHES
 
 __all__ = ["OneLineErrorParser", "build_dispatcher", "dispatch", "add_arch_flag", "start_runtime", "print_json",
-           "parse_int_range", "require_positive", "open_run_dir", "add_search_flags"]
+           "parse_int_range", "require_positive", "open_run_dir", "add_search_flags", "parse_overrides"]
 
 
 class OneLineErrorParser(argparse.ArgumentParser):
@@ -152,3 +153,18 @@ def add_search_flags(group, defaults: dict[str, str] | None = None) -> None:
     group.add_argument("--history", type=int, help=text("history", "surprise: past generations h of the prediction"))
     group.add_argument("--lam", "--lambda", dest="lam", type=float,
                        help=text("lam", "novelty-surprise weight lambda in [0, 1]"))
+
+
+def parse_overrides(items: list[str]) -> dict:
+    """``--set NAME=VALUE`` items as a dict (values parsed as JSON where they are, else kept as strings)."""
+    out = {}
+    for item in items:
+        name, sep, raw = item.partition("=")
+        if not sep or not name:
+            raise InputError("--set", "", f"expected NAME=VALUE, got {item!r}")
+        try:
+            value = json.loads(raw)
+        except json.JSONDecodeError:
+            value = raw
+        out[name.strip()] = value
+    return out

@@ -27,7 +27,7 @@ def add_parser(subparsers) -> None:
 
 def _replay(args: argparse.Namespace) -> int:
     from ss_taichi.maze.evaluate import N_OUTPUTS, N_SENSORS, MazeEvaluator  # noqa: PLC0415
-    from ss_taichi.maze.mazes import episode_steps_for, resolve_maze  # noqa: PLC0415
+    from ss_taichi.maze.instances import episode_steps_for, resolve_maze  # noqa: PLC0415
     from ss_taichi.networks import Network  # noqa: PLC0415
 
     maze = resolve_maze(args.maze)

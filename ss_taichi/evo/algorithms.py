@@ -41,9 +41,9 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from ss_taichi.errors import InputError
+from ss_taichi.evo.local_competition import LocalCompetition
 from ss_taichi.evo.replacement import ParetoReplacement, ReplacementPolicy, SpeciesReplacement
 from ss_taichi.evo.scorers import (
-    LocalCompetition,
     MultiObjectiveScorer,
     NoveltyScorer,
     NoveltySurpriseScorer,

@@ -17,10 +17,11 @@ from typing import Any, ClassVar
 
 from ss_taichi.errors import InputError, flag_of, require
 from ss_taichi.evo.algorithms import ALGORITHMS, MULTI_OBJECTIVE
+from ss_taichi.evo.local_competition import LC_COUNTS
 from ss_taichi.evo.neat import NeatParams
 from ss_taichi.evo.novelty import METRICS, ArchiveParams
 from ss_taichi.evo.replacement import SURVIVALS, TIE_BREAKS
-from ss_taichi.evo.scorers import CLUSTER_SETS, EMPTY_PREDICTIONS, LC_COUNTS, PREDICT_FROM, RESCORE_AGAINST
+from ss_taichi.evo.scorers import CLUSTER_SETS, EMPTY_PREDICTIONS, PREDICT_FROM, RESCORE_AGAINST
 
 __all__ = ["SteadyStateParams", "validate_steady_state", "validate_neat", "apply_overrides", "NORMALISATIONS"]
 

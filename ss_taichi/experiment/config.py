@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from ss_taichi.domains import get_domain
 from ss_taichi.errors import InputError
 
 if sys.version_info >= (3, 11):
@@ -315,7 +316,7 @@ class _Parser:
         return out
 
     def maze_instances(self, table: dict) -> tuple[list[tuple[str, str, str]], dict]:
-        from ss_taichi.maze.mazes import AUTHORED_MAZES  # noqa: PLC0415
+        from ss_taichi.maze.instances import AUTHORED_MAZES  # noqa: PLC0415
         from ss_taichi.maze.params import MAZES  # noqa: PLC0415
 
         self.keys(table, _MAZE_KEYS, "maze.")
@@ -333,7 +334,7 @@ class _Parser:
                 self.fail("maze.mazes", f"{entry!r} is neither an authored maze ({', '.join(AUTHORED_MAZES)}) "
                           "nor an existing maze file or glob")
             for f in files:
-                from ss_taichi.maze.mazes import load_maze  # noqa: PLC0415
+                from ss_taichi.maze.instances import load_maze  # noqa: PLC0415
 
                 try:
                     xmin, ymin, xmax, ymax = load_maze(f).bounds()
@@ -391,18 +392,14 @@ class _Parser:
         then every layer of overrides; the result is validated once by the domain's validator (so a layer may
         rely on a later one, e.g. ``k_ss`` per algorithm after ``population_size`` for all). Errors name the key
         as the last layer that set it."""
-        from ss_taichi.evo.params import apply_overrides  # noqa: PLC0415
-        from ss_taichi.maze.params import defaults_for, validate  # noqa: PLC0415
-        from ss_taichi.softbody.search import SoftSearchParams, validate_soft  # noqa: PLC0415  (SciPy import cost)
+        from ss_taichi.evo.params import apply_overrides  # noqa: PLC0415  (SciPy import cost)
 
-        if domain == "soft":
-            grid, validator = ("algorithm", "resolution"), validate_soft
-            params = SoftSearchParams(algorithm=algorithm, resolution=self.resolutions[instance])
-        else:
-            grid, validator = ("algorithm", "maze"), validate
-            params = defaults_for(family, algorithm, chapter=chapter)
-            if instance in self.bounds:
-                params = dataclasses.replace(params, behaviour_bounds=self.bounds[instance])
+        dom = get_domain(domain)
+        grid, validator = dom.grid_fields, dom.validate
+        params = dom.default_params(self.resolutions[instance] if domain == "soft" else family, algorithm,
+                                    chapter=chapter)
+        if instance in self.bounds:  # a maze file: its own box (as run maze sets it)
+            params = dataclasses.replace(params, behaviour_bounds=self.bounds[instance])
         set_by: dict[str, str] = {}   # parameter -> the last layer that set it
         for where, overrides in layers:
             for k, v in overrides.items():

@@ -77,8 +77,8 @@ def _generated(seed: int, count: int, lo: int, hi: int, cell: float, prefix: str
 
 
 def resolve_instance(cell_or_source: Cell | str, name: str | None = None):
-    """The :class:`~ss_taichi.maze.mazes.Maze` a maze cell plays (authored name, maze file or generated)."""
-    from ss_taichi.maze.mazes import resolve_maze  # noqa: PLC0415
+    """The :class:`~ss_taichi.maze.instances.Maze` a maze cell plays (authored name, maze file or generated)."""
+    from ss_taichi.maze.instances import resolve_maze  # noqa: PLC0415
 
     source = cell_or_source.source if isinstance(cell_or_source, Cell) else cell_or_source
     name = cell_or_source.instance if isinstance(cell_or_source, Cell) else name

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ss_taichi.maze.mazes import Maze, point_segment_distance
+from ss_taichi.maze.instances import Maze, point_segment_distance
 
 __all__ = ["PathResult", "free_grid", "shortest_path", "DEFAULT_CLEARANCE", "METRICS"]
 

@@ -6,6 +6,7 @@ drivers and their checkpoints, and experiment-store rows.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -22,17 +23,26 @@ class MazeDomain:
     name = "maze"
     params_type = SearchParams
 
-    def default_params(self, instance: str, algorithm: str, *, chapter: int | None = None) -> SearchParams:
-        """Thesis parameters for ``algorithm`` on the authored maze ``instance`` (any other name: the generated
-        mazes' row of the tables)."""
-        return defaults_for(instance if instance in MAZES else "generated", algorithm, chapter=chapter)
+    #: The fields an experiment's grid sets (not overridable by its parameter tables).
+    grid_fields = ("algorithm", "maze")
+
+    def default_params(self, instance, algorithm: str, *, chapter: int | None = None) -> SearchParams:
+        """Thesis parameters for ``algorithm`` on ``instance``: an authored maze's name, or any other name (the
+        generated mazes' row of the tables), or a :class:`~ss_taichi.maze.instances.Maze` (a maze that is not an
+        authored one also sets the behaviour bounds to its own box, thesis §4.1.1)."""
+        name = getattr(instance, "name", instance)
+        params = defaults_for(name if name in MAZES else "generated", algorithm, chapter=chapter)
+        if hasattr(instance, "bounds") and name not in MAZES:
+            xmin, ymin, xmax, ymax = instance.bounds()
+            params = dataclasses.replace(params, behaviour_bounds=((xmin, xmax), (ymin, ymax)))
+        return params
 
     def validate(self, params: SearchParams) -> SearchParams:
         return validate(params)
 
     def resolve(self, source: str, name: str | None = None):
-        """The :class:`~ss_taichi.maze.mazes.Maze` of an authored name or a maze file."""
-        from ss_taichi.maze.mazes import resolve_maze  # noqa: PLC0415  (maze I/O; kept out of parameter-only use)
+        """The :class:`~ss_taichi.maze.instances.Maze` of an authored name or a maze file."""
+        from ss_taichi.maze.instances import resolve_maze  # noqa: PLC0415  (maze I/O; kept out of parameter-only use)
 
         return resolve_maze(source)
 

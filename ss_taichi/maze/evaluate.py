@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ss_taichi.maze.mazes import Maze, episode_steps_for
+from ss_taichi.maze.instances import Maze, episode_steps_for
 from ss_taichi.networks import Network, pack_networks
 
 __all__ = ["N_SENSORS", "N_OUTPUTS", "MazeEvaluator"]

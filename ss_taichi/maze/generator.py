@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ss_taichi.maze.astar import shortest_path
-from ss_taichi.maze.mazes import ROBOT_RADIUS, Maze
+from ss_taichi.maze.instances import ROBOT_RADIUS, Maze
 
 __all__ = ["GeneratorParams", "generate_maze", "generate_mazes"]
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ss_taichi.maze.mazes import ROBOT_RADIUS, Maze
+from ss_taichi.maze.instances import ROBOT_RADIUS, Maze
 
 __all__ = ["draw_maze", "save_maze_png"]
 

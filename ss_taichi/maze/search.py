@@ -17,7 +17,7 @@ import numpy as np
 
 from ss_taichi.evo.lockstep import Evaluation
 from ss_taichi.maze.evaluate import MazeEvaluator
-from ss_taichi.maze.mazes import Maze
+from ss_taichi.maze.instances import Maze
 
 __all__ = ["KernelEvaluator", "summarise", "mean_with_ci", "write_results", "distance_of_quality", "generation_rows"]
 

@@ -323,7 +323,7 @@ def tournament(algorithms: Sequence[str], maze_files: Sequence[Path], runs: int,
     also records the seconds its run took.
     Returns ``{"config": ..., "results": {algorithm: {maze name: result}}, "seconds": {...}}``.
     """
-    from ss_taichi.maze.mazes import load_maze  # noqa: PLC0415
+    from ss_taichi.maze.instances import load_maze  # noqa: PLC0415
 
     out.mkdir(parents=True, exist_ok=True)
     (out / "results").mkdir(exist_ok=True)

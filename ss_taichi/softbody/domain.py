@@ -9,7 +9,6 @@ from typing import Any
 import numpy as np
 
 from ss_taichi import pickles
-from ss_taichi.evo.params import apply_overrides
 from ss_taichi.softbody.search import SoftSearch, SoftSearchParams, validate_soft
 
 __all__ = ["SoftDomain"]
@@ -20,16 +19,19 @@ class SoftDomain:
 
     name = "soft"
     params_type = SoftSearchParams
+    #: The fields an experiment's grid sets (not overridable by its parameter tables).
+    grid_fields = ("algorithm", "resolution")
 
     def default_params(self, instance: str, algorithm: str, *, chapter: int | None = None) -> SoftSearchParams:
-        """Table A.5 parameters for ``algorithm`` at resolution ``instance`` (``"10"`` or ``"10x10x10"``)."""
-        resolution = int(str(instance).split("x")[0])
-        return apply_overrides(SoftSearchParams(algorithm=algorithm, resolution=resolution), {}, validate_soft)
+        """Table A.5 parameters for ``algorithm`` at resolution ``instance`` (``10``, ``"10"`` or ``"10x10x10"``;
+        ``chapter`` is not used: the soft robots have one table)."""
+        return SoftSearchParams(algorithm=algorithm, resolution=self.resolve(instance))
 
     def validate(self, params: SoftSearchParams) -> SoftSearchParams:
         return validate_soft(params)
 
-    def resolve(self, source: str, name: str | None = None) -> int:
+    def resolve(self, source, name: str | None = None) -> int:
+        """The lattice resolution ``n`` of ``n``, ``"n"`` or ``"nxnxn"``."""
         return int(str(source).split("x")[0])
 
     def evaluator(self, instances: list, params: SoftSearchParams, options: dict, *, instance_of_run=None):

@@ -7,7 +7,14 @@ import csv
 import json
 from pathlib import Path
 
-from ss_taichi.cli.common import add_arch_flag, parse_int_range, print_json, require_positive, start_runtime
+from ss_taichi.cli.common import (
+    add_arch_flag,
+    parse_int_range,
+    parse_overrides,
+    print_json,
+    require_positive,
+    start_runtime,
+)
 from ss_taichi.errors import InputError
 
 __all__ = ["add_parser"]
@@ -88,7 +95,7 @@ def add_parser(subparsers) -> None:
 
 def _path(args: argparse.Namespace) -> int:
     from ss_taichi.maze.astar import DEFAULT_CLEARANCE, shortest_path  # noqa: PLC0415
-    from ss_taichi.maze.mazes import resolve_maze  # noqa: PLC0415
+    from ss_taichi.maze.instances import resolve_maze  # noqa: PLC0415
 
     clearance = DEFAULT_CLEARANCE if args.clearance is None else args.clearance
     if not clearance > 0:
@@ -141,7 +148,7 @@ def _generate(args: argparse.Namespace) -> int:
 
 def _show(args: argparse.Namespace) -> int:
     from ss_taichi.maze.astar import shortest_path  # noqa: PLC0415
-    from ss_taichi.maze.mazes import resolve_maze  # noqa: PLC0415
+    from ss_taichi.maze.instances import resolve_maze  # noqa: PLC0415
     from ss_taichi.maze.plot import save_maze_png  # noqa: PLC0415
 
     maze = resolve_maze(args.maze)
@@ -179,7 +186,6 @@ def _select(args: argparse.Namespace) -> int:
 
 
 def _tournament(args: argparse.Namespace) -> int:
-    from ss_taichi.cli.maze import _parse_overrides  # noqa: PLC0415
     from ss_taichi.evo.algorithms import ALGORITHMS  # noqa: PLC0415
     from ss_taichi.maze.selection import tournament  # noqa: PLC0415
 
@@ -193,7 +199,7 @@ def _tournament(args: argparse.Namespace) -> int:
         raise InputError(args.mazes, "", "no maze files (*.txt) in this folder")
     start_runtime(args)
     try:
-        tournament(algos, files, args.runs, args.seed, args.out, overrides=_parse_overrides(args.overrides),
+        tournament(algos, files, args.runs, args.seed, args.out, overrides=parse_overrides(args.overrides),
                    sensor_layout=args.sensor_layout, checkpoint_every=args.checkpoint_every, log=_log)
     except ValueError as error:
         raise InputError(args.out, "", str(error)) from None

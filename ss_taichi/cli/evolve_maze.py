@@ -18,8 +18,16 @@ import sys
 import time
 from pathlib import Path
 
-from ss_taichi.cli.common import add_arch_flag, add_search_flags, open_run_dir, require_positive, start_runtime
+from ss_taichi.cli.common import (
+    add_arch_flag,
+    add_search_flags,
+    open_run_dir,
+    parse_overrides,
+    require_positive,
+    start_runtime,
+)
 from ss_taichi.errors import InputError
+from ss_taichi.evo.params import apply_overrides
 from ss_taichi.files import atomic_write
 from ss_taichi.maze.domain import MazeDomain
 
@@ -73,31 +81,10 @@ def add_parser(subparsers) -> None:
     p.set_defaults(func=_run)
 
 
-def _parse_overrides(items: list[str]) -> dict:
-    out = {}
-    for item in items:
-        name, sep, raw = item.partition("=")
-        if not sep or not name:
-            raise InputError("--set", "", f"expected NAME=VALUE, got {item!r}")
-        try:
-            value = json.loads(raw)
-        except json.JSONDecodeError:
-            value = raw
-        out[name.strip()] = value
-    return out
-
-
 def _params(args: argparse.Namespace, maze):
-    from ss_taichi.evo.params import apply_overrides  # noqa: PLC0415
-    from ss_taichi.maze.params import MAZES, defaults_for  # noqa: PLC0415
-
-    family = maze.name if maze.name in MAZES else "generated"
-    params = defaults_for(family, args.algorithm, chapter=args.chapter)
-    if family == "generated":
-        xmin, ymin, xmax, ymax = maze.bounds()
-        params = dataclasses.replace(params, behaviour_bounds=((xmin, xmax), (ymin, ymax)))
+    params = MazeDomain().default_params(maze, args.algorithm, chapter=args.chapter)
     params = apply_overrides(params, args)
-    params = apply_overrides(params, _parse_overrides(args.overrides))
+    params = apply_overrides(params, parse_overrides(args.overrides))
     if args.no_positions:
         params = dataclasses.replace(params, record_positions=False)
     return params
@@ -105,7 +92,7 @@ def _params(args: argparse.Namespace, maze):
 
 def _run(args: argparse.Namespace) -> int:
     from ss_taichi import __version__  # noqa: PLC0415
-    from ss_taichi.maze.mazes import resolve_maze  # noqa: PLC0415
+    from ss_taichi.maze.instances import resolve_maze  # noqa: PLC0415
 
     if args.max_rounds is not None and args.max_rounds < 0:
         raise InputError("--max-rounds", "", f"expected a non-negative integer, got {args.max_rounds}")

@@ -25,8 +25,14 @@ import time
 from pathlib import Path
 
 from ss_taichi import __version__, pickles
-from ss_taichi.cli.common import add_arch_flag, add_search_flags, open_run_dir, require_positive, start_runtime
-from ss_taichi.cli.maze import _parse_overrides
+from ss_taichi.cli.common import (
+    add_arch_flag,
+    add_search_flags,
+    open_run_dir,
+    parse_overrides,
+    require_positive,
+    start_runtime,
+)
 from ss_taichi.errors import InputError
 from ss_taichi.files import atomic_write
 
@@ -83,7 +89,7 @@ def _params(args: argparse.Namespace, algorithm: str):
     flags = {k: getattr(args, k) for k in ("resolution", "population_size", "generations", "n_ns", "k_ss", "n_ss",
                                            "history", "lam", "archive_threshold")}
     params = apply_overrides(params, flags, validate_soft)
-    overrides = _parse_overrides(args.overrides)
+    overrides = parse_overrides(args.overrides)
     if "algorithm" in overrides:
         raise InputError("--set", "algorithm", "use --algo")
     return apply_overrides(params, overrides, validate_soft)
