@@ -30,7 +30,7 @@ def pareto_ranks(F: np.ndarray) -> np.ndarray:
 def _pareto_rank():
     """pymoo 0.6.2's ``NonDominatedSorting().do`` (no dominator) is ``moocore.pareto_rank`` followed by a Python
     loop that turns ranks into fronts and back; the ranks are taken from ``moocore.pareto_rank`` directly (same
-    numbers, ~4x faster at P = 250; ``tests/test_evo_qd.py`` checks the two agree). Older pymoo without that
+    numbers, ~4x faster at P = 250; ``tests/evo/test_replacement.py`` checks the two agree). Older pymoo without that
     delegation falls back to ``NonDominatedSorting``."""
     try:
         from moocore import pareto_rank  # noqa: PLC0415

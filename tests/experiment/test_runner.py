@@ -20,7 +20,7 @@ from ss_taichi.experiment.config import load_experiment, parse_experiment
 from ss_taichi.experiment.store import RunRecord, Store, result_snapshot, snapshots_equal
 from ss_taichi.run import main
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 FULL = os.environ.get("SS_TAICHI_FULL", "0") == "1"
 
 TINY = """
@@ -171,7 +171,7 @@ def test_a_changed_maze_file_under_stored_results_is_refused(taichi_cpu, tmp_pat
     from ss_taichi.experiment.store import Store
 
     maze = tmp_path / "m.txt"
-    shutil.copy(Path(__file__).resolve().parents[1] / "mazes" / "medium.txt", maze)
+    shutil.copy(Path(__file__).resolve().parents[2] / "mazes" / "medium.txt", maze)
     text = TINY.replace('mazes = ["medium"]', 'mazes = ["m.txt"]').replace("runs = 3", "runs = 1")
     path = write(tmp_path, text.replace('algorithms = ["ss", "ns"]', 'algorithms = ["ns"]'))
     out = tmp_path / "out"

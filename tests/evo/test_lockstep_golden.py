@@ -3,7 +3,7 @@
 Optimisations of :mod:`ss_taichi.evo` must leave every run bit-identical: these digests cover each run's
 evaluation count, first solution, champion, per-generation log, every evaluated position, and the final
 population (genomes, fitness, species, threshold, archive). Regenerate ONLY for an intended change of results:
-``python tests/test_evo_golden.py`` prints the table.
+``python tests/evo/test_lockstep_golden.py`` prints the table.
 """
 
 from __future__ import annotations
