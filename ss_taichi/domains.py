@@ -56,13 +56,13 @@ class Domain(Protocol):
 
 
 def _maze() -> Domain:
-    from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (Taichi import cost: only the domain in use)
+    from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (SciPy, NumPy import cost)
 
     return MazeDomain()
 
 
 def _soft() -> Domain:
-    from ss_taichi.softbody.domain import SoftDomain  # noqa: PLC0415  (Taichi import cost: only the domain in use)
+    from ss_taichi.softbody.domain import SoftDomain  # noqa: PLC0415  (SciPy, NumPy import cost)
 
     return SoftDomain()
 

@@ -56,7 +56,7 @@ def deformed_positions(materials, times, model: str = "mass-spring", params=None
     Returns ``(positions, layout)``: a list of ``(N, 3)`` arrays in the layout's node order and the
     :class:`~ss_taichi.physics.softbody_packing.RobotLayout` (``layout.lattice`` maps nodes to lattice corners).
     """
-    from ss_taichi.physics.softbody import SoftBodySimulator  # noqa: PLC0415  (Taichi import cost)
+    from ss_taichi.physics.softbody import SoftBodySimulator  # noqa: PLC0415  (Taichi, NumPy import cost)
     from ss_taichi.softbody.robot import check_robot  # noqa: PLC0415  (NumPy import cost)
 
     materials = check_robot(materials)

@@ -1,11 +1,14 @@
 """The package's layering, checked on its import graph built from the source (imports inside functions count;
 ``if TYPE_CHECKING:`` blocks do not): no cycles; ``evo/`` imports nothing of the domains, the kernels, the
-experiment layer or the CLI; ``physics/`` imports nothing of evolution, experiments or the CLI (docs/architecture.md).
+experiment layer or the CLI; ``physics/`` imports nothing of evolution, experiments or the CLI; and an import of
+the package's own modules inside a function is there only to defer a costly library, which its comment names
+truly (docs/architecture.md).
 """
 
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "ss_taichi"
@@ -15,6 +18,11 @@ FORBIDDEN = {
     "ss_taichi.physics": ("ss_taichi.evo", "ss_taichi.experiment", "ss_taichi.cli", "ss_taichi.domains",
                           "ss_taichi.maze", "ss_taichi.softbody"),
 }
+
+
+#: Third-party libraries whose import is costly enough to defer (a function-level import's comment names them).
+COSTLY = {"taichi": "Taichi", "scipy": "SciPy", "ray": "Ray", "matplotlib": "matplotlib", "trimesh": "trimesh",
+          "pymoo": "pymoo", "moocore": "pymoo", "numpy": "NumPy", "sklearn": "scikit-learn", "tqdm": "tqdm"}
 
 
 def _module_name(path: Path) -> str:
@@ -99,6 +107,88 @@ def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
         if v not in index:
             strong(v)
     return out
+
+
+def _module_level_imports(tree: ast.Module) -> set[str]:
+    """Modules (and ``module.name``) imported when the module itself is imported (not in functions or
+    ``TYPE_CHECKING`` blocks)."""
+    out: set[str] = set()
+    stack = list(tree.body)
+    while stack:
+        node = stack.pop()
+        if isinstance(node, ast.If):
+            if not _is_type_checking(node.test):
+                stack += node.body + node.orelse
+        elif isinstance(node, ast.Try):
+            stack += node.body
+        elif isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+            out.add(node.module)
+            out.update(f"{node.module}.{a.name}" for a in node.names)
+    return out
+
+
+def costly_loads() -> dict[str, set[str]]:
+    """``module -> the costly libraries importing it loads`` (its own module-level imports, its packages'
+    ``__init__`` and those of the package modules it imports, transitively)."""
+    files = {_module_name(p): p for p in PACKAGE.rglob("*.py")}
+    tops = {m: _module_level_imports(ast.parse(p.read_text())) for m, p in files.items()}
+    memo: dict[str, set[str]] = {}
+
+    def loads(m: str, seen: frozenset = frozenset()) -> set[str]:
+        if m not in memo:
+            parts = m.split(".")
+            res: set[str] = set()
+            for x in tops[m] | {".".join(parts[:k]) for k in range(1, len(parts))}:
+                if x.split(".")[0] in COSTLY:
+                    res.add(COSTLY[x.split(".")[0]])
+                if x in files and x != m and x not in seen:
+                    res |= loads(x, seen | {m})
+            memo[m] = res
+        return memo[m]
+
+    return {m: loads(m) for m in files}
+
+
+def function_level_imports() -> list[tuple[str, int, set[str], str]]:
+    """``(module, line, costly libraries the import defers, its source line)`` of every import of the package's own
+    modules inside a function."""
+    loads = costly_loads()
+    out = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        module, text = _module_name(path), path.read_text()
+        lines = text.splitlines()
+        seen = set()
+        for fn in ast.walk(ast.parse(text)):
+            if not isinstance(fn, ast.FunctionDef | ast.AsyncFunctionDef):
+                continue
+            for node in ast.walk(fn):
+                if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("ss_taichi"):
+                    targets = [node.module, *(f"{node.module}.{a.name}" for a in node.names)]
+                elif isinstance(node, ast.Import) and any(a.name.startswith("ss_taichi") for a in node.names):
+                    targets = [a.name for a in node.names]
+                else:
+                    continue
+                if node.lineno not in seen:
+                    seen.add(node.lineno)
+                    deferred = set().union(*(loads[t] for t in targets if t in loads)) - loads[module]
+                    out.append((module, node.lineno, deferred, lines[node.lineno - 1]))
+    return out
+
+
+def test_function_level_imports_defer_a_costly_library_their_comment_names():
+    """Every import of the package inside a function defers at least one costly library (else it belongs at the
+    top of the module), and says which in a comment ``(A, B import cost)`` that names exactly those it defers."""
+    bad = []
+    for module, line, deferred, source in function_level_imports():
+        said = re.search(r"\(([^()]*) import cost\)", source)
+        named = {x.strip() for x in said.group(1).split(",")} if said else set()
+        if not deferred:
+            bad.append(f"{module}:{line}: defers nothing costly; import it at the top")
+        elif named != deferred:
+            bad.append(f"{module}:{line}: defers {sorted(deferred)}, its comment says {sorted(named)}")
+    assert bad == []
 
 
 def test_the_graph_sees_imports_inside_functions_and_skips_type_checking_blocks():

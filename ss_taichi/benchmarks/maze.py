@@ -14,6 +14,9 @@ import time
 import numpy as np
 
 from ss_taichi.cli.common import add_arch_flag, print_json, require_positive, start_runtime
+from ss_taichi.maze.evaluate import MazeEvaluator
+from ss_taichi.maze.instances import episode_steps_for, resolve_maze
+from ss_taichi.networks import Connection, Network, Node
 
 __all__ = ["add_parser", "neat_sized_networks"]
 
@@ -39,7 +42,6 @@ def neat_sized_networks(count: int, rng: np.random.Generator, max_mutations: int
     by a new hidden node (in weight 1, out weight the old one) or a new link between random nodes
     (recurrent and self-loops included, weight U[-1, 1]). All nodes use the steepened sigmoid.
     """
-    from ss_taichi.networks import Connection, Network, Node  # noqa: PLC0415
 
     networks = []
     for _ in range(count):
@@ -65,8 +67,6 @@ def neat_sized_networks(count: int, rng: np.random.Generator, max_mutations: int
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ss_taichi.maze.evaluate import MazeEvaluator  # noqa: PLC0415
-    from ss_taichi.maze.instances import episode_steps_for, resolve_maze  # noqa: PLC0415
 
     require_positive(args, "batch", "repeats")
     maze = resolve_maze(args.maze)

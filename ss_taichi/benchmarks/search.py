@@ -17,7 +17,7 @@ __all__ = ["add_parser"]
 
 
 def add_parser(subparsers) -> None:
-    from ss_taichi.evo.algorithms import ALGORITHMS  # noqa: PLC0415
+    from ss_taichi.evo.algorithms import ALGORITHMS  # noqa: PLC0415  (SciPy, NumPy import cost)
 
     parser = subparsers.add_parser("search", help="whole search loop: evaluations per second")
     parser.add_argument("--maze", default="medium", help="maze name or file (default medium)")
@@ -35,9 +35,9 @@ def add_parser(subparsers) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ss_taichi.evo.lockstep import WeightHashEvaluator  # noqa: PLC0415
-    from ss_taichi.evo.params import apply_overrides  # noqa: PLC0415
-    from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415
+    from ss_taichi.evo.lockstep import WeightHashEvaluator  # noqa: PLC0415  (SciPy, NumPy import cost)
+    from ss_taichi.evo.params import apply_overrides  # noqa: PLC0415  (SciPy, NumPy import cost)
+    from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (SciPy, NumPy import cost)
 
     require_positive(args, "runs", "generations", "workers")
     domain = MazeDomain()

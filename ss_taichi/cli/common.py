@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 
+from ss_taichi import runtime
 from ss_taichi.errors import InputError
 from ss_taichi.runtime import ARCHES
 
@@ -34,7 +35,6 @@ def build_dispatcher(prog: str, description: str, registry: dict[str, str], meta
 
 def dispatch(parser: argparse.ArgumentParser, argv) -> int:
     """Parse ``argv`` and run the chosen command: :class:`InputError` -> one line and exit status 2."""
-    from ss_taichi.errors import InputError  # noqa: PLC0415
 
     args = parser.parse_args(argv)
     try:
@@ -58,8 +58,6 @@ def add_arch_flag(parser: argparse.ArgumentParser) -> None:
 
 
 def start_runtime(args: argparse.Namespace):
-    from ss_taichi import runtime  # noqa: PLC0415
-
     return runtime.init(args.arch, threads=getattr(args, "threads", None))
 
 
@@ -84,7 +82,6 @@ def parse_int_range(text: str) -> tuple[int, int]:
 
 def require_positive(args: argparse.Namespace, *names: str) -> None:
     """Raise ``InputError("--name", ...)`` unless every named flag is a positive number."""
-    from ss_taichi.errors import InputError  # noqa: PLC0415
 
     for name in names:
         value = getattr(args, name)
@@ -110,8 +107,6 @@ def open_run_dir(args: argparse.Namespace, checkpoint: str, default_out, same_ru
     from pathlib import Path  # noqa: PLC0415
 
     import numpy as np  # noqa: PLC0415
-
-    from ss_taichi.errors import InputError  # noqa: PLC0415
 
     if args.resume:
         if args.out is None:

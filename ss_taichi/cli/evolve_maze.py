@@ -18,6 +18,7 @@ import sys
 import time
 from pathlib import Path
 
+from ss_taichi import __version__
 from ss_taichi.cli.common import (
     add_arch_flag,
     add_search_flags,
@@ -27,9 +28,7 @@ from ss_taichi.cli.common import (
     start_runtime,
 )
 from ss_taichi.errors import InputError
-from ss_taichi.evo.params import apply_overrides
 from ss_taichi.files import atomic_write
-from ss_taichi.maze.domain import MazeDomain
 
 __all__ = ["add_parser"]
 
@@ -37,8 +36,8 @@ CHECKPOINT = "checkpoint.pkl"
 
 
 def add_parser(subparsers) -> None:
-    from ss_taichi.evo.algorithms import ALGORITHMS  # noqa: PLC0415
-    from ss_taichi.evo.novelty import METRICS  # noqa: PLC0415
+    from ss_taichi.evo.algorithms import ALGORITHMS  # noqa: PLC0415  (SciPy, NumPy import cost)
+    from ss_taichi.evo.novelty import METRICS  # noqa: PLC0415  (SciPy, NumPy import cost)
 
     p = subparsers.add_parser("maze", help="evolve maze controllers (os, rs, ns, ss, ss-r, ss-np, nss and the "
                               "multi-objective ns-ss, ns-lc, ss-lc, nss-lc, ns-ss-lc, ssa-lc)",
@@ -82,6 +81,9 @@ def add_parser(subparsers) -> None:
 
 
 def _params(args: argparse.Namespace, maze):
+    from ss_taichi.evo.params import apply_overrides  # noqa: PLC0415  (SciPy, NumPy import cost)
+    from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (SciPy, NumPy import cost)
+
     params = MazeDomain().default_params(maze, args.algorithm, chapter=args.chapter)
     params = apply_overrides(params, args)
     params = apply_overrides(params, parse_overrides(args.overrides))
@@ -91,8 +93,8 @@ def _params(args: argparse.Namespace, maze):
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ss_taichi import __version__  # noqa: PLC0415
-    from ss_taichi.maze.instances import resolve_maze  # noqa: PLC0415
+    from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (SciPy, NumPy import cost)
+    from ss_taichi.maze.instances import resolve_maze  # noqa: PLC0415  (NumPy import cost)
 
     if args.max_rounds is not None and args.max_rounds < 0:
         raise InputError("--max-rounds", "", f"expected a non-negative integer, got {args.max_rounds}")
@@ -121,6 +123,8 @@ def _make_driver(args, params, evaluator, seed: int):
     """The maze domain's driver: in-process, or process-parallel with ``--workers`` > 1 (identical results).
 
     A checkpoint resumes with the driver that wrote it (its format says which)."""
+    from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (SciPy, NumPy import cost)
+
     domain = MazeDomain()
     if args.resume:
         return domain.resume_driver((args.out / CHECKPOINT).read_bytes(), evaluator)
@@ -129,7 +133,8 @@ def _make_driver(args, params, evaluator, seed: int):
 
 
 def _drive(args, params, driver, maze) -> int:
-    from ss_taichi.maze.search import summarise, write_results  # noqa: PLC0415
+    from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (SciPy, NumPy import cost)
+    from ss_taichi.maze.search import summarise, write_results  # noqa: PLC0415  (SciPy, NumPy import cost)
 
     bar = _progress(args.runs * params.max_evaluations, driver.evaluations, disable=args.no_progress,
                     desc=f"{args.algorithm} {maze.name}")

@@ -68,7 +68,7 @@ def add_parser(subparsers) -> None:
 
 
 def _algorithms(text: str) -> list[str]:
-    from ss_taichi.softbody.search import SOFT_ALGORITHMS  # noqa: PLC0415  (SciPy import cost)
+    from ss_taichi.softbody.search import SOFT_ALGORITHMS  # noqa: PLC0415  (SciPy, NumPy import cost)
 
     names = [a.strip() for a in text.split(",") if a.strip()]
     if not names:
@@ -82,8 +82,8 @@ def _algorithms(text: str) -> list[str]:
 
 
 def _params(args: argparse.Namespace, algorithm: str):
-    from ss_taichi.evo.params import apply_overrides  # noqa: PLC0415  (SciPy import cost)
-    from ss_taichi.softbody.search import SoftSearchParams, validate_soft  # noqa: PLC0415  (SciPy import cost)
+    from ss_taichi.evo.params import apply_overrides  # noqa: PLC0415  (SciPy, NumPy import cost)
+    from ss_taichi.softbody.search import SoftSearchParams, validate_soft  # noqa: PLC0415  (SciPy, NumPy import cost)
 
     params = SoftSearchParams(algorithm=algorithm)
     flags = {k: getattr(args, k) for k in ("resolution", "population_size", "generations", "n_ns", "k_ss", "n_ss",
@@ -116,7 +116,7 @@ def _run(args: argparse.Namespace) -> int:
         lambda c: (c["params"], c["runs"], c["model"]) == (config_params, args.runs, args.model), config)
     start_runtime(args)
     from ss_taichi.softbody.evaluate import RobotEvaluator  # noqa: PLC0415  (NumPy import cost)
-    from ss_taichi.softbody.search import SoftSearch  # noqa: PLC0415  (SciPy import cost)
+    from ss_taichi.softbody.search import SoftSearch  # noqa: PLC0415  (SciPy, NumPy import cost)
 
     if args.resume:
         search = pickles.loads((args.out / CHECKPOINT).read_bytes())
@@ -169,7 +169,7 @@ def _drive(args, search, evaluator, atomic_write) -> int:
 
 def summarise(search) -> dict:
     """Per-algorithm mean (95 % CI, Student t) of the fittest robot's fitness and of the explored bins."""
-    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415  (SciPy import cost)
+    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415  (SciPy, NumPy import cost)
 
     rows = [r.summary() for r in search.runs]
     out = {}

@@ -60,9 +60,9 @@ def _subset(cells, attr: str, text: str | None, flag: str):
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ss_taichi.experiment.config import load_experiment  # noqa: PLC0415
-    from ss_taichi.experiment.runner import plan_batches, run_experiment  # noqa: PLC0415
-    from ss_taichi.experiment.store import STORE_NAME, Store  # noqa: PLC0415
+    from ss_taichi.experiment.config import load_experiment  # noqa: PLC0415  (NumPy import cost)
+    from ss_taichi.experiment.runner import plan_batches, run_experiment  # noqa: PLC0415  (NumPy import cost)
+    from ss_taichi.experiment.store import STORE_NAME, Store  # noqa: PLC0415  (NumPy import cost)
 
     for name in ("batch_runs", "ray_workers", "checkpoint_every"):
         value = getattr(args, name)
@@ -83,7 +83,7 @@ def _run(args: argparse.Namespace) -> int:
         print(f"{len(exp.cells)} cells, {pending} of {sum(c.runs for c in exp.cells)} runs pending "
               f"in {len(batches)} batches")
         return 0
-    from ss_taichi.experiment.runner import STOP  # noqa: PLC0415
+    from ss_taichi.experiment.runner import STOP  # noqa: PLC0415  (NumPy import cost)
 
     STOP.clear()
     # Ctrl-C or SIGTERM: the running batch checkpoints after its current round and the command stops (exit 130);
@@ -109,7 +109,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _stop(signum, frame):  # noqa: ARG001
-    from ss_taichi.experiment.runner import STOP, request_stop  # noqa: PLC0415
+    from ss_taichi.experiment.runner import STOP, request_stop  # noqa: PLC0415  (NumPy import cost)
 
     if STOP.is_set():
         raise KeyboardInterrupt
@@ -117,11 +117,11 @@ def _stop(signum, frame):  # noqa: ARG001
 
 
 def _print_summary(exp, out: Path) -> None:
-    from ss_taichi.experiment.store import Store  # noqa: PLC0415
+    from ss_taichi.experiment.store import Store  # noqa: PLC0415  (NumPy import cost)
 
     with Store(out) as store:
         rows = store.runs()
-    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415
+    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415  (SciPy, NumPy import cost)
 
     for c in exp.cells:
         mine = [r for r in rows if r["cell"] == c.key and r["run_index"] < c.runs]

@@ -21,7 +21,7 @@ __all__ = ["add_parser"]
 
 
 def add_parser(subparsers) -> None:
-    from ss_taichi.maze.astar import METRICS  # noqa: PLC0415
+    from ss_taichi.maze.astar import METRICS  # noqa: PLC0415  (NumPy import cost)
 
     parser = subparsers.add_parser("mazes", help="maze utilities: A* path length, generator, drawing")
     sub = parser.add_subparsers(dest="mazes_command", metavar="ACTION", required=True)
@@ -94,8 +94,8 @@ def add_parser(subparsers) -> None:
 
 
 def _path(args: argparse.Namespace) -> int:
-    from ss_taichi.maze.astar import DEFAULT_CLEARANCE, shortest_path  # noqa: PLC0415
-    from ss_taichi.maze.instances import resolve_maze  # noqa: PLC0415
+    from ss_taichi.maze.astar import DEFAULT_CLEARANCE, shortest_path  # noqa: PLC0415  (NumPy import cost)
+    from ss_taichi.maze.instances import resolve_maze  # noqa: PLC0415  (NumPy import cost)
 
     clearance = DEFAULT_CLEARANCE if args.clearance is None else args.clearance
     if not clearance > 0:
@@ -112,8 +112,8 @@ def _path(args: argparse.Namespace) -> int:
 
 
 def _generate(args: argparse.Namespace) -> int:
-    from ss_taichi.maze.generator import GeneratorParams, generate_mazes  # noqa: PLC0415
-    from ss_taichi.maze.plot import save_maze_png  # noqa: PLC0415
+    from ss_taichi.maze.generator import GeneratorParams, generate_mazes  # noqa: PLC0415  (NumPy import cost)
+    from ss_taichi.maze.plot import save_maze_png  # noqa: PLC0415  (NumPy import cost)
 
     if args.count < 1:
         raise InputError("--count", "", f"expected a positive integer, got {args.count}")
@@ -147,9 +147,9 @@ def _generate(args: argparse.Namespace) -> int:
 
 
 def _show(args: argparse.Namespace) -> int:
-    from ss_taichi.maze.astar import shortest_path  # noqa: PLC0415
-    from ss_taichi.maze.instances import resolve_maze  # noqa: PLC0415
-    from ss_taichi.maze.plot import save_maze_png  # noqa: PLC0415
+    from ss_taichi.maze.astar import shortest_path  # noqa: PLC0415  (NumPy import cost)
+    from ss_taichi.maze.instances import resolve_maze  # noqa: PLC0415  (NumPy import cost)
+    from ss_taichi.maze.plot import save_maze_png  # noqa: PLC0415  (NumPy import cost)
 
     maze = resolve_maze(args.maze)
     result = shortest_path(maze)
@@ -159,7 +159,7 @@ def _show(args: argparse.Namespace) -> int:
 
 
 def _select(args: argparse.Namespace) -> int:
-    from ss_taichi.maze.selection import SelectionParams, select_mazes  # noqa: PLC0415
+    from ss_taichi.maze.selection import SelectionParams, select_mazes  # noqa: PLC0415  (SciPy, NumPy import cost)
 
     require_positive(args, "candidates", "keep", "runs", "generations", "population", "steps", "n_lc", "n_ns",
                      "batch_mazes", "checkpoint_every")
@@ -186,8 +186,8 @@ def _select(args: argparse.Namespace) -> int:
 
 
 def _tournament(args: argparse.Namespace) -> int:
-    from ss_taichi.evo.algorithms import ALGORITHMS  # noqa: PLC0415
-    from ss_taichi.maze.selection import tournament  # noqa: PLC0415
+    from ss_taichi.evo.algorithms import ALGORITHMS  # noqa: PLC0415  (SciPy, NumPy import cost)
+    from ss_taichi.maze.selection import tournament  # noqa: PLC0415  (SciPy, NumPy import cost)
 
     require_positive(args, "runs", "checkpoint_every")
     algos = [a.strip() for a in args.algos.split(",") if a.strip()]

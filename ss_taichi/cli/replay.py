@@ -26,9 +26,9 @@ def add_parser(subparsers) -> None:
 
 
 def _replay(args: argparse.Namespace) -> int:
-    from ss_taichi.maze.evaluate import N_OUTPUTS, N_SENSORS, MazeEvaluator  # noqa: PLC0415
-    from ss_taichi.maze.instances import episode_steps_for, resolve_maze  # noqa: PLC0415
-    from ss_taichi.networks import Network  # noqa: PLC0415
+    from ss_taichi.maze.evaluate import N_OUTPUTS, N_SENSORS, MazeEvaluator  # noqa: PLC0415  (NumPy import cost)
+    from ss_taichi.maze.instances import episode_steps_for, resolve_maze  # noqa: PLC0415  (NumPy import cost)
+    from ss_taichi.networks import Network  # noqa: PLC0415  (NumPy import cost)
 
     maze = resolve_maze(args.maze)
     network = Network.load(args.network)

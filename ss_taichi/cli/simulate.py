@@ -47,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
         changes["sample_rate"] = float(args.sample_rate)
     params = SoftBodyParams(**changes)
     info = start_runtime(args)
-    from ss_taichi.physics.softbody import SoftBodySimulator  # noqa: PLC0415  (Taichi import cost)
+    from ss_taichi.physics.softbody import SoftBodySimulator  # noqa: PLC0415  (Taichi, NumPy import cost)
 
     sim = SoftBodySimulator(args.model, params, max_batch=1)
     t0 = time.perf_counter()

@@ -45,7 +45,6 @@ class SteadyStateParams:
     OBJECTIVE_OFFSET: ClassVar[float] = 0.0
     OBJECTIVE_FLOOR: ClassVar[float] = -math.inf
 
-
     algorithm: str = "ss"
     population_size: int = 250          # Table A.1
     generations: int = 300              # Table A.2

@@ -60,7 +60,6 @@ class Speciation:
     :class:`~ss_taichi.evo.population.PopulationStore` attributes and ``species``, ``sp_by_id``, ``spid``,
     ``sp_size``, ``last_species_id``, ``compat_threshold``)."""
 
-
     def estimate(self, sp: Species) -> None:
         m = sp.members
         sp.average = float(np.add.reduce(self.fitness.take(m))) / len(m) if m else 0.0

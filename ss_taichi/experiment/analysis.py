@@ -32,7 +32,7 @@ def label(algorithm: str) -> str:
 
 def efficiency(rows: Sequence[dict]) -> dict:
     """:func:`ss_taichi.maze.search.summarise` of the store rows of one cell."""
-    from ss_taichi.maze.search import summarise  # noqa: PLC0415
+    from ss_taichi.maze.search import summarise  # noqa: PLC0415  (SciPy import cost)
 
     results = [SimpleNamespace(evaluations_to_solve=r["evaluations_to_solve"],
                                connections=r["connections"] if r["connections"] is not None else math.nan,
@@ -120,7 +120,7 @@ def position_entropy(counts: np.ndarray) -> float:
 
 def complexity(rows: Sequence[dict], *, solved_only: bool = True) -> dict:
     """Mean ± 95 % CI of the champions' enabled connections and hidden nodes (solved runs, as Table 4.2)."""
-    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415
+    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415  (SciPy import cost)
 
     use = [r for r in rows if r["solved"] or not solved_only]
     conn = mean_with_ci([r["connections"] for r in use if r["connections"] is not None])

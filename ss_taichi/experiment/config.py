@@ -25,6 +25,7 @@ import numpy as np
 
 from ss_taichi.domains import get_domain
 from ss_taichi.errors import InputError
+from ss_taichi.maze.instances import AUTHORED_MAZES, load_maze
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -210,7 +211,7 @@ class _Parser:
 
     # ------------------------------------------------------------------------------------------------
     def experiment(self, doc: dict, text: str, runs_override: int | None) -> Experiment:
-        from ss_taichi.evo.algorithms import ALGORITHMS  # noqa: PLC0415
+        from ss_taichi.evo.algorithms import ALGORITHMS  # noqa: PLC0415  (SciPy import cost)
         from ss_taichi.softbody.search import SOFT_ALGORITHMS  # noqa: PLC0415  (SciPy import cost)
 
         self.keys(doc, _TOP_KEYS)
@@ -316,8 +317,7 @@ class _Parser:
         return out
 
     def maze_instances(self, table: dict) -> tuple[list[tuple[str, str, str]], dict]:
-        from ss_taichi.maze.instances import AUTHORED_MAZES  # noqa: PLC0415
-        from ss_taichi.maze.params import MAZES  # noqa: PLC0415
+        from ss_taichi.maze.params import MAZES  # noqa: PLC0415  (SciPy import cost)
 
         self.keys(table, _MAZE_KEYS, "maze.")
         out: list[tuple[str, str, str]] = []
@@ -334,7 +334,6 @@ class _Parser:
                 self.fail("maze.mazes", f"{entry!r} is neither an authored maze ({', '.join(AUTHORED_MAZES)}) "
                           "nor an existing maze file or glob")
             for f in files:
-                from ss_taichi.maze.instances import load_maze  # noqa: PLC0415
 
                 try:
                     xmin, ymin, xmax, ymax = load_maze(f).bounds()

@@ -26,9 +26,13 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
+import ss_taichi
+from ss_taichi import __version__, runtime
 from ss_taichi.errors import InputError
 from ss_taichi.experiment.config import Cell, Experiment
 from ss_taichi.experiment.store import RunRecord, Store
+from ss_taichi.maze.generator import GeneratorParams, generate_mazes
+from ss_taichi.maze.instances import resolve_maze
 
 __all__ = ["Batch", "plan_batches", "run_batch", "run_experiment", "resolve_instance"]
 
@@ -71,14 +75,11 @@ def plan_batches(cells: list[Cell], store: Store | None, batch_runs: int | None)
 # ---------------------------------------------------------------------------------------------- the domains
 @lru_cache(maxsize=8)
 def _generated(seed: int, count: int, lo: int, hi: int, cell: float, prefix: str):
-    from ss_taichi.maze.generator import GeneratorParams, generate_mazes  # noqa: PLC0415
-
     return generate_mazes(count, (lo, hi), seed, GeneratorParams(cell=cell), prefix=prefix)
 
 
 def resolve_instance(cell_or_source: Cell | str, name: str | None = None):
     """The :class:`~ss_taichi.maze.instances.Maze` a maze cell plays (authored name, maze file or generated)."""
-    from ss_taichi.maze.instances import resolve_maze  # noqa: PLC0415
 
     source = cell_or_source.source if isinstance(cell_or_source, Cell) else cell_or_source
     name = cell_or_source.instance if isinstance(cell_or_source, Cell) else name
@@ -110,7 +111,7 @@ class _MazeBatch:
     :meth:`~ss_taichi.maze.domain.MazeDomain.driver_state`."""
 
     def __init__(self, batch: Batch, resume: bytes | None) -> None:
-        from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (Taichi import cost)
+        from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (SciPy import cost)
 
         cell = batch.cell
         self.domain = MazeDomain()
@@ -160,7 +161,7 @@ class _SoftBatch:
     """
 
     def __init__(self, batch: Batch, resume: bytes | None) -> None:
-        from ss_taichi.softbody.domain import SoftDomain  # noqa: PLC0415  (Taichi import cost)
+        from ss_taichi.softbody.domain import SoftDomain  # noqa: PLC0415  (SciPy import cost)
 
         cell = batch.cell
         self.cell = cell
@@ -316,7 +317,6 @@ def run_experiment(exp: Experiment, out: Path, *, backend: str = "local", addres
     ``discard_changed``: delete the stored results of cells whose maze file changed since they ran (otherwise such a
     store is refused), then run those cells afresh.
     """
-    from ss_taichi import __version__  # noqa: PLC0415
 
     began = time.perf_counter()
     with Store(out) as store:
@@ -372,7 +372,6 @@ def _run_local(batches: list[Batch], record, bar: Progress, arch: str, threads: 
                checkpoint_every: float) -> None:
     if not batches:
         return
-    from ss_taichi import runtime  # noqa: PLC0415
 
     runtime.init(arch, threads=threads)
     for k, b in enumerate(batches):
@@ -404,7 +403,6 @@ class _Worker:
             raise box["error"]
 
     def _loop(self, arch: str, threads: int | None, started: threading.Event, box: dict) -> None:
-        from ss_taichi import runtime  # noqa: PLC0415
 
         try:
             runtime.init(arch, threads=threads)
@@ -449,7 +447,6 @@ def _run_ray(batches: list[Batch], record, bar: Progress, address: str | None, a
         raise InputError("--backend", "", "ray is not installed (pip install 'ss_taichi[ray]')") from None
     if not batches:
         return
-    import ss_taichi  # noqa: PLC0415
 
     package_dir = str(Path(ss_taichi.__file__).resolve().parent)
     owns = not ray.is_initialized()

@@ -27,6 +27,9 @@ from typing import Any
 
 import numpy as np
 
+from ss_taichi import __version__
+from ss_taichi.errors import InputError
+
 __all__ = ["Store", "RunRecord", "STORE_NAME", "SCHEMA_VERSION", "TIMING_COLUMNS", "encode_array", "decode_array",
            "result_snapshot", "snapshots_equal"]
 
@@ -121,7 +124,6 @@ class Store:
         self.directory = Path(directory)
         self.path = self.directory / STORE_NAME
         if not create and not self.path.exists():
-            from ss_taichi.errors import InputError  # noqa: PLC0415
 
             raise InputError(self.directory, "", f"no {STORE_NAME} here (not an experiment directory)")
         self.directory.mkdir(parents=True, exist_ok=True)
@@ -220,7 +222,6 @@ class Store:
     # ------------------------------------------------------------------------------------------ runs
     def write_run(self, rec: RunRecord, cell_row: dict | None = None) -> bool:
         """Store one finished run and its arrays in ONE transaction; False if it was already stored."""
-        from ss_taichi import __version__  # noqa: PLC0415
 
         with self.transaction():
             c = self.db.execute("SELECT domain, instance, algorithm, variant, seed, params, max_evaluations "

@@ -12,7 +12,12 @@ from typing import Any
 import numpy as np
 
 from ss_taichi import pickles
+from ss_taichi.evo.lockstep import LockstepRuns
+from ss_taichi.evo.parallel import ParallelLockstepRuns
+from ss_taichi.experiment.store import RunRecord
+from ss_taichi.maze.instances import resolve_maze
 from ss_taichi.maze.params import MAZES, SearchParams, defaults_for, validate
+from ss_taichi.maze.search import KernelEvaluator, distance_of_quality, generation_rows
 
 __all__ = ["MazeDomain"]
 
@@ -42,7 +47,6 @@ class MazeDomain:
 
     def resolve(self, source: str, name: str | None = None):
         """The :class:`~ss_taichi.maze.instances.Maze` of an authored name or a maze file."""
-        from ss_taichi.maze.instances import resolve_maze  # noqa: PLC0415  (maze I/O; kept out of parameter-only use)
 
         return resolve_maze(source)
 
@@ -50,7 +54,6 @@ class MazeDomain:
         """One kernel launch per round for the offspring of every run; run ``r`` plays
         ``instances[instance_of_run[r]]`` (default: all play ``instances[0]``). ``options``: ``sensor_layout``,
         ``round_weights``."""
-        from ss_taichi.maze.search import KernelEvaluator  # noqa: PLC0415  (Taichi import cost)
 
         return KernelEvaluator(list(instances), [params.episode_steps] * len(instances),
                                maze_of_run=instance_of_run,
@@ -61,8 +64,6 @@ class MazeDomain:
                    workers: int = 1):
         """:class:`~ss_taichi.evo.lockstep.LockstepRuns`, or the process-parallel driver with ``workers > 1``
         (identical results)."""
-        from ss_taichi.evo.lockstep import LockstepRuns  # noqa: PLC0415  (multiprocessing start-up cost)
-        from ss_taichi.evo.parallel import ParallelLockstepRuns  # noqa: PLC0415
 
         if workers > 1:
             return ParallelLockstepRuns(params, evaluator, root_seed=root_seed, run_indices=run_indices,
@@ -72,8 +73,6 @@ class MazeDomain:
     def resume_driver(self, state: bytes | dict, evaluator: Any):
         """The driver of a checkpoint (:meth:`driver_state` bytes, or its unpickled state dict); the checkpoint
         says which driver wrote it."""
-        from ss_taichi.evo.lockstep import LockstepRuns  # noqa: PLC0415
-        from ss_taichi.evo.parallel import ParallelLockstepRuns  # noqa: PLC0415
 
         state = pickles.loads(state) if isinstance(state, bytes | bytearray) else state
         loader = ParallelLockstepRuns if "parallel" in state else LockstepRuns
@@ -88,8 +87,6 @@ class MazeDomain:
     def store_record(self, cell, run, evaluator, **common):
         """Store row of a finished run: ``best`` and ``metrics.champion_distance`` = the champion's final distance
         to the goal; ``arrays``: every evaluation's final position, the generation log, the champion network."""
-        from ss_taichi.experiment.store import RunRecord  # noqa: PLC0415  (SQLite layer only when storing)
-        from ss_taichi.maze.search import distance_of_quality, generation_rows  # noqa: PLC0415  (Taichi cost)
 
         result = run.result()
         champion_distance = float(distance_of_quality(result.champion_quality))

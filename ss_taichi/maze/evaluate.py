@@ -33,7 +33,7 @@ class MazeEvaluator:
     round_weights: bool = False
 
     def __post_init__(self) -> None:
-        from ss_taichi.physics.maze_raycaster import SENSOR_LAYOUTS, pack_mazes  # noqa: PLC0415
+        from ss_taichi.physics.maze_raycaster import SENSOR_LAYOUTS, pack_mazes  # noqa: PLC0415  (Taichi import cost)
 
         if self.sensor_layout not in SENSOR_LAYOUTS:
             raise ValueError(f"sensor_layout must be one of {', '.join(SENSOR_LAYOUTS)}")
@@ -48,7 +48,7 @@ class MazeEvaluator:
 
         Returns the kernel's :class:`~ss_taichi.physics.maze_raycaster.Rollout`.
         """
-        from ss_taichi.physics.maze_raycaster import simulate  # noqa: PLC0415
+        from ss_taichi.physics.maze_raycaster import simulate  # noqa: PLC0415  (Taichi import cost)
 
         packed = pack_networks(networks, n_outputs=N_OUTPUTS, round_weights=self.round_weights)
         if np.ndim(maze_index) == 0:

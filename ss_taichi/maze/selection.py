@@ -40,6 +40,8 @@ from ss_taichi import pickles
 from ss_taichi.evo.params import apply_overrides
 from ss_taichi.files import atomic_write
 from ss_taichi.maze.domain import MazeDomain
+from ss_taichi.maze.generator import GeneratorParams, generate_mazes
+from ss_taichi.maze.instances import load_maze
 from ss_taichi.maze.params import SearchParams, defaults_for
 
 __all__ = ["SelectionParams", "algorithm_seed", "run_on_mazes", "select_mazes", "tournament", "tournament_table"]
@@ -194,7 +196,6 @@ def select_mazes(sel: SelectionParams, seed: int, out: Path, *, sensor_layout: s
     ``max_chunks`` stops after that many chunks (for benchmarks and tests); ``evaluator_factory(algorithm, mazes,
     maze_ids, runs, steps)`` overrides the kernel evaluator (tests).
     """
-    from ss_taichi.maze.generator import GeneratorParams, generate_mazes  # noqa: PLC0415
 
     out.mkdir(parents=True, exist_ok=True)
     config = {"seed": int(seed), **{k: list(v) if isinstance(v, tuple) else v
@@ -323,7 +324,6 @@ def tournament(algorithms: Sequence[str], maze_files: Sequence[Path], runs: int,
     also records the seconds its run took.
     Returns ``{"config": ..., "results": {algorithm: {maze name: result}}, "seconds": {...}}``.
     """
-    from ss_taichi.maze.instances import load_maze  # noqa: PLC0415
 
     out.mkdir(parents=True, exist_ok=True)
     (out / "results").mkdir(exist_ok=True)

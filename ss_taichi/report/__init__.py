@@ -20,6 +20,7 @@ from pathlib import Path
 
 from ss_taichi.cli.common import OneLineErrorParser
 from ss_taichi.errors import InputError
+from ss_taichi.experiment.store import Store
 from ss_taichi.report._common import _write_runs_csv
 from ss_taichi.report.maze import maze_section
 from ss_taichi.report.soft import soft_section
@@ -48,7 +49,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def write_report(directory: Path, out: Path, *, cell: float = 5.0, heatmaps: bool = True) -> Path:
     """Write the report of the store in ``directory`` into ``out``; returns the index file."""
-    from ss_taichi.experiment.store import Store  # noqa: PLC0415
 
     with Store(directory, create=False) as store:
         meta = store.meta()

@@ -9,6 +9,8 @@ import math
 from collections import defaultdict
 from pathlib import Path
 
+from ss_taichi.experiment.analysis import label
+
 __all__ = ['MAX_PANELS', 'SOFT_THRESHOLDS', 'COLOURS']
 
 #: Above this many instances the per-instance figures are replaced by figures pooled over all instances.
@@ -28,10 +30,12 @@ def _fmt(x: float, ci: float | None = None, *, k: bool = True, digits: int = 1) 
         text += f" ± {ci / 1000:.{digits}f}k" if k else f" ± {ci:.{digits}f}"
     return text
 
+
 def _md_table(header: list[str], rows: list[list]) -> str:
     out = ["| " + " | ".join(header) + " |", "| " + " | ".join("---" for _ in header) + " |"]
     out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
     return "\n".join(out) + "\n"
+
 
 def _write_csv(path: Path, header: list[str], rows: list[list]) -> None:
     with open(path, "w", newline="") as handle:
@@ -39,15 +43,16 @@ def _write_csv(path: Path, header: list[str], rows: list[list]) -> None:
         w.writerow(header)
         w.writerows(rows)
 
+
 class _Series:
     """One line / bar of the figures: an algorithm, with its variant when the experiment has several."""
 
     def __init__(self, algorithm: str, variant: str, many_variants: bool) -> None:
-        from ss_taichi.experiment.analysis import label  # noqa: PLC0415
 
         self.algorithm, self.variant = algorithm, variant
         self.name = label(algorithm) + (f" [{variant}]" if many_variants else "")
         self.key = (algorithm, variant)
+
 
 def _plt():
     import matplotlib  # noqa: PLC0415
@@ -58,15 +63,18 @@ def _plt():
     plt.rcParams.update({"font.size": 10, "axes.titlesize": 11, "axes.labelsize": 10, "legend.fontsize": 8.5})
     return plt
 
+
 def _grid(n: int) -> tuple[int, int]:
     cols = min(n, 2 if n <= 4 else 4)
     return math.ceil(n / cols), cols
+
 
 def _write_runs_csv(path: Path, rows: list[dict]) -> None:
     cols = ["cell", "domain", "instance", "algorithm", "variant", "run_index", "seed", "evaluations",
             "max_evaluations", "solved", "evaluations_to_solve", "best", "connections", "hidden_nodes", "seconds",
             "backend", "host", "version"]
     _write_csv(path, cols, [[r[c] for c in cols] for r in rows])
+
 
 def _group(cells: list[dict], rows: list[dict], domain: str):
     """``(cells of the domain, instances with runs, series, {(instance, algorithm, variant): rows})``, in the
@@ -84,6 +92,7 @@ def _group(cells: list[dict], rows: list[dict], domain: str):
         by[r["instance"], r["algorithm"], r["variant"]].append(r)
     return cells, instances, series, by
 
+
 def _with_runs(instances, series, by):
     """``(instance, series, its rows)`` for every instance and series that has runs."""
     for inst in instances:
@@ -91,6 +100,7 @@ def _with_runs(instances, series, by):
             rr = by.get((inst, *s.key), [])
             if rr:
                 yield inst, s, rr
+
 
 def _panels(instances: list[str]) -> list[tuple[str, list[str]]]:
     if len(instances) <= MAX_PANELS:

@@ -9,7 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ss_taichi.experiment import analysis as A
+from ss_taichi.experiment.runner import resolve_instance
 from ss_taichi.experiment.thesis import thesis_efficiency
+from ss_taichi.maze.plot import draw_maze
 from ss_taichi.report._common import (
     COLOURS,
     _fmt,
@@ -22,11 +25,10 @@ from ss_taichi.report._common import (
     _write_csv,
 )
 
-__all__ = ['maze_section']
+__all__ = ["maze_section"]
 
 
 def maze_section(store, cells: list[dict], rows: list[dict], out: Path, cell: float, heatmaps: bool) -> list[str]:
-    from ss_taichi.experiment import analysis as A  # noqa: PLC0415
 
     cells, instances, series, by = _group(cells, rows, "maze")
     budgets = {c["instance"]: c["max_evaluations"] for c in cells}
@@ -130,9 +132,9 @@ def maze_section(store, cells: list[dict], rows: list[dict], out: Path, cell: fl
             _md_table(head, crow), "![complexity](complexity.png)\n"]
     return sec
 
+
 def _efficiency_figure(path: Path, instances, series, by) -> None:
-    from ss_taichi.experiment import analysis as A  # noqa: PLC0415
-    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415
+    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415  (SciPy import cost)
 
     plt = _plt()
     panels = _panels(instances)
@@ -169,10 +171,9 @@ def _efficiency_figure(path: Path, instances, series, by) -> None:
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
+
 def _robustness_figure(path: Path, instances, series, by, budgets) -> None:
     from matplotlib.ticker import MaxNLocator  # noqa: PLC0415
-
-    from ss_taichi.experiment import analysis as A  # noqa: PLC0415
 
     plt = _plt()
     panels = _panels(instances)
@@ -204,8 +205,8 @@ def _robustness_figure(path: Path, instances, series, by, budgets) -> None:
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
+
 def _complexity_figure(path: Path, instances, series, by) -> None:
-    from ss_taichi.experiment import analysis as A  # noqa: PLC0415
 
     plt = _plt()
     panels = _panels(instances)
@@ -234,13 +235,11 @@ def _complexity_figure(path: Path, instances, series, by) -> None:
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
+
 def _heatmaps(store, cells, instances, series, by, out: Path, cell: float) -> list[str]:
     from matplotlib.colors import LogNorm  # noqa: PLC0415
 
-    from ss_taichi.experiment import analysis as A  # noqa: PLC0415
-    from ss_taichi.experiment.runner import resolve_instance  # noqa: PLC0415
-    from ss_taichi.maze.plot import draw_maze  # noqa: PLC0415
-    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415
+    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415  (SciPy import cost)
 
     plt = _plt()
     sources = {c["instance"]: c["source"] for c in cells}
@@ -315,6 +314,7 @@ def _heatmaps(store, cells, instances, series, by, out: Path, cell: float) -> li
            "[entropy.csv](entropy.csv).\n", _md_table(head, trows)]
     sec += [f"![{f}]({f})\n" for f in figs]
     return sec
+
 
 def _h(m: float, ci: float) -> str:
     if not math.isfinite(m):

@@ -22,15 +22,16 @@ from ss_taichi.report._common import (
     _with_runs,
     _write_csv,
 )
+from ss_taichi.softbody.analysis import trajectory_metrics
 
-__all__ = ['soft_section']
+__all__ = ["soft_section"]
 
 
 def soft_section(store, cells: list[dict], rows: list[dict], out: Path) -> list[str]:
     """Soft-robot section: ``soft_fitness.{md,csv}`` (mean best fitness and explored bins, 95 % CI, per resolution
     and algorithm), ``soft_generations.png`` (fitness over generations), ``soft_resolutions.png``, then
     :func:`_soft_robustness`, :func:`_soft_structures` and :func:`_soft_behaviour`."""
-    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415
+    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415  (SciPy import cost)
 
     cells, instances, series, by = _group(cells, rows, "soft")
     head = ["resolution", "algorithm", "runs", "best fitness (body lengths)", "explored bins", "generations"]
@@ -62,6 +63,7 @@ def soft_section(store, cells: list[dict], rows: list[dict], out: Path) -> list[
     sec += _soft_structures(store, out, instances, series, by)
     sec += _soft_behaviour(store, out, instances, series, by)
     return sec
+
 
 def _soft_robustness(out: Path, instances, series, by) -> list[str]:
     """Fig. 4.14: runs whose fittest robot covers at least each distance threshold."""
@@ -104,9 +106,10 @@ def _soft_robustness(out: Path, instances, series, by) -> list[str]:
             f"{SOFT_THRESHOLDS[-1]} body lengths (Fig. 4.14). [soft_robustness.md](soft_robustness.md), "
             "[soft_robustness.csv](soft_robustness.csv).\n", "![robustness](soft_robustness.png)\n"]
 
+
 def _soft_structures(store, out: Path, instances, series, by) -> list[str]:
     """Fig. 4.15 (explored feature-map bins, normalised) and Fig. 4.16 (the feature map of a typical run)."""
-    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415
+    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415  (SciPy import cost)
     from ss_taichi.softbody.search import feature_map  # noqa: PLC0415  (SciPy import cost)
 
     plt = _plt()
@@ -173,10 +176,10 @@ def _soft_structures(store, out: Path, instances, series, by) -> list[str]:
             "![explored bins](soft_explored_bins.png)\n"] + (
         ["![feature maps](soft_feature_maps.png)\n"] if panels else [])
 
+
 def _soft_behaviour(store, out: Path, instances, series, by) -> list[str]:
     """Table 4.5: trail length, deviation from the straight path, maximum and mean velocity of the champions."""
-    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415
-    from ss_taichi.softbody.analysis import trajectory_metrics  # noqa: PLC0415
+    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415  (SciPy import cost)
 
     names = ("length", "deviation", "max_velocity", "mean_velocity")
     head = ["resolution", "algorithm", "runs", "trajectory length (body lengths)", "deviation (body lengths)",
@@ -207,10 +210,11 @@ def _soft_behaviour(store, out: Path, instances, series, by) -> list[str]:
             "[soft_behaviour.md](soft_behaviour.md), [soft_behaviour.csv](soft_behaviour.csv).\n",
             _md_table(head, table)]
 
+
 def _soft_generations_figure(store, path: Path, instances, series, by) -> None:
     from matplotlib.ticker import MaxNLocator  # noqa: PLC0415
 
-    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415
+    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415  (SciPy import cost)
 
     plt = _plt()
     nr, nc = _grid(len(instances))
@@ -249,8 +253,9 @@ def _soft_generations_figure(store, path: Path, instances, series, by) -> None:
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
+
 def _soft_resolution_figure(path: Path, instances, series, by) -> None:
-    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415
+    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415  (SciPy import cost)
 
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5.6, 3.6))

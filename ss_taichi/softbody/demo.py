@@ -13,6 +13,10 @@ import json
 import sys
 from pathlib import Path
 
+from ss_taichi import runtime
+from ss_taichi.softbody.analysis import displacement_body_lengths
+from ss_taichi.softbody.robot import load_robot
+
 __all__ = ["main"]
 
 
@@ -23,14 +27,10 @@ def main(argv=None) -> int:
     parser.add_argument("--arch", default="cpu")
     args = parser.parse_args(argv)
 
-    from ss_taichi import runtime  # noqa: PLC0415
-    from ss_taichi.softbody.analysis import displacement_body_lengths  # noqa: PLC0415
-    from ss_taichi.softbody.robot import load_robot  # noqa: PLC0415
-
     robot = load_robot(args.robot)
     with contextlib.redirect_stdout(sys.stderr):
         runtime.init(args.arch)
-    from ss_taichi.physics.softbody import SoftBodySimulator  # noqa: PLC0415
+    from ss_taichi.physics.softbody import SoftBodySimulator  # noqa: PLC0415  (Taichi import cost)
 
     results = {}
     for model in ("mass-spring", "fem"):

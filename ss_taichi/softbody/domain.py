@@ -9,6 +9,8 @@ from typing import Any
 import numpy as np
 
 from ss_taichi import pickles
+from ss_taichi.experiment.store import RunRecord
+from ss_taichi.softbody.evaluate import RobotEvaluator
 from ss_taichi.softbody.search import SoftSearch, SoftSearchParams, validate_soft
 
 __all__ = ["SoftDomain"]
@@ -36,7 +38,6 @@ class SoftDomain:
 
     def evaluator(self, instances: list, params: SoftSearchParams, options: dict, *, instance_of_run=None):
         """The simulator (``options["model"]``: mass-spring or fem); one launch per generation of all runs."""
-        from ss_taichi.softbody.evaluate import RobotEvaluator  # noqa: PLC0415  (Taichi import cost)
 
         return RobotEvaluator(options.get("model", "mass-spring"), body_length=params.body_length)
 
@@ -54,8 +55,6 @@ class SoftDomain:
         return [(r.index, r) for r in driver.runs if r.done]
 
     def store_record(self, cell, run, evaluator, **common):
-        from ss_taichi.experiment.store import RunRecord  # noqa: PLC0415  (SQLite layer only when storing)
-
         out = run.outputs()
         summary = run.summary()
         history = out["history"]
