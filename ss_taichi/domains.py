@@ -25,6 +25,9 @@ class Domain(Protocol):
     name: str
     #: The parameter fields an experiment's grid sets (its parameter tables may not override them).
     grid_fields: tuple[str, ...]
+    #: Its section of ``python -m ss_taichi.report`` as ``"module:function"`` (the report sits above the domains
+    #: and resolves it): ``function(store, cells, rows, out, **options) -> list of Markdown sections``.
+    report_section: str
 
     def default_params(self, instance: str, algorithm: str, *, chapter: int | None = None) -> Any:
         """The thesis parameters of ``algorithm`` on ``instance`` (validated, frozen)."""
@@ -47,6 +50,9 @@ class Domain(Protocol):
 
     def driver_state(self, driver: Any) -> bytes:
         """The checkpoint of ``driver`` (a pickle; resumed by :meth:`resume_driver`)."""
+
+    def write_results(self, out, driver: Any, evaluator: Any, *, seconds: float, **extra) -> dict:
+        """The run directory's result files (``results.json`` and the domain's own); returns the summary."""
 
     def finished_runs(self, driver: Any) -> list[tuple[int, Any]]:
         """``(run index, run)`` of every run of ``driver`` that has finished."""

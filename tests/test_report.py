@@ -115,7 +115,7 @@ def test_report_of_a_tiny_soft_experiment(taichi_cpu, tmp_path):
     import csv
 
     from ss_taichi.experiment.store import Store
-    from ss_taichi.maze.search import mean_with_ci
+    from ss_taichi.statistics import mean_with_ci
 
     exp = tmp_path / "s.toml"
     exp.write_text('name = "s"\ndomain = "soft"\nseed = 3\nruns = 2\nalgorithms = ["os", "ns"]\n[soft]\n'

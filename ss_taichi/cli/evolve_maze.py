@@ -134,7 +134,6 @@ def _make_driver(args, params, evaluator, seed: int):
 
 def _drive(args, params, driver, maze) -> int:
     from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (SciPy, NumPy import cost)
-    from ss_taichi.maze.search import summarise, write_results  # noqa: PLC0415  (SciPy, NumPy import cost)
 
     bar = _progress(args.runs * params.max_evaluations, driver.evaluations, disable=args.no_progress,
                     desc=f"{args.algorithm} {maze.name}")
@@ -170,11 +169,8 @@ def _drive(args, params, driver, maze) -> int:
     _show(bar, driver)
     bar.close()
     checkpoint()
-    results = driver.results()
-    summary = summarise(results, params.max_evaluations)
-    summary.update(seconds=time.perf_counter() - began, evaluations=driver.evaluations,
-                   evaluations_per_second=(driver.evaluations - done_before) / max(time.perf_counter() - began, 1e-9))
-    write_results(args.out, results, summary)
+    summary = MazeDomain().write_results(args.out, driver, None, seconds=time.perf_counter() - began,
+                                         evaluations_this_process=driver.evaluations - done_before)
     mean, ci = summary["mean_evaluations_to_solve"], summary["ci95_evaluations_to_solve"]
     efficiency = "no run solved the maze" if not math.isfinite(mean) else (
         f"mean evaluations to solve {mean:,.0f}" + (f" ± {ci:,.0f} (95% CI)" if math.isfinite(ci) else ""))

@@ -16,7 +16,6 @@ feature maps of thesis §4.2.3).
 from __future__ import annotations
 
 import argparse
-import csv
 import dataclasses
 import json
 import signal
@@ -24,7 +23,7 @@ import sys
 import time
 from pathlib import Path
 
-from ss_taichi import __version__, pickles
+from ss_taichi import __version__
 from ss_taichi.cli.common import (
     add_arch_flag,
     add_search_flags,
@@ -115,24 +114,24 @@ def _run(args: argparse.Namespace) -> int:
         args, CHECKPOINT, lambda s: Path("runs") / f"soft-{'+'.join(algos)}-res{args.resolution}-seed{s}",
         lambda c: (c["params"], c["runs"], c["model"]) == (config_params, args.runs, args.model), config)
     start_runtime(args)
-    from ss_taichi.softbody.evaluate import RobotEvaluator  # noqa: PLC0415  (NumPy import cost)
-    from ss_taichi.softbody.search import SoftSearch  # noqa: PLC0415  (SciPy, NumPy import cost)
+    from ss_taichi.softbody.domain import SoftDomain  # noqa: PLC0415  (SciPy, NumPy import cost)
 
+    domain = SoftDomain()
+    evaluator = domain.evaluator([args.resolution], per_algo[0], {"model": args.model})
     if args.resume:
-        search = pickles.loads((args.out / CHECKPOINT).read_bytes())
+        search = domain.resume_driver((args.out / CHECKPOINT).read_bytes(), evaluator)
     else:
-        search = SoftSearch(params_list, seed)
-    evaluator = RobotEvaluator(args.model, body_length=per_algo[0].body_length)
-    return _drive(args, search, evaluator, atomic_write)
+        search = domain.new_driver(params_list, evaluator, root_seed=seed, run_indices=list(range(len(params_list))))
+    return _drive(args, domain, search, evaluator)
 
 
-def _drive(args, search, evaluator, atomic_write) -> int:
+def _drive(args, domain, search, evaluator) -> int:
     total = max(r.params.generations for r in search.runs)
     done = min(r.generation for r in search.runs)
     bar = _progress(total, done, disable=args.no_progress, desc=f"soft res{args.resolution} {args.algorithms}")
 
     def checkpoint() -> None:
-        atomic_write(args.out / CHECKPOINT, pickles.dumps(search))
+        atomic_write(args.out / CHECKPOINT, domain.driver_state(search))
 
     previous_term = signal.signal(signal.SIGTERM, _terminate)
     steps = 0
@@ -156,7 +155,7 @@ def _drive(args, search, evaluator, atomic_write) -> int:
     finally:
         signal.signal(signal.SIGTERM, previous_term)
     bar.close()
-    summary = write_results(args.out, search, evaluator, time.perf_counter() - began)
+    summary = domain.write_results(args.out, search, evaluator, seconds=time.perf_counter() - began)
     if not search.done:
         print(f"stopped after {steps} generations: checkpoint and partial results saved; continue with the same "
               f"command plus --resume --out {args.out}", file=sys.stderr)
@@ -165,61 +164,6 @@ def _drive(args, search, evaluator, atomic_write) -> int:
               f"lengths, explored bins {row['mean_explored_bins']:.1f} of {row['bins']} ({row['runs']} runs)")
     print(f"results in {args.out}/ (results.json, runs.csv, runs/, config.json)")
     return 0
-
-
-def summarise(search) -> dict:
-    """Per-algorithm mean (95 % CI, Student t) of the fittest robot's fitness and of the explored bins."""
-    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415  (SciPy, NumPy import cost)
-
-    rows = [r.summary() for r in search.runs]
-    out = {}
-    for algo in dict.fromkeys(r["algorithm"] for r in rows):
-        sel = [r for r in rows if r["algorithm"] == algo]
-        fit, fit_ci = mean_with_ci([r["best_fitness"] for r in sel])
-        bins, bins_ci = mean_with_ci([r["explored_bins"] for r in sel])
-        nb = search.runs[0].params.feature_bins ** 2
-        out[algo] = {"runs": len(sel), "mean_best_fitness": fit, "ci95_best_fitness": fit_ci,
-                     "mean_explored_bins": bins, "ci95_explored_bins": bins_ci, "bins": nb,
-                     "mean_explored_fraction": bins / nb,
-                     "generations": int(min(r["generations"] for r in sel))}
-    return {"runs": rows, "by_algorithm": out}
-
-
-def write_results(out: Path, search, evaluator, seconds: float) -> dict:
-    """Write ``results.json``, ``runs.csv`` and the per-run folders; returns the summary."""
-    import numpy as np  # noqa: PLC0415
-
-    summary = summarise(search)
-    summary.update(complete=bool(search.done), seconds=seconds, evaluations=search.evaluations, simulated=search.simulated,
-                   diverged=evaluator.diverged, simulation_seconds=search.wall_simulation,
-                   fitness="ground-plane COM displacement start->end / body length "
-                           f"({search.runs[0].params.body_length})")
-    (out / "results.json").write_text(json.dumps(summary, indent=1) + "\n")
-    with open(out / "runs.csv", "w", newline="") as handle:
-        w = csv.DictWriter(handle, fieldnames=list(summary["runs"][0]))
-        w.writeheader()
-        w.writerows(summary["runs"])
-    for run in search.runs:
-        d = out / "runs" / f"{run.index:03d}-{run.params.algorithm}"
-        d.mkdir(parents=True, exist_ok=True)
-        outputs = run.outputs()
-        keys = sorted({k for h in outputs["history"] for k in h}, key=lambda k: (k != "generation", k))
-        with open(d / "history.csv", "w", newline="") as handle:
-            w = csv.DictWriter(handle, fieldnames=keys)
-            w.writeheader()
-            w.writerows(outputs["history"])
-        if outputs["champion"] is not None:
-            (d / "best_robot.json").write_text(json.dumps(outputs["champion"]) + "\n")
-            (d / "best_cppn.json").write_text(json.dumps(outputs["champion_cppn"]) + "\n")
-        if outputs["champion_trajectory"] is not None:
-            interval = 1.0 / evaluator.params.sample_rate
-            with open(d / "best_trajectory.csv", "w", newline="") as handle:
-                w = csv.writer(handle)
-                w.writerow(["time_s", "x_body_lengths", "y_body_lengths"])
-                w.writerows([round(i * interval, 9), x, y] for i, (x, y) in enumerate(outputs["champion_trajectory"]))
-        np.savez_compressed(d / "behaviours.npz", behaviours=np.stack(run.behaviours))
-        (d / "features.json").write_text(json.dumps(outputs["features"]) + "\n")
-    return summary
 
 
 def _terminate(signum, frame):  # noqa: ARG001

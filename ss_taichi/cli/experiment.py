@@ -121,7 +121,7 @@ def _print_summary(exp, out: Path) -> None:
 
     with Store(out) as store:
         rows = store.runs()
-    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415  (SciPy, NumPy import cost)
+    from ss_taichi.statistics import mean_with_ci  # noqa: PLC0415  (NumPy import cost)
 
     for c in exp.cells:
         mine = [r for r in rows if r["cell"] == c.key and r["run_index"] < c.runs]

@@ -1,5 +1,8 @@
 """NEAT genomes for the maze controller: innovations, mutation, crossover, compatibility.
 
+One concept in one module: the genome and its operators (longer than most modules because every operator of
+the benchmark's rtNEAT copy is here, each beside the data layout it works on).
+
 The operators follow the benchmark's rtNEAT copy as described in ``maze-domain.md`` §7.4–§7.6 and §8
 (Lehman's Novelty Search C++, on which the thesis' software is built, thesis Appendix A / Table A.1).
 Genes are stored as small parallel NumPy arrays sorted by innovation number, which keeps the per-birth

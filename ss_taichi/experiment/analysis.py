@@ -17,6 +17,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from ss_taichi.statistics import mean_with_ci
+
 __all__ = ["efficiency", "robustness_curve", "tournament", "tukey", "position_entropy", "visit_grid",
            "complexity", "ALGORITHM_LABELS", "label"]
 
@@ -120,7 +122,6 @@ def position_entropy(counts: np.ndarray) -> float:
 
 def complexity(rows: Sequence[dict], *, solved_only: bool = True) -> dict:
     """Mean ± 95 % CI of the champions' enabled connections and hidden nodes (solved runs, as Table 4.2)."""
-    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415  (SciPy import cost)
 
     use = [r for r in rows if r["solved"] or not solved_only]
     conn = mean_with_ci([r["connections"] for r in use if r["connections"] is not None])

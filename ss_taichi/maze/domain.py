@@ -17,7 +17,7 @@ from ss_taichi.evo.parallel import ParallelLockstepRuns
 from ss_taichi.experiment.store import RunRecord
 from ss_taichi.maze.instances import resolve_maze
 from ss_taichi.maze.params import MAZES, SearchParams, defaults_for, validate
-from ss_taichi.maze.search import KernelEvaluator, distance_of_quality, generation_rows
+from ss_taichi.maze.search import KernelEvaluator, distance_of_quality, generation_rows, summarise, write_results
 
 __all__ = ["MazeDomain"]
 
@@ -27,6 +27,8 @@ class MazeDomain:
 
     name = "maze"
     params_type = SearchParams
+    #: The report section of this domain's experiment runs (``module:function``, resolved by the report).
+    report_section = "ss_taichi.report.maze:maze_section"
 
     #: The fields an experiment's grid sets (not overridable by its parameter tables).
     grid_fields = ("algorithm", "maze")
@@ -80,6 +82,17 @@ class MazeDomain:
 
     def driver_state(self, driver) -> bytes:
         return pickles.dumps(driver.state_dict())
+
+    def write_results(self, out, driver, evaluator: Any, *, seconds: float, evaluations_this_process: int) -> dict:
+        """``results.json``, ``runs.csv``, the champions, generation logs and ``positions.npz`` of ``run maze``;
+        returns the summary (thesis §4.1.3 statistics, plus the time and rate of this process)."""
+
+        results = driver.results()
+        summary = summarise(results, driver.params.max_evaluations)
+        summary.update(seconds=seconds, evaluations=driver.evaluations,
+                       evaluations_per_second=evaluations_this_process / max(seconds, 1e-9))
+        write_results(out, results, summary)
+        return summary
 
     def finished_runs(self, driver) -> list[tuple[int, Any]]:
         return [(r.run_index, r) for r in driver.runs if not r.active]

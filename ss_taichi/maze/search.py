@@ -18,8 +18,9 @@ import numpy as np
 from ss_taichi.evo.lockstep import Evaluation
 from ss_taichi.maze.evaluate import MazeEvaluator
 from ss_taichi.maze.instances import Maze
+from ss_taichi.statistics import mean_with_ci
 
-__all__ = ["KernelEvaluator", "summarise", "mean_with_ci", "write_results", "distance_of_quality", "generation_rows"]
+__all__ = ["KernelEvaluator", "summarise", "write_results", "distance_of_quality", "generation_rows"]
 
 
 class KernelEvaluator:
@@ -59,19 +60,6 @@ def generation_rows(stats) -> list[dict]:
     names = {"best_quality": "best_distance", "population_best_quality": "population_best_distance"}
     return [{names.get(k, k): (distance_of_quality(v) if k in names else v) for k, v in dataclasses.asdict(g).items()}
             for g in stats]
-
-
-def mean_with_ci(values: Sequence[float], confidence: float = 0.95) -> tuple[float, float]:
-    """Mean and the half-width of its Student-t confidence interval (``nan`` half-width for n < 2)."""
-    values = np.asarray(values, np.float64)
-    if values.size == 0:
-        return math.nan, math.nan
-    if values.size == 1:
-        return float(values[0]), math.nan
-    from scipy import stats  # noqa: PLC0415
-
-    half = stats.t.ppf(0.5 + confidence / 2, values.size - 1) * values.std(ddof=1) / math.sqrt(values.size)
-    return float(values.mean()), float(half)
 
 
 def summarise(results, max_evaluations: int) -> dict:

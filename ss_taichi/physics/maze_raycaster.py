@@ -1,5 +1,8 @@
 """Batched maze-navigation simulator: the Lehman & Stanley robot, one kernel launch per batch.
 
+One concept in one module (it is longer than most: the kernel, its Taichi helpers and the packing of mazes and
+networks into the kernel's arrays belong together and change together).
+
 One launch simulates ``B`` robots -- each with its own network and its own maze -- for whole
 episodes. The outermost (parallel) loop runs over robots; each thread plays one robot's episode
 step by step, exactly in the order of the original benchmark (``shared/reference/maze-domain.md``):

@@ -14,16 +14,16 @@ section (:mod:`ss_taichi.report.maze`, :mod:`ss_taichi.report.soft`).
 
 from __future__ import annotations
 
+import importlib
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 from ss_taichi.cli.common import OneLineErrorParser
+from ss_taichi.domains import DOMAINS, get_domain
 from ss_taichi.errors import InputError
 from ss_taichi.experiment.store import Store
 from ss_taichi.report._common import _write_runs_csv
-from ss_taichi.report.maze import maze_section
-from ss_taichi.report.soft import soft_section
 
 __all__ = ["main", "write_report"]
 
@@ -63,14 +63,18 @@ def write_report(directory: Path, out: Path, *, cell: float = 5.0, heatmaps: boo
                             f"{sum(r['evaluations'] for r in rows):,} evaluations.\n")
         _write_runs_csv(out / "runs.csv", rows)
         sections.append("All runs, one row each: [runs.csv](runs.csv).\n")
-        maze_rows = [r for r in rows if r["domain"] == "maze"]
-        if maze_rows:
-            sections += maze_section(store, cells, maze_rows, out, cell, heatmaps)
-        soft_rows = [r for r in rows if r["domain"] == "soft"]
-        if soft_rows:
-            sections += soft_section(store, cells, soft_rows, out)
+        for name in DOMAINS:  # each domain's section, over its own runs (a domain without runs has none)
+            mine = [r for r in rows if r["domain"] == name]
+            if mine:
+                sections += _section(get_domain(name))(store, cells, mine, out, cell=cell, heatmaps=heatmaps)
         if not rows:
             sections.append("No finished runs yet.\n")
     index = out / "index.md"
     index.write_text("\n".join(sections))
     return index
+
+
+def _section(domain):
+    """The report section a domain names (``"module:function"``, :attr:`~ss_taichi.domains.Domain.report_section`)."""
+    module, _, function = domain.report_section.partition(":")
+    return getattr(importlib.import_module(module), function)

@@ -24,11 +24,13 @@ from ss_taichi.report._common import (
     _with_runs,
     _write_csv,
 )
+from ss_taichi.statistics import mean_with_ci
 
 __all__ = ["maze_section"]
 
 
-def maze_section(store, cells: list[dict], rows: list[dict], out: Path, cell: float, heatmaps: bool) -> list[str]:
+def maze_section(store, cells: list[dict], rows: list[dict], out: Path, *, cell: float = 5.0,
+                 heatmaps: bool = True) -> list[str]:
 
     cells, instances, series, by = _group(cells, rows, "maze")
     budgets = {c["instance"]: c["max_evaluations"] for c in cells}
@@ -134,7 +136,6 @@ def maze_section(store, cells: list[dict], rows: list[dict], out: Path, cell: fl
 
 
 def _efficiency_figure(path: Path, instances, series, by) -> None:
-    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415  (SciPy import cost)
 
     plt = _plt()
     panels = _panels(instances)
@@ -238,8 +239,6 @@ def _complexity_figure(path: Path, instances, series, by) -> None:
 
 def _heatmaps(store, cells, instances, series, by, out: Path, cell: float) -> list[str]:
     from matplotlib.colors import LogNorm  # noqa: PLC0415
-
-    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415  (SciPy import cost)
 
     plt = _plt()
     sources = {c["instance"]: c["source"] for c in cells}

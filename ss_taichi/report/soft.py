@@ -23,15 +23,15 @@ from ss_taichi.report._common import (
     _write_csv,
 )
 from ss_taichi.softbody.analysis import trajectory_metrics
+from ss_taichi.statistics import mean_with_ci
 
 __all__ = ["soft_section"]
 
 
-def soft_section(store, cells: list[dict], rows: list[dict], out: Path) -> list[str]:
-    """Soft-robot section: ``soft_fitness.{md,csv}`` (mean best fitness and explored bins, 95 % CI, per resolution
+def soft_section(store, cells: list[dict], rows: list[dict], out: Path, **options) -> list[str]:
+    """Soft-robot section (``options``: the maze section's, not used here): ``soft_fitness.{md,csv}`` (mean best fitness and explored bins, 95 % CI, per resolution
     and algorithm), ``soft_generations.png`` (fitness over generations), ``soft_resolutions.png``, then
     :func:`_soft_robustness`, :func:`_soft_structures` and :func:`_soft_behaviour`."""
-    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415  (SciPy import cost)
 
     cells, instances, series, by = _group(cells, rows, "soft")
     head = ["resolution", "algorithm", "runs", "best fitness (body lengths)", "explored bins", "generations"]
@@ -109,7 +109,6 @@ def _soft_robustness(out: Path, instances, series, by) -> list[str]:
 
 def _soft_structures(store, out: Path, instances, series, by) -> list[str]:
     """Fig. 4.15 (explored feature-map bins, normalised) and Fig. 4.16 (the feature map of a typical run)."""
-    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415  (SciPy import cost)
     from ss_taichi.softbody.search import feature_map  # noqa: PLC0415  (SciPy import cost)
 
     plt = _plt()
@@ -179,7 +178,6 @@ def _soft_structures(store, out: Path, instances, series, by) -> list[str]:
 
 def _soft_behaviour(store, out: Path, instances, series, by) -> list[str]:
     """Table 4.5: trail length, deviation from the straight path, maximum and mean velocity of the champions."""
-    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415  (SciPy import cost)
 
     names = ("length", "deviation", "max_velocity", "mean_velocity")
     head = ["resolution", "algorithm", "runs", "trajectory length (body lengths)", "deviation (body lengths)",
@@ -213,8 +211,6 @@ def _soft_behaviour(store, out: Path, instances, series, by) -> list[str]:
 
 def _soft_generations_figure(store, path: Path, instances, series, by) -> None:
     from matplotlib.ticker import MaxNLocator  # noqa: PLC0415
-
-    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415  (SciPy import cost)
 
     plt = _plt()
     nr, nc = _grid(len(instances))
@@ -255,7 +251,6 @@ def _soft_generations_figure(store, path: Path, instances, series, by) -> None:
 
 
 def _soft_resolution_figure(path: Path, instances, series, by) -> None:
-    from ss_taichi.maze.search import mean_with_ci  # noqa: PLC0415  (SciPy import cost)
 
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5.6, 3.6))

@@ -11,6 +11,7 @@ import numpy as np
 from ss_taichi import pickles
 from ss_taichi.experiment.store import RunRecord
 from ss_taichi.softbody.evaluate import RobotEvaluator
+from ss_taichi.softbody.results import write_results
 from ss_taichi.softbody.search import SoftSearch, SoftSearchParams, validate_soft
 
 __all__ = ["SoftDomain"]
@@ -21,6 +22,8 @@ class SoftDomain:
 
     name = "soft"
     params_type = SoftSearchParams
+    #: The report section of this domain's experiment runs (``module:function``, resolved by the report).
+    report_section = "ss_taichi.report.soft:soft_section"
     #: The fields an experiment's grid sets (not overridable by its parameter tables).
     grid_fields = ("algorithm", "resolution")
 
@@ -41,15 +44,23 @@ class SoftDomain:
 
         return RobotEvaluator(options.get("model", "mass-spring"), body_length=params.body_length)
 
-    def new_driver(self, params: SoftSearchParams, evaluator: Any, *, root_seed: int, run_indices: list[int],
-                   workers: int = 1) -> SoftSearch:
-        return SoftSearch([params] * len(run_indices), root_seed, run_indices=list(run_indices))
+    def new_driver(self, params: SoftSearchParams | list[SoftSearchParams], evaluator: Any, *, root_seed: int,
+                   run_indices: list[int], workers: int = 1) -> SoftSearch:
+        """One :class:`~ss_taichi.softbody.search.SoftSearch` of the runs ``run_indices`` (one simulator launch
+        per generation of all of them); ``params`` may give each run its own (``run soft --algo ns,ss``).
+        ``workers`` is not used: the simulator already spreads a generation over the cores."""
+        per_run = list(params) if isinstance(params, list | tuple) else [params] * len(run_indices)
+        return SoftSearch(per_run, root_seed, run_indices=list(run_indices))
 
     def resume_driver(self, state: bytes, evaluator: Any) -> SoftSearch:
         return pickles.loads(state)
 
     def driver_state(self, driver: SoftSearch) -> bytes:
         return pickles.dumps(driver)
+
+    def write_results(self, out, driver: SoftSearch, evaluator: Any, *, seconds: float) -> dict:
+        """``results.json``, ``runs.csv`` and the per-run folders of ``run soft``; returns the summary."""
+        return write_results(out, driver, evaluator, seconds)
 
     def finished_runs(self, driver: SoftSearch) -> list[tuple[int, Any]]:
         return [(r.index, r) for r in driver.runs if r.done]
