@@ -38,6 +38,10 @@ class Domain(Protocol):
     def resolve(self, source: str, name: str | None = None) -> Any:
         """The instance a source names (a maze file or authored name, a resolution, ...)."""
 
+    def instance_digest(self, source: str, name: str | None = None) -> str | None:
+        """A digest of what the instance *is* (an experiment store refuses results whose instance changed), or
+        ``None`` where the instance is fully described by the parameters."""
+
     def evaluator(self, instances: list, params: Any, options: dict, *, instance_of_run=None) -> Any:
         """The evaluator the drivers call once per round (one batched simulator launch)."""
 
@@ -53,6 +57,12 @@ class Domain(Protocol):
 
     def write_results(self, out, driver: Any, evaluator: Any, *, seconds: float, **extra) -> dict:
         """The run directory's result files (``results.json`` and the domain's own); returns the summary."""
+
+    def run_indices(self, driver: Any) -> list[int]:
+        """The run indices ``driver`` holds."""
+
+    def advance(self, driver: Any, evaluator: Any) -> bool:
+        """One round of every active run (one batched simulator launch); ``False`` when nothing was left to do."""
 
     def finished_runs(self, driver: Any) -> list[tuple[int, Any]]:
         """``(run index, run)`` of every run of ``driver`` that has finished."""

@@ -23,16 +23,14 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
 
 import ss_taichi
 from ss_taichi import __version__, runtime
+from ss_taichi.domains import DOMAINS, get_domain
 from ss_taichi.errors import InputError
 from ss_taichi.experiment.config import Cell, Experiment
 from ss_taichi.experiment.store import RunRecord, Store
-from ss_taichi.maze.generator import GeneratorParams, generate_mazes
-from ss_taichi.maze.instances import resolve_maze
 
 __all__ = ["Batch", "plan_batches", "run_batch", "run_experiment", "resolve_instance"]
 
@@ -73,66 +71,45 @@ def plan_batches(cells: list[Cell], store: Store | None, batch_runs: int | None)
 
 
 # ---------------------------------------------------------------------------------------------- the domains
-@lru_cache(maxsize=8)
-def _generated(seed: int, count: int, lo: int, hi: int, cell: float, prefix: str):
-    return generate_mazes(count, (lo, hi), seed, GeneratorParams(cell=cell), prefix=prefix)
-
-
 def resolve_instance(cell_or_source: Cell | str, name: str | None = None):
-    """The :class:`~ss_taichi.maze.instances.Maze` a maze cell plays (authored name, maze file or generated)."""
-
-    source = cell_or_source.source if isinstance(cell_or_source, Cell) else cell_or_source
-    name = cell_or_source.instance if isinstance(cell_or_source, Cell) else name
-    if source.startswith("generated:"):
-        f = dict(part.split("=", 1) for part in source.split(":")[1:])
-        lo, hi = (int(x) for x in f["subdivisions"].split("-"))
-        prefix = name.rsplit("_", 1)[0]
-        return _generated(int(f["seed"]), int(f["count"]), lo, hi, float(f["cell"]), prefix)[int(f["index"])]
-    return resolve_maze(source)
+    """The instance a cell plays (its domain's :meth:`~ss_taichi.domains.Domain.resolve`; a bare source is a
+    maze's: authored name, maze file or ``generated:...``)."""
+    if isinstance(cell_or_source, Cell):
+        return get_domain(cell_or_source.domain).resolve(cell_or_source.source, cell_or_source.instance)
+    return get_domain("maze").resolve(cell_or_source, name)
 
 
 def instance_digest(cell: Cell) -> str | None:
-    """SHA-256 of what a maze cell's instance *is* (its walls, start pose and goal, as float32 bytes), so that a
-    store notices when a maze file has changed under stored results; ``None`` for soft cells (their instance, the
-    resolution, is a parameter and already compared)."""
-    import hashlib  # noqa: PLC0415
-
-    import numpy as np  # noqa: PLC0415
-
-    if cell.domain != "maze":
-        return None
-    maze = resolve_instance(cell)
-    pose = np.array([*maze.start, maze.heading, *maze.goal], np.float32)
-    return hashlib.sha256(np.ascontiguousarray(maze.walls, np.float32).tobytes() + pose.tobytes()).hexdigest()
+    """What the cell's instance *is*, as its domain digests it (:meth:`~ss_taichi.domains.Domain.instance_digest`),
+    so that a store notices an instance that changed under stored results."""
+    return get_domain(cell.domain).instance_digest(cell.source, cell.instance)
 
 
-class _MazeBatch:
-    """The runs of a maze batch: the maze domain's driver on the cell's maze (as ``run maze``); its checkpoint is
-    :meth:`~ss_taichi.maze.domain.MazeDomain.driver_state`."""
+class _Batch:
+    """The runs of one batch, driven by its cell's domain (:mod:`ss_taichi.domains`): the domain's evaluator and
+    driver (as ``run maze`` / ``run soft`` make them), checkpointed as the domain's driver state."""
 
     def __init__(self, batch: Batch, resume: bytes | None) -> None:
-        from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (SciPy import cost)
-
         cell = batch.cell
-        self.domain = MazeDomain()
+        self.cell = cell
+        self.domain = get_domain(cell.domain)
         self.evaluator = self.domain.evaluator([resolve_instance(cell)], cell.params, cell.options)
         if resume is not None:
             self.driver = self.domain.resume_driver(resume, self.evaluator)
         else:
             self.driver = self.domain.new_driver(cell.params, self.evaluator, root_seed=cell.seed,
                                                  run_indices=list(batch.run_indices))
-        self.cell = cell
 
     @property
     def run_indices(self) -> list[int]:
-        return [r.run_index for r in self.driver.runs]
+        return self.domain.run_indices(self.driver)
 
     @property
     def evaluations(self) -> int:
         return self.driver.evaluations
 
     def step(self) -> bool:
-        return self.driver.step()
+        return self.domain.advance(self.driver, self.evaluator)
 
     def state(self) -> bytes:
         return self.domain.driver_state(self.driver)
@@ -142,63 +119,6 @@ class _MazeBatch:
 
     def record(self, run, **common) -> RunRecord:
         return self.domain.store_record(self.cell, run, self.evaluator, **common)
-
-
-class _SoftBatch:
-    """The runs of a soft-robot batch: one :class:`~ss_taichi.softbody.search.SoftSearch` (as ``run soft``: every
-    generation of all runs is one simulator launch); its checkpoint is the pickled search, as ``run soft``'s
-    ``checkpoint.pkl``.
-
-    Stored per run (:meth:`record`): ``best`` = best fitness (body lengths), ``solved`` = False (soft robots have no
-    goal), ``connections`` / ``hidden_nodes`` of the champion's CPPN; ``metrics``: ``best_fitness``,
-    ``best_generation``, ``explored_bins`` (feature-map bins, thesis §4.2.3), ``explored_fraction``, ``bins``,
-    ``generations``, ``sample_interval``; ``arrays``: ``best_fitness`` and ``mean_fitness`` (float64 ``(G,)``, per
-    generation), ``history`` (``run soft``'s ``history.csv`` rows), ``features`` (its ``features.json``),
-    ``champion`` (the fittest robot, ``ss_taichi.robot/1``), ``champion_cppn`` (its genome, ``ss_taichi.cppn/1``)
-    and ``champion_trajectory`` (float64 ``(S, 2)``: its behaviour in body lengths, ``sample_interval`` seconds
-    apart; thesis Table 4.5) — the three absent when no robot had a voxel — and with ``[soft] record_behaviours``
-    ``behaviours`` (float32 ``(G, P, 2S)``: every generation's trajectories, ``run soft``'s ``behaviours.npz``).
-    """
-
-    def __init__(self, batch: Batch, resume: bytes | None) -> None:
-        from ss_taichi.softbody.domain import SoftDomain  # noqa: PLC0415  (SciPy import cost)
-
-        cell = batch.cell
-        self.cell = cell
-        self.domain = SoftDomain()
-        self.evaluator = self.domain.evaluator([cell.instance], cell.params, cell.options)
-        if resume is not None:
-            self.search = self.domain.resume_driver(resume, self.evaluator)
-        else:
-            self.search = self.domain.new_driver(cell.params, self.evaluator, root_seed=cell.seed,
-                                                 run_indices=list(batch.run_indices))
-
-    @property
-    def run_indices(self) -> list[int]:
-        return [r.index for r in self.search.runs]
-
-    @property
-    def evaluations(self) -> int:
-        return self.search.evaluations
-
-    def step(self) -> bool:
-        if self.search.done:
-            return False
-        self.search.step(self.evaluator)
-        return True
-
-    def state(self) -> bytes:
-        return self.domain.driver_state(self.search)
-
-    def finished(self) -> list:
-        return self.domain.finished_runs(self.search)
-
-    def record(self, run, **common) -> RunRecord:
-        return self.domain.store_record(self.cell, run, self.evaluator, **common)
-
-
-#: Domain -> its batch driver (``step``, ``finished``, ``record``, ``state``, ``evaluations``, ``run_indices``).
-DRIVERS = {"maze": _MazeBatch, "soft": _SoftBatch}
 
 
 def run_batch(batch: Batch, on_record: Callable[[RunRecord], None], on_progress: Callable[[int], None] | None = None,
@@ -211,9 +131,9 @@ def run_batch(batch: Batch, on_record: Callable[[RunRecord], None], on_progress:
     pickled driver state; ``resume`` (such a state) continues the batch from it instead of starting afresh.
     Runs are deterministic, so a continued batch ends with the results of an uninterrupted one."""
     cell = batch.cell
-    if cell.domain not in DRIVERS:
-        raise InputError(cell.key, "domain", f"expected one of {', '.join(DRIVERS)}, got {cell.domain!r}")
-    driver = DRIVERS[cell.domain](batch, resume)
+    if cell.domain not in DOMAINS:
+        raise InputError(cell.key, "domain", f"expected one of {', '.join(DOMAINS)}, got {cell.domain!r}")
+    driver = _Batch(batch, resume)
     if sorted(driver.run_indices) != sorted(batch.run_indices):
         raise ValueError(f"checkpoint of {cell.key} holds other runs than the batch {batch.run_indices}")
     started = time.time()

@@ -7,6 +7,8 @@ drivers and their checkpoints, and experiment-store rows.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -15,11 +17,18 @@ from ss_taichi import pickles
 from ss_taichi.evo.lockstep import LockstepRuns
 from ss_taichi.evo.parallel import ParallelLockstepRuns
 from ss_taichi.experiment.store import RunRecord
+from ss_taichi.maze.generator import GeneratorParams, generate_mazes
 from ss_taichi.maze.instances import resolve_maze
 from ss_taichi.maze.params import MAZES, SearchParams, defaults_for, validate
 from ss_taichi.maze.search import KernelEvaluator, distance_of_quality, generation_rows, summarise, write_results
 
 __all__ = ["MazeDomain"]
+
+
+@lru_cache(maxsize=8)
+def _generated(seed: int, count: int, lo: int, hi: int, cell: float, prefix: str):
+    """A generated maze set (cached: an experiment's cells of one set share it)."""
+    return generate_mazes(count, (lo, hi), seed, GeneratorParams(cell=cell), prefix=prefix)
 
 
 class MazeDomain:
@@ -48,9 +57,21 @@ class MazeDomain:
         return validate(params)
 
     def resolve(self, source: str, name: str | None = None):
-        """The :class:`~ss_taichi.maze.instances.Maze` of an authored name or a maze file."""
-
+        """The :class:`~ss_taichi.maze.instances.Maze` of an authored name, a maze file, or an experiment's
+        ``generated:seed=S:count=N:subdivisions=A-B:cell=C:index=I`` source (``name`` = the maze's name, whose
+        prefix the generated set uses)."""
+        if source.startswith("generated:"):
+            f = dict(part.split("=", 1) for part in source.split(":")[1:])
+            lo, hi = (int(x) for x in f["subdivisions"].split("-"))
+            prefix = (name or "generated_0").rsplit("_", 1)[0]
+            return _generated(int(f["seed"]), int(f["count"]), lo, hi, float(f["cell"]), prefix)[int(f["index"])]
         return resolve_maze(source)
+
+    def instance_digest(self, source: str, name: str | None = None) -> str:
+        """SHA-256 of what the maze *is* (its walls, start pose and goal, as float32 bytes)."""
+        maze = self.resolve(source, name)
+        pose = np.array([*maze.start, maze.heading, *maze.goal], np.float32)
+        return hashlib.sha256(np.ascontiguousarray(maze.walls, np.float32).tobytes() + pose.tobytes()).hexdigest()
 
     def evaluator(self, instances: list, params: SearchParams, options: dict, *, instance_of_run=None):
         """One kernel launch per round for the offspring of every run; run ``r`` plays
@@ -93,6 +114,13 @@ class MazeDomain:
                        evaluations_per_second=evaluations_this_process / max(seconds, 1e-9))
         write_results(out, results, summary)
         return summary
+
+    def run_indices(self, driver) -> list[int]:
+        return [r.run_index for r in driver.runs]
+
+    def advance(self, driver, evaluator: Any) -> bool:
+        """One lockstep round (one kernel launch); ``False`` once no run is active."""
+        return driver.step()
 
     def finished_runs(self, driver) -> list[tuple[int, Any]]:
         return [(r.run_index, r) for r in driver.runs if not r.active]

@@ -36,8 +36,12 @@ class SoftDomain:
         return validate_soft(params)
 
     def resolve(self, source, name: str | None = None) -> int:
-        """The lattice resolution ``n`` of ``n``, ``"n"`` or ``"nxnxn"``."""
-        return int(str(source).split("x")[0])
+        """The lattice resolution ``n`` of ``n``, ``"n"``, ``"nxnxn"`` or an experiment's ``"resolution:n"``."""
+        return int(str(source).removeprefix("resolution:").split("x")[0])
+
+    def instance_digest(self, source, name: str | None = None) -> None:
+        """``None``: a soft cell's instance, the resolution, is a parameter and already compared."""
+        return None
 
     def evaluator(self, instances: list, params: SoftSearchParams, options: dict, *, instance_of_run=None):
         """The simulator (``options["model"]``: mass-spring or fem); one launch per generation of all runs."""
@@ -62,10 +66,32 @@ class SoftDomain:
         """``results.json``, ``runs.csv`` and the per-run folders of ``run soft``; returns the summary."""
         return write_results(out, driver, evaluator, seconds)
 
+    def run_indices(self, driver: SoftSearch) -> list[int]:
+        return [r.index for r in driver.runs]
+
+    def advance(self, driver: SoftSearch, evaluator: Any) -> bool:
+        """One generation of every run (one simulator launch); ``False`` when the search was already done."""
+        if driver.done:
+            return False
+        driver.step(evaluator)
+        return True
+
     def finished_runs(self, driver: SoftSearch) -> list[tuple[int, Any]]:
         return [(r.index, r) for r in driver.runs if r.done]
 
     def store_record(self, cell, run, evaluator, **common):
+        """The store row of a finished run.
+
+        Stored per run: ``best`` = best fitness (body lengths), ``solved`` = False (soft robots have no
+        goal), ``connections`` / ``hidden_nodes`` of the champion's CPPN; ``metrics``: ``best_fitness``,
+        ``best_generation``, ``explored_bins`` (feature-map bins, thesis §4.2.3), ``explored_fraction``, ``bins``,
+        ``generations``, ``sample_interval``; ``arrays``: ``best_fitness`` and ``mean_fitness`` (float64 ``(G,)``, per
+        generation), ``history`` (``run soft``'s ``history.csv`` rows), ``features`` (its ``features.json``),
+        ``champion`` (the fittest robot, ``ss_taichi.robot/1``), ``champion_cppn`` (its genome, ``ss_taichi.cppn/1``)
+        and ``champion_trajectory`` (float64 ``(S, 2)``: its behaviour in body lengths, ``sample_interval`` seconds
+        apart; thesis Table 4.5) — the three absent when no robot had a voxel — and with ``[soft] record_behaviours``
+        ``behaviours`` (float32 ``(G, P, 2S)``: every generation's trajectories, ``run soft``'s ``behaviours.npz``).
+        """
         out = run.outputs()
         summary = run.summary()
         history = out["history"]
