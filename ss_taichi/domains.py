@@ -67,8 +67,9 @@ class Domain(Protocol):
     def finished_runs(self, driver: Any) -> list[tuple[int, Any]]:
         """``(run index, run)`` of every run of ``driver`` that has finished."""
 
-    def store_record(self, cell: Any, run: Any, evaluator: Any, **common) -> Any:
-        """The experiment-store row (:class:`~ss_taichi.experiment.store.RunRecord`) of one finished run."""
+    def store_record(self, cell: Any, run: Any, evaluator: Any) -> dict:
+        """The fields of one finished run's experiment-store row (:class:`~ss_taichi.experiment.store.RunRecord`
+        less what the runner adds: seed, timing, host); a domain imports nothing of the experiment layer."""
 
 
 def _maze() -> Domain:

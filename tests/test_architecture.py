@@ -1,6 +1,7 @@
 """The package's layering, checked on its import graph built from the source (imports inside functions count;
 ``if TYPE_CHECKING:`` blocks do not): no cycles; ``evo/`` imports nothing of the domains, the kernels, the
-experiment layer or the CLI; ``physics/`` imports nothing of evolution, experiments or the CLI; and an import of
+experiment layer or the CLI; ``physics/`` imports nothing of evolution, experiments or the CLI; the domains
+(``maze/``, ``softbody/``) import nothing of each other or of the layers above them; and an import of
 the package's own modules inside a function is there only to defer a costly library, which its comment names
 truly (docs/architecture.md).
 """
@@ -17,6 +18,11 @@ FORBIDDEN = {
                       "ss_taichi.cli", "ss_taichi.domains", "ss_taichi.report"),
     "ss_taichi.physics": ("ss_taichi.evo", "ss_taichi.experiment", "ss_taichi.cli", "ss_taichi.domains",
                           "ss_taichi.maze", "ss_taichi.softbody"),
+    # the domains sit below the experiment layer, the report and the CLI, and neither uses the other
+    "ss_taichi.maze": ("ss_taichi.experiment", "ss_taichi.cli", "ss_taichi.report", "ss_taichi.domains",
+                       "ss_taichi.softbody"),
+    "ss_taichi.softbody": ("ss_taichi.experiment", "ss_taichi.cli", "ss_taichi.report", "ss_taichi.domains",
+                           "ss_taichi.maze"),
 }
 
 

@@ -118,7 +118,7 @@ class _Batch:
         return self.domain.finished_runs(self.driver)
 
     def record(self, run, **common) -> RunRecord:
-        return self.domain.store_record(self.cell, run, self.evaluator, **common)
+        return RunRecord(**self.domain.store_record(self.cell, run, self.evaluator), **common)
 
 
 def run_batch(batch: Batch, on_record: Callable[[RunRecord], None], on_progress: Callable[[int], None] | None = None,

@@ -16,7 +16,6 @@ import numpy as np
 from ss_taichi import pickles
 from ss_taichi.evo.lockstep import LockstepRuns
 from ss_taichi.evo.parallel import ParallelLockstepRuns
-from ss_taichi.experiment.store import RunRecord
 from ss_taichi.maze.generator import GeneratorParams, generate_mazes
 from ss_taichi.maze.instances import resolve_maze
 from ss_taichi.maze.params import MAZES, SearchParams, defaults_for, validate
@@ -125,13 +124,13 @@ class MazeDomain:
     def finished_runs(self, driver) -> list[tuple[int, Any]]:
         return [(r.run_index, r) for r in driver.runs if not r.active]
 
-    def store_record(self, cell, run, evaluator, **common):
+    def store_record(self, cell, run, evaluator) -> dict:
         """Store row of a finished run: ``best`` and ``metrics.champion_distance`` = the champion's final distance
         to the goal; ``arrays``: every evaluation's final position, the generation log, the champion network."""
 
         result = run.result()
         champion_distance = float(distance_of_quality(result.champion_quality))
-        return RunRecord(
+        return dict(
             cell=cell.key, run_index=int(result.run_index), evaluations=int(result.evaluations),
             solved=result.evaluations_to_solve is not None, evaluations_to_solve=result.evaluations_to_solve,
             best=champion_distance, connections=float(result.connections),
@@ -139,4 +138,4 @@ class MazeDomain:
             metrics={"champion_distance": champion_distance},
             arrays={"positions": result.positions.astype(np.float32),
                     "generations": generation_rows(result.generations),
-                    "champion": result.champion.to_network().to_dict()}, **common)
+                    "champion": result.champion.to_network().to_dict()})

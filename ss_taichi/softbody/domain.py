@@ -9,7 +9,6 @@ from typing import Any
 import numpy as np
 
 from ss_taichi import pickles
-from ss_taichi.experiment.store import RunRecord
 from ss_taichi.softbody.evaluate import RobotEvaluator
 from ss_taichi.softbody.results import write_results
 from ss_taichi.softbody.search import SoftSearch, SoftSearchParams, validate_soft
@@ -79,7 +78,7 @@ class SoftDomain:
     def finished_runs(self, driver: SoftSearch) -> list[tuple[int, Any]]:
         return [(r.index, r) for r in driver.runs if r.done]
 
-    def store_record(self, cell, run, evaluator, **common):
+    def store_record(self, cell, run, evaluator) -> dict:
         """The store row of a finished run.
 
         Stored per run: ``best`` = best fitness (body lengths), ``solved`` = False (soft robots have no
@@ -109,9 +108,9 @@ class SoftDomain:
                                            "generations")}
         metrics["bins"] = run.params.feature_bins ** 2
         metrics["sample_interval"] = 1.0 / evaluator.params.sample_rate  # of champion_trajectory, seconds
-        return RunRecord(
+        return dict(
             cell=cell.key, run_index=int(run.index), evaluations=int(run.evaluations), solved=False,
             evaluations_to_solve=None, best=float(run.best_fitness),
             connections=None if cppn is None else float(sum(g["enabled"] for g in cppn["genes"])),
             hidden_nodes=None if cppn is None else float(len(cppn["hidden"])),
-            metrics=metrics, arrays=arrays, **common)
+            metrics=metrics, arrays=arrays)
