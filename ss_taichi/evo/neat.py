@@ -1,4 +1,4 @@
-"""NEAT genomes for the maze controller: innovations, mutation, crossover, compatibility.
+"""NEAT genomes (the maze controllers, the soft robots' CPPNs): innovations, mutation, crossover, compatibility.
 
 One concept in one module: the genome and its operators (longer than most modules because every operator of
 the benchmark's rtNEAT copy is here, each beside the data layout it works on).
