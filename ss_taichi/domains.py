@@ -25,6 +25,9 @@ class Domain(Protocol):
     name: str
     #: The parameter fields an experiment's grid sets (its parameter tables may not override them).
     grid_fields: tuple[str, ...]
+    #: The algorithm names it runs; the thesis chapters whose parameter tables it has, with a line saying so.
+    algorithms: tuple[str, ...]
+    chapters: tuple[tuple[int, ...], str]
     #: Its section of ``python -m ss_taichi.report`` as ``"module:function"`` (the report sits above the domains
     #: and resolves it): ``function(store, cells, rows, out, **options) -> list of Markdown sections``.
     report_section: str

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from ss_taichi import domains
 from ss_taichi.domains import get_domain
 from ss_taichi.errors import InputError
 from ss_taichi.maze.instances import AUTHORED_MAZES, load_maze
@@ -34,7 +35,7 @@ else:  # pragma: no cover
 
 __all__ = ["Cell", "Experiment", "load_experiment", "parse_experiment", "cell_seed", "DOMAINS"]
 
-DOMAINS = ("maze", "soft")
+DOMAINS = tuple(domains.DOMAINS)
 SENSOR_LAYOUTS = ("lehman2011", "fixed")
 SOFT_MODELS = ("mass-spring", "fem")
 
@@ -162,7 +163,6 @@ class _Parser:
     def __init__(self, source: str, base: Path) -> None:
         self.source, self.base = source, base
         self.bounds: dict[str, tuple] = {}  # behaviour bounds of maze files (as run maze sets them)
-        self.resolutions: dict[str, int] = {}  # soft instance name -> lattice side
 
     def fail(self, key: str, message: str):
         raise InputError(self.source, key, message)
@@ -211,9 +211,6 @@ class _Parser:
 
     # ------------------------------------------------------------------------------------------------
     def experiment(self, doc: dict, text: str, runs_override: int | None) -> Experiment:
-        from ss_taichi.evo.algorithms import ALGORITHMS  # noqa: PLC0415  (SciPy import cost)
-        from ss_taichi.softbody.search import SOFT_ALGORITHMS  # noqa: PLC0415  (SciPy import cost)
-
         self.keys(doc, _TOP_KEYS)
         name = doc.get("name")
         if not isinstance(name, str) or not name.strip():
@@ -235,13 +232,13 @@ class _Parser:
         if "algorithms" not in doc:
             self.fail("algorithms", "missing (a list of algorithm names)")
         algorithms = self.str_list(doc["algorithms"], "algorithms")
-        known = ALGORITHMS if domain == "maze" else SOFT_ALGORITHMS
+        dom = get_domain(domain)
+        known = dom.algorithms
         for a in algorithms:
             if a not in known:
                 self.fail("algorithms", f"unknown {domain} algorithm {a!r} (expected one of {', '.join(known)})")
         chapter = doc.get("chapter")
-        chapters = {"maze": ((4, 5, 6), "4 (Table A.2), 5 (Table A.3) or 6 (Tables A.4/6.2)"),
-                    "soft": ((4, 5), "4 or 5 (both use Table A.5 for soft robots)")}[domain]
+        chapters = dom.chapters
         if chapter is not None and (not isinstance(chapter, int) or isinstance(chapter, bool)
                                     or chapter not in chapters[0]):
             self.fail("chapter", f"expected {chapters[1]}, got {chapter!r}")
@@ -380,9 +377,7 @@ class _Parser:
             self.fail("soft.resolutions", f"expected a non-empty list of lattice sides >= 2, got {res!r}")
         if len(set(res)) != len(res):
             self.fail("soft.resolutions", f"lists a resolution twice: {res!r}")
-        for r in res:
-            self.resolutions[f"{r}x{r}x{r}"] = r
-        return ([(f"{r}x{r}x{r}", f"resolution:{r}", "soft") for r in res],
+        return ([(f"{r}x{r}x{r}", f"resolution:{r}", r) for r in res],
                 {"model": self.choice(table, "soft.model", SOFT_MODELS),
                  "record_behaviours": self.flag(table, "soft.record_behaviours")})
 
@@ -395,8 +390,7 @@ class _Parser:
 
         dom = get_domain(domain)
         grid, validator = dom.grid_fields, dom.validate
-        params = dom.default_params(self.resolutions[instance] if domain == "soft" else family, algorithm,
-                                    chapter=chapter)
+        params = dom.default_params(family, algorithm, chapter=chapter)
         if instance in self.bounds:  # a maze file: its own box (as run maze sets it)
             params = dataclasses.replace(params, behaviour_bounds=self.bounds[instance])
         set_by: dict[str, str] = {}   # parameter -> the last layer that set it

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from ss_taichi import pickles
+from ss_taichi.evo.algorithms import ALGORITHMS
 from ss_taichi.evo.lockstep import LockstepRuns
 from ss_taichi.evo.parallel import ParallelLockstepRuns
 from ss_taichi.maze.generator import GeneratorParams, generate_mazes
@@ -40,6 +41,9 @@ class MazeDomain:
 
     #: The fields an experiment's grid sets (not overridable by its parameter tables).
     grid_fields = ("algorithm", "maze")
+    #: The algorithms it runs, and the parameter tables an experiment may choose (``chapter``) with their help.
+    algorithms = ALGORITHMS
+    chapters = ((4, 5, 6), "4 (Table A.2), 5 (Table A.3) or 6 (Tables A.4/6.2)")
 
     def default_params(self, instance, algorithm: str, *, chapter: int | None = None) -> SearchParams:
         """Thesis parameters for ``algorithm`` on ``instance``: an authored maze's name, or any other name (the

@@ -11,7 +11,7 @@ import numpy as np
 from ss_taichi import pickles
 from ss_taichi.softbody.evaluate import RobotEvaluator
 from ss_taichi.softbody.results import write_results
-from ss_taichi.softbody.search import SoftSearch, SoftSearchParams, validate_soft
+from ss_taichi.softbody.search import SOFT_ALGORITHMS, SoftSearch, SoftSearchParams, validate_soft
 
 __all__ = ["SoftDomain"]
 
@@ -25,6 +25,9 @@ class SoftDomain:
     report_section = "ss_taichi.report.soft:soft_section"
     #: The fields an experiment's grid sets (not overridable by its parameter tables).
     grid_fields = ("algorithm", "resolution")
+    #: The algorithms it runs, and the parameter tables an experiment may choose (``chapter``) with their help.
+    algorithms = SOFT_ALGORITHMS
+    chapters = ((4, 5), "4 or 5 (both use Table A.5 for soft robots)")
 
     def default_params(self, instance: str, algorithm: str, *, chapter: int | None = None) -> SoftSearchParams:
         """Table A.5 parameters for ``algorithm`` at resolution ``instance`` (``10``, ``"10"`` or ``"10x10x10"``;
