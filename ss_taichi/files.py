@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
+import fcntl
 import os
 from pathlib import Path
 
-__all__ = ["atomic_write"]
+from ss_taichi.errors import InputError
+
+__all__ = ["atomic_write", "DirectoryLock", "LOCK_NAME"]
+
+#: The lock file a writing process holds in a run directory.
+LOCK_NAME = ".lock"
 
 
 def atomic_write(path: Path, data: bytes) -> None:
@@ -17,3 +23,41 @@ def atomic_write(path: Path, data: bytes) -> None:
         handle.flush()
         os.fsync(handle.fileno())
     os.replace(tmp, path)
+
+
+class DirectoryLock:
+    """An exclusive OS lock (``flock``) on ``directory/.lock``, held while one process writes a run directory.
+
+    The operating system releases it when the process ends however it ends (kill -9 included), so a lock is never
+    stale; the file keeps the holder's pid for the message a second writer gets. Use as a context manager or call
+    :meth:`release`.
+
+    Raises:
+        InputError: another process holds the lock (one line naming the directory and the holder's pid).
+    """
+
+    def __init__(self, directory: Path) -> None:
+        self.path = Path(directory) / LOCK_NAME
+        self._fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(self._fd, 32, 0).decode(errors="replace").strip() or "unknown"
+            os.close(self._fd)
+            self._fd = None
+            raise InputError(directory, "", f"is being written by another process (pid {holder}); wait for it to "
+                             "end or choose another --out") from None
+        os.ftruncate(self._fd, 0)
+        os.pwrite(self._fd, f"{os.getpid()}\n".encode(), 0)
+
+    def release(self) -> None:
+        """Give the lock up (idempotent)."""
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+    def __enter__(self) -> DirectoryLock:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()

@@ -8,6 +8,7 @@ import sys
 
 from ss_taichi import runtime
 from ss_taichi.errors import InputError
+from ss_taichi.files import DirectoryLock
 from ss_taichi.runtime import ARCHES
 
 __all__ = ["OneLineErrorParser", "build_dispatcher", "dispatch", "add_arch_flag", "start_runtime", "print_json",
@@ -45,6 +46,10 @@ def dispatch(parser: argparse.ArgumentParser, argv) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    finally:
+        lock = getattr(args, "run_dir_lock", None)  # taken by open_run_dir: the run directory is ours until here
+        if lock is not None:
+            lock.release()
 
 
 def add_arch_flag(parser: argparse.ArgumentParser) -> None:
@@ -114,6 +119,7 @@ def open_run_dir(args: argparse.Namespace, checkpoint: str, default_out, same_ru
         config_path, ckpt = Path(args.out) / "config.json", Path(args.out) / checkpoint
         if not ckpt.exists() or not config_path.exists():
             raise InputError(args.out, "", f"no {checkpoint} and config.json to resume from")
+        _lock_run_dir(args, Path(args.out))
         stored = json.loads(config_path.read_text())
         if not same_run(stored):
             raise InputError(config_path, "params", "the resumed run was started with other parameters; repeat "
@@ -126,9 +132,18 @@ def open_run_dir(args: argparse.Namespace, checkpoint: str, default_out, same_ru
     if (out / checkpoint).exists() or (out / "results.json").exists():
         raise InputError(args.out, "", "already holds a run: pass --resume to continue it, or another --out")
     out.mkdir(parents=True, exist_ok=True)
+    _lock_run_dir(args, out)
+    if (out / checkpoint).exists() or (out / "results.json").exists():  # a writer that held the lock before us
+        raise InputError(args.out, "", "already holds a run: pass --resume to continue it, or another --out")
     config = {**config, "seed": seed}
     (out / "config.json").write_text(json.dumps(config, indent=1) + "\n")
     return seed, config
+
+
+def _lock_run_dir(args: argparse.Namespace, directory) -> None:
+    """Hold ``directory``'s :class:`~ss_taichi.files.DirectoryLock` until the command ends (:func:`dispatch`
+    releases it); a second writer gets one line naming the holder's pid."""
+    args.run_dir_lock = DirectoryLock(directory)
 
 
 def add_search_flags(group, defaults: dict[str, str] | None = None) -> None:

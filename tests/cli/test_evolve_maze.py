@@ -86,3 +86,37 @@ def test_worker_processes_give_identical_results_and_resume(taichi_cpu, tmp_path
     assert rs["runs"] == rp["runs"]
     for key in ps:
         np.testing.assert_array_equal(ps[key], pp[key])
+
+
+def test_a_directory_being_written_is_refused_to_a_second_writer(taichi_cpu, tmp_path, capsys):
+    """Two writers on one ``--out`` (a new run, or a ``--resume`` of a run still going): the second gets one line
+    naming the holder's pid and exit 2, and the first's files are untouched; once the holder is gone (here killed
+    with SIGKILL) the directory is free again."""
+    import os
+    import signal
+
+    from test_files import hold_in_subprocess
+
+    assert run_cli(tmp_path, "run", "--seed", "1", "--max-rounds", "2")[0] == 0
+    before = {p.name: p.read_bytes() for p in (tmp_path / "run").iterdir() if p.is_file() and p.name != ".lock"}
+    capsys.readouterr()
+    holder = hold_in_subprocess(tmp_path / "run")
+    try:
+        assert run_cli(tmp_path, "run", "--seed", "1", "--resume")[0] == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and f"pid {holder.pid}" in err and "Traceback" not in err
+        (tmp_path / "fresh").mkdir()
+        other = hold_in_subprocess(tmp_path / "fresh")
+        try:
+            assert run_cli(tmp_path, "fresh", "--seed", "2")[0] == 2
+            assert f"pid {other.pid}" in capsys.readouterr().err
+            assert not (tmp_path / "fresh" / "config.json").exists()
+        finally:
+            other.kill()
+            other.wait()
+    finally:
+        os.kill(holder.pid, signal.SIGKILL)
+        holder.wait()
+    assert {p.name: p.read_bytes() for p in (tmp_path / "run").iterdir() if p.is_file() and p.name != ".lock"} == before
+    assert run_cli(tmp_path, "run", "--seed", "1", "--resume")[0] == 0  # no stale lock after kill -9
+    assert (tmp_path / "run" / "results.json").exists()
