@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-__all__ = ["InputError", "flag_of", "require"]
+__all__ = ["InputError", "FLAGS", "flag_of", "param_of", "require"]
 
 
 class InputError(ValueError):
@@ -24,9 +24,20 @@ class InputError(ValueError):
         super().__init__(f"{location}: {message}")
 
 
+#: Parameters whose command-line flag is not their name with dashes (the flags users type: ``run maze --population``).
+FLAGS = {"population_size": "--population", "episode_steps": "--steps", "resolution": "--res",
+         "algorithm": "--algo"}
+
+
 def flag_of(name: str) -> str:
-    """The command-line flag of parameter ``name`` (``n_ss`` -> ``--n-ss``)."""
-    return "--" + name.replace("_", "-")
+    """The command-line flag of parameter ``name`` (``n_ss`` -> ``--n-ss``; :data:`FLAGS` where they differ)."""
+    return FLAGS.get(name, "--" + name.replace("_", "-"))
+
+
+def param_of(flag: str) -> str:
+    """The parameter a flag of :func:`flag_of` sets (``--n-ss`` -> ``n_ss``, ``--population`` -> ``population_size``)."""
+    by_flag = {v: k for k, v in FLAGS.items()}
+    return by_flag.get(flag, flag.lstrip("-").replace("-", "_"))
 
 
 def require(ok: bool, name: str, message: str) -> None:

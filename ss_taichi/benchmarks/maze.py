@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from ss_taichi.cli.common import add_arch_flag, print_json, require_positive, start_runtime
+from ss_taichi.cli.common import add_arch_flag, print_json, require_positive, seed_value, start_runtime
 from ss_taichi.maze.evaluate import MazeEvaluator
 from ss_taichi.maze.instances import episode_steps_for, resolve_maze
 from ss_taichi.networks import Connection, Network, Node
@@ -28,7 +28,7 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--steps", type=int, default=None, help="episode length (default: the maze's, 400 for medium)")
     parser.add_argument("--repeats", type=int, default=5, help="timed launches after one warm-up (default 5)")
     parser.add_argument("--sensor-layout", choices=("lehman2011", "fixed"), default="lehman2011")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the random networks")
+    parser.add_argument("--seed", type=seed_value, default=0, help="seed of the random networks")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     add_arch_flag(parser)
     parser.set_defaults(func=_run)

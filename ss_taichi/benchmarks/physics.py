@@ -14,7 +14,7 @@ import argparse
 import numpy as np
 
 from ss_taichi import runtime
-from ss_taichi.cli.common import add_arch_flag, print_json, require_positive
+from ss_taichi.cli.common import add_arch_flag, print_json, require_positive, seed_value
 from ss_taichi.errors import InputError
 from ss_taichi.physics.softbody_params import SoftBodyParams
 from ss_taichi.softbody.robot import random_robot
@@ -30,7 +30,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--time", type=float, default=0.4, help="simulated seconds per episode (default 0.4)")
     parser.add_argument("--robots", choices=("random", "full"), default="random", help="random connected robots or full blocks")
     parser.add_argument("--fill", type=float, default=0.6, help="fill probability of random robots (default 0.6)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=seed_value, default=0)
     parser.add_argument("--fast-math", action="store_true", help="initialise Taichi with fast_math=True")
     parser.add_argument("--json", action="store_true")
     add_arch_flag(parser)

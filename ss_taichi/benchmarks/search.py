@@ -11,7 +11,7 @@ import dataclasses
 import os
 import time
 
-from ss_taichi.cli.common import add_arch_flag, print_json, require_positive, start_runtime
+from ss_taichi.cli.common import add_arch_flag, print_json, require_positive, seed_value, start_runtime
 
 __all__ = ["add_parser"]
 
@@ -26,7 +26,7 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--generations", type=int, default=4, help="generations to run (default 4)")
     parser.add_argument("--offspring-per-step", type=int, default=1, help="offspring per run per launch (default 1)")
     parser.add_argument("--workers", type=int, default=1, help="processes for the NEAT bookkeeping (default 1)")
-    parser.add_argument("--seed", type=int, default=0, help="root seed (default 0)")
+    parser.add_argument("--seed", type=seed_value, default=0, help="root seed (default 0)")
     parser.add_argument("--fake-evaluator", action="store_true",
                         help="time the search driver alone, with a cheap stand-in for the simulator")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")

@@ -12,7 +12,8 @@ from ss_taichi.files import DirectoryLock
 from ss_taichi.runtime import ARCHES
 
 __all__ = ["OneLineErrorParser", "build_dispatcher", "dispatch", "add_arch_flag", "start_runtime", "print_json",
-           "parse_int_range", "require_positive", "open_run_dir", "add_search_flags", "parse_overrides"]
+           "parse_int_range", "require_positive", "open_run_dir", "add_search_flags", "parse_overrides",
+           "at_least_one", "seed_value"]
 
 
 class OneLineErrorParser(argparse.ArgumentParser):
@@ -52,6 +53,28 @@ def dispatch(parser: argparse.ArgumentParser, argv) -> int:
             lock.release()
 
 
+def at_least_one(text: str) -> int:
+    """argparse type: an integer >= 1 (a bad value is one usage line and exit 2)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
+    return value
+
+
+def seed_value(text: str) -> int:
+    """argparse type of ``--seed``: an integer in [0, 2^63) (NumPy's ``SeedSequence`` takes no negative seed)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
+    if not 0 <= value < 2**63:
+        raise argparse.ArgumentTypeError(f"expected an integer in [0, 2^63), got {value}")
+    return value
+
+
 def add_arch_flag(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--arch",
@@ -59,7 +82,7 @@ def add_arch_flag(parser: argparse.ArgumentParser) -> None:
         default="cpu",
         help="Taichi backend: cpu (default) or gpu (CUDA, else Vulkan, else CPU with a warning)",
     )
-    parser.add_argument("--threads", type=int, default=None, help="cap on CPU threads (default: all cores)")
+    parser.add_argument("--threads", type=at_least_one, default=None, help="cap on CPU threads (default: all cores)")
 
 
 def start_runtime(args: argparse.Namespace):

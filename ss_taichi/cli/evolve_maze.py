@@ -25,6 +25,7 @@ from ss_taichi.cli.common import (
     open_run_dir,
     parse_overrides,
     require_positive,
+    seed_value,
     start_runtime,
 )
 from ss_taichi.errors import InputError
@@ -46,7 +47,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--algo", "--algorithm", dest="algorithm", default="ss", choices=ALGORITHMS,
                    help="search algorithm (default ss)")
     p.add_argument("--runs", type=int, default=10, help="independent runs advanced together (default 10)")
-    p.add_argument("--seed", type=int, default=None, help="root seed (default: fresh entropy, recorded)")
+    p.add_argument("--seed", type=seed_value, default=None, help="root seed (default: fresh entropy, recorded)")
     p.add_argument("--out", type=Path, default=None, help="run directory (default runs/<maze>-<algo>-seed<S>)")
     p.add_argument("--resume", action="store_true", help="continue the run whose checkpoint is in --out")
     p.add_argument("--workers", type=int, default=1,

@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import signal
 import sys
 import time
@@ -30,6 +31,7 @@ from ss_taichi.cli.common import (
     open_run_dir,
     parse_overrides,
     require_positive,
+    seed_value,
     start_runtime,
 )
 from ss_taichi.errors import InputError
@@ -47,7 +49,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--algo", "--algorithm", dest="algorithms", default="ns-ss",
                    help="os, ns, ss, nss, ns-ss or a comma-separated list (default ns-ss)")
     p.add_argument("--runs", type=int, default=1, help="runs per algorithm, advanced together (default 1)")
-    p.add_argument("--seed", type=int, default=None, help="root seed (default: fresh entropy, recorded)")
+    p.add_argument("--seed", type=seed_value, default=None, help="root seed (default: fresh entropy, recorded)")
     p.add_argument("--out", type=Path, default=None, help="run directory (default runs/soft-<algos>-res<n>-seed<S>)")
     p.add_argument("--resume", action="store_true", help="continue the run whose checkpoint is in --out")
     p.add_argument("--model", choices=("mass-spring", "fem"), default="mass-spring", help="simulation model")
@@ -160,7 +162,9 @@ def _drive(args, domain, search, evaluator) -> int:
         print(f"stopped after {steps} generations: checkpoint and partial results saved; continue with the same "
               f"command plus --resume --out {args.out}", file=sys.stderr)
     for algo, row in summary["by_algorithm"].items():
-        print(f"{algo}: mean best fitness {row['mean_best_fitness']:.2f} ± {row['ci95_best_fitness']:.2f} body "
+        ci = row["ci95_best_fitness"]  # NaN for a single run: then no interval is printed
+        print(f"{algo}: mean best fitness {row['mean_best_fitness']:.2f}" + (f" ± {ci:.2f}" if math.isfinite(ci) else "")
+              + " body "
               f"lengths, explored bins {row['mean_explored_bins']:.1f} of {row['bins']} ({row['runs']} runs)")
     print(f"results in {args.out}/ (results.json, runs.csv, runs/, config.json)")
     return 0

@@ -13,6 +13,7 @@ from ss_taichi.cli.common import (
     parse_overrides,
     print_json,
     require_positive,
+    seed_value,
     start_runtime,
 )
 from ss_taichi.errors import InputError
@@ -40,7 +41,7 @@ def add_parser(subparsers) -> None:
     gen.add_argument("--count", type=int, default=60, help="number of mazes (default 60)")
     gen.add_argument("--subdivisions", type=parse_int_range, default=(2, 6),
                      help="subdivision count or inclusive range A-B, drawn per maze (default 2-6)")
-    gen.add_argument("--seed", type=int, required=True, help="root seed; the same seed gives the same mazes")
+    gen.add_argument("--seed", type=seed_value, required=True, help="root seed; the same seed gives the same mazes")
     gen.add_argument("--cell", type=float, default=25.0, help="cell size = minimum corridor and gap width (default 25)")
     gen.add_argument("--out", type=Path, required=True, help="output folder (created)")
     gen.add_argument("--png", action="store_true", help="also draw each maze as PNG")
@@ -50,7 +51,7 @@ def add_parser(subparsers) -> None:
                          "runs, vanilla NS-LC at least once (thesis section 6.1.2); resumable")
     sel.add_argument("--candidates", type=int, default=800, help="candidate mazes generated (default 800)")
     sel.add_argument("--keep", type=int, default=60, help="stop when this many mazes are kept (default 60)")
-    sel.add_argument("--seed", type=int, required=True, help="root seed (mazes and runs)")
+    sel.add_argument("--seed", type=seed_value, required=True, help="root seed (mazes and runs)")
     sel.add_argument("--out", type=Path, required=True, help="output folder; rerun the same command to resume")
     sel.add_argument("--runs", type=int, default=50, help="R: runs per algorithm and maze (default 50)")
     sel.add_argument("--generations", type=int, default=600, help="budget in generations (default 600)")
@@ -78,7 +79,7 @@ def add_parser(subparsers) -> None:
                       help="comma-separated algorithms (default ns,ns-lc,nss-lc,ss-lc,ns-ss-lc); processes "
                       "with disjoint --algos may share one --out, and a last call naming them all writes the table")
     tour.add_argument("--runs", type=int, default=50, help="runs per algorithm and maze (default 50)")
-    tour.add_argument("--seed", type=int, required=True, help="root seed")
+    tour.add_argument("--seed", type=seed_value, required=True, help="root seed")
     tour.add_argument("--out", type=Path, required=True, help="output folder; rerun the same command to resume")
     tour.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE",
                       help="parameter override for every algorithm, e.g. --set generations=100 (repeatable)")

@@ -25,7 +25,7 @@ import numpy as np
 
 from ss_taichi import domains
 from ss_taichi.domains import get_domain
-from ss_taichi.errors import InputError
+from ss_taichi.errors import InputError, param_of
 from ss_taichi.maze.instances import AUTHORED_MAZES, load_maze
 
 if sys.version_info >= (3, 11):
@@ -418,7 +418,7 @@ class _Parser:
 
 def _param_name(error: InputError) -> str:
     """The parameter an :class:`InputError` of a validator names (its source is the flag, ``--n-ss``)."""
-    return _strip_neat(str(error.source).lstrip("-").replace("-", "_"))
+    return _strip_neat(param_of(str(error.source)))
 
 
 def _strip_neat(name: str) -> str:

@@ -7,9 +7,11 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 from conftest import REPO
 
 from ss_taichi.networks import random_network
+from ss_taichi.run import main
 
 
 def run(*args, check=True):
@@ -79,3 +81,24 @@ def test_bench_search_json():
     result = json.loads(proc.stdout)
     assert result["runs"] == 3 and result["evaluations"] == 3 * 250
     assert result["evaluations_per_second"] > 0 and result["simulation_seconds"] > 0
+
+
+@pytest.mark.parametrize("argv,flag", [
+    (["maze", "--seed", "-1"], "--seed"),
+    (["maze", "--threads", "0"], "--threads"),
+    (["maze", "--threads", "-1"], "--threads"),
+    (["soft", "--seed", "-5"], "--seed"),
+    (["mazes", "generate", "--count", "2", "--seed", "-1", "--out", "x"], "--seed"),
+])
+def test_negative_seeds_and_thread_counts_below_one_are_one_line_errors(argv, flag, capsys):
+    """Before any work starts (no Taichi abort, no NumPy traceback): one usage line naming the flag, exit 2."""
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and err.count("\n") == 1 and flag in err and "Traceback" not in err
+
+
+def test_parameter_errors_name_the_flag_users_type(tmp_path, capsys):
+    assert main(["maze", "--population", "0", "--runs", "1", "--no-progress", "--out", str(tmp_path / "m")]) == 2
+    err = capsys.readouterr().err
+    assert "--population:" in err and "--population-size" not in err

@@ -135,7 +135,7 @@ def test_defaults_follow_thesis_tables():
 @pytest.mark.parametrize("override,flag,text", [
     ({"n_ss": 300}, "--n-ss", "must be <= k_ss (200)"),
     ({"lam": 1.5}, "--lam", "[0, 1]"),
-    ({"population_size": 0}, "--population-size", "positive"),
+    ({"population_size": 0}, "--population", "positive"),  # the flag users type (issue 21)
     ({"metric": "manhattan"}, "--metric", "euclidean"),
     ({"mutate_add_node_prob": 2.0}, "--mutate-add-node-prob", "probability"),
     ({"offspring_per_step": 0}, "--offspring-per-step", "[1, population_size"),
