@@ -1,4 +1,4 @@
-"""Throughput benchmarks: ``python -m ss_taichi.bench maze|search|physics ...``.
+"""Throughput benchmarks: ``python -m ss_taichi.bench maze|search|physics|cpp ...``.
 
 Each benchmark lives in ``ss_taichi.benchmarks.<name>`` and exposes ``add_parser(subparsers)``;
 speed goals live here, never in timed tests. Figures measured on the project machines are kept in
@@ -18,6 +18,7 @@ BENCHMARKS: dict[str, str] = {
     "maze": "ss_taichi.benchmarks.maze",
     "search": "ss_taichi.benchmarks.search",
     "physics": "ss_taichi.benchmarks.physics",
+    "cpp": "ss_taichi.benchmarks.cpp",
 }
 
 

@@ -76,13 +76,13 @@ class Domain(Protocol):
 
 
 def _maze() -> Domain:
-    from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (SciPy, NumPy import cost)
+    from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
 
     return MazeDomain()
 
 
 def _soft() -> Domain:
-    from ss_taichi.softbody.domain import SoftDomain  # noqa: PLC0415  (SciPy, NumPy import cost)
+    from ss_taichi.softbody.domain import SoftDomain  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
 
     return SoftDomain()
 

@@ -28,7 +28,8 @@ FORBIDDEN = {
 
 #: Third-party libraries whose import is costly enough to defer (a function-level import's comment names them).
 COSTLY = {"taichi": "Taichi", "scipy": "SciPy", "ray": "Ray", "matplotlib": "matplotlib", "trimesh": "trimesh",
-          "pymoo": "pymoo", "moocore": "pymoo", "numpy": "NumPy", "sklearn": "scikit-learn", "tqdm": "tqdm"}
+          "pymoo": "pymoo", "moocore": "pymoo", "numpy": "NumPy", "sklearn": "scikit-learn", "tqdm": "tqdm",
+          "numba": "Numba"}
 
 
 def _module_name(path: Path) -> str:

@@ -35,9 +35,9 @@ def add_parser(subparsers) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ss_taichi.evo.lockstep import WeightHashEvaluator  # noqa: PLC0415  (SciPy, NumPy import cost)
+    from ss_taichi.evo.lockstep import WeightHashEvaluator  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
     from ss_taichi.evo.params import apply_overrides  # noqa: PLC0415  (SciPy, NumPy import cost)
-    from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (SciPy, NumPy import cost)
+    from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
 
     require_positive(args, "runs", "generations", "workers")
     domain = MazeDomain()

@@ -83,7 +83,7 @@ def add_parser(subparsers) -> None:
 
 def _params(args: argparse.Namespace, maze):
     from ss_taichi.evo.params import apply_overrides  # noqa: PLC0415  (SciPy, NumPy import cost)
-    from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (SciPy, NumPy import cost)
+    from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
 
     params = MazeDomain().default_params(maze, args.algorithm, chapter=args.chapter)
     params = apply_overrides(params, args)
@@ -94,7 +94,7 @@ def _params(args: argparse.Namespace, maze):
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (SciPy, NumPy import cost)
+    from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
     from ss_taichi.maze.instances import resolve_maze  # noqa: PLC0415  (NumPy import cost)
 
     if args.max_rounds is not None and args.max_rounds < 0:
@@ -124,7 +124,7 @@ def _make_driver(args, params, evaluator, seed: int):
     """The maze domain's driver: in-process, or process-parallel with ``--workers`` > 1 (identical results).
 
     A checkpoint resumes with the driver that wrote it (its format says which)."""
-    from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (SciPy, NumPy import cost)
+    from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
 
     domain = MazeDomain()
     if args.resume:
@@ -134,7 +134,7 @@ def _make_driver(args, params, evaluator, seed: int):
 
 
 def _drive(args, params, driver, maze) -> int:
-    from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (SciPy, NumPy import cost)
+    from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
 
     bar = _progress(args.runs * params.max_evaluations, driver.evaluations, disable=args.no_progress,
                     desc=f"{args.algorithm} {maze.name}")

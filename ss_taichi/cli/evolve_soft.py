@@ -69,7 +69,7 @@ def add_parser(subparsers) -> None:
 
 
 def _algorithms(text: str) -> list[str]:
-    from ss_taichi.softbody.search import SOFT_ALGORITHMS  # noqa: PLC0415  (SciPy, NumPy import cost)
+    from ss_taichi.softbody.search import SOFT_ALGORITHMS  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
 
     names = [a.strip() for a in text.split(",") if a.strip()]
     if not names:
@@ -84,7 +84,7 @@ def _algorithms(text: str) -> list[str]:
 
 def _params(args: argparse.Namespace, algorithm: str):
     from ss_taichi.evo.params import apply_overrides  # noqa: PLC0415  (SciPy, NumPy import cost)
-    from ss_taichi.softbody.search import SoftSearchParams, validate_soft  # noqa: PLC0415  (SciPy, NumPy import cost)
+    from ss_taichi.softbody.search import SoftSearchParams, validate_soft  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
 
     params = SoftSearchParams(algorithm=algorithm)
     flags = {k: getattr(args, k) for k in ("resolution", "population_size", "generations", "n_ns", "k_ss", "n_ss",
@@ -116,7 +116,7 @@ def _run(args: argparse.Namespace) -> int:
         args, CHECKPOINT, lambda s: Path("runs") / f"soft-{'+'.join(algos)}-res{args.resolution}-seed{s}",
         lambda c: (c["params"], c["runs"], c["model"]) == (config_params, args.runs, args.model), config)
     start_runtime(args)
-    from ss_taichi.softbody.domain import SoftDomain  # noqa: PLC0415  (SciPy, NumPy import cost)
+    from ss_taichi.softbody.domain import SoftDomain  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
 
     domain = SoftDomain()
     evaluator = domain.evaluator([args.resolution], per_algo[0], {"model": args.model})

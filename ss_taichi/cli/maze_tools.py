@@ -160,7 +160,7 @@ def _show(args: argparse.Namespace) -> int:
 
 
 def _select(args: argparse.Namespace) -> int:
-    from ss_taichi.maze.selection import SelectionParams, select_mazes  # noqa: PLC0415  (SciPy, NumPy import cost)
+    from ss_taichi.maze.selection import SelectionParams, select_mazes  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
 
     require_positive(args, "candidates", "keep", "runs", "generations", "population", "steps", "n_lc", "n_ns",
                      "batch_mazes", "checkpoint_every")
@@ -188,7 +188,7 @@ def _select(args: argparse.Namespace) -> int:
 
 def _tournament(args: argparse.Namespace) -> int:
     from ss_taichi.evo.algorithms import ALGORITHMS  # noqa: PLC0415  (SciPy, NumPy import cost)
-    from ss_taichi.maze.selection import tournament  # noqa: PLC0415  (SciPy, NumPy import cost)
+    from ss_taichi.maze.selection import tournament  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
 
     require_positive(args, "runs", "checkpoint_every")
     algos = [a.strip() for a in args.algos.split(",") if a.strip()]

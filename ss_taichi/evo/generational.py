@@ -36,10 +36,9 @@ from ss_taichi.evo.neat import (
     InnovationTracker,
     NeatParams,
     compatibility_many,
-    crossover,
-    mutate,
     spawn_genome,
 )
+from ss_taichi.evo.neat_compiled import ENGINES
 from ss_taichi.evo.speciation import Species
 
 __all__ = ["GenerationalParams", "GenerationalNEAT", "soft_neat_params"]
@@ -91,6 +90,10 @@ class GenerationalNEAT:
         rng: the run's generator.
         on_new_genome: called with every new offspring (e.g. to draw CPPN activations of new nodes).
     """
+
+    #: the birth operators (:data:`~ss_taichi.evo.neat_compiled.ENGINES`; ``reference`` makes the same decisions); a
+    #: class default for loops pickled before engines existed
+    engine: str = "compiled"
 
     def __init__(self, neat: NeatParams, loop: GenerationalParams, seed_genome: Genome, rng: np.random.Generator,
                  on_new_genome=None) -> None:
@@ -145,7 +148,7 @@ class GenerationalNEAT:
 
     def _mutated(self, genome: Genome) -> Genome:
         child = genome.copy()
-        mutate(child, self.tracker, self.rng, self.neat)
+        ENGINES[self.engine].mutate(child, self.tracker, self.rng, self.neat)
         return child
 
     def _offspring(self, parents: list[Genome], others: list[Genome]) -> Genome:
@@ -158,9 +161,10 @@ class GenerationalNEAT:
                 dad = others[int(rng.integers(len(others)))]
             else:
                 dad = parents[int(rng.integers(len(parents)))]
-            child = crossover(mom, dad, rng, average=rng.random() < p.mate_multipoint_avg_prob)
+            ops = ENGINES[self.engine]
+            child = ops.crossover(mom, dad, rng, average=rng.random() < p.mate_multipoint_avg_prob)
             if rng.random() >= p.mate_only_prob or mom is dad:
-                mutate(child, self.tracker, rng, p)
+                ops.mutate(child, self.tracker, rng, p)
         if self.on_new_genome is not None:
             self.on_new_genome(child)
         return child

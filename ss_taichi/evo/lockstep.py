@@ -117,6 +117,8 @@ class LockstepRuns:
         root_seed: the experiment's root seed.
         n_runs: number of runs (indices ``0 .. n_runs-1``), or
         run_indices: explicit run indices (e.g. ``[7]`` to replay run 7 alone).
+        engine: the birth operators (:data:`~ss_taichi.evo.neat_compiled.ENGINES`: ``compiled`` or ``reference``,
+            the same decisions).
 
     Attributes:
         runs: the :class:`~ss_taichi.evo.steady_state.SteadyStateRun` objects; :meth:`results` summarises them.
@@ -125,7 +127,7 @@ class LockstepRuns:
 
     def __init__(self, params: SteadyStateParams, evaluator: Evaluator | Callable, *, root_seed: int,
                  n_runs: int | None = None, run_indices: Sequence[int] | None = None,
-                 layout: Layout | None = None) -> None:
+                 layout: Layout | None = None, engine: str = "compiled") -> None:
         self.params = params.validate()
         if (n_runs is None) == (run_indices is None):
             raise ValueError("give exactly one of n_runs and run_indices")
@@ -133,7 +135,8 @@ class LockstepRuns:
         self.root_seed = int(root_seed)
         self.scorer = build_scorer(self.params)
         self.runs = [SteadyStateRun(self.params, self.scorer, i,
-                                    np.random.SeedSequence(self.root_seed, spawn_key=(i,)), layout)
+                                    np.random.SeedSequence(self.root_seed, spawn_key=(i,)), layout,
+                                    engine=engine)
                      for i in indices]
         self._stack()
         self.evaluator = evaluator

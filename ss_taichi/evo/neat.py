@@ -42,6 +42,7 @@ __all__ = [
     "mutate_weights",
     "mutate_add_node",
     "mutate_add_link",
+    "add_found_link",
     "mutate_toggle_enable",
     "mutate_gene_reenable",
     "crossover",
@@ -463,6 +464,14 @@ def mutate_add_link(genome: Genome, tracker: InnovationTracker, rng: np.random.G
             break
     if not found:
         return False
+    add_found_link(genome, tracker, rng, n1, n2, do_recur)
+    return True
+
+
+def add_found_link(genome: Genome, tracker: InnovationTracker, rng: np.random.Generator, n1: int, n2: int,
+                   do_recur: bool) -> None:
+    """The end of :func:`mutate_add_link` once its search found the link ``n1 -> n2``: the remembered innovation
+    (number and weight, mutnum 0) or a new one with weight U[-1, 1]; a disabled copy already present is re-enabled."""
     key = (n1, n2, do_recur)
     hit = tracker.links.get(key)
     if hit is None:
@@ -478,9 +487,8 @@ def mutate_add_link(genome: Genome, tracker: InnovationTracker, rng: np.random.G
         # Same link innovation already present (e.g. disabled copy): the original would duplicate it; we
         # re-enable instead so that innovation numbers stay unique within a genome.
         genome.enabled[genome.innov == innov] = True
-        return True
+        return
     genome.insert_genes([innov], [n1], [n2], [w], [mut], [True], [do_recur])
-    return True
 
 
 def mutate(genome: Genome, tracker: InnovationTracker, rng: np.random.Generator, p: NeatParams) -> None:

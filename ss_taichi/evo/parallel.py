@@ -77,7 +77,7 @@ class ParallelLockstepRuns:
 
     def __init__(self, params: SteadyStateParams, evaluator, *, root_seed: int, n_runs: int | None = None,
                  run_indices: Sequence[int] | None = None, workers: int = 2, layout: Layout | None = None,
-                 _parts: list[bytes] | None = None) -> None:
+                 engine: str = "compiled", _parts: list[bytes] | None = None) -> None:
         self.params = params.validate()
         self.evaluator = evaluator
         self.layout = layout or Layout()
@@ -89,7 +89,7 @@ class ParallelLockstepRuns:
             workers = max(1, min(int(workers), len(indices)))
             shares = [indices[w::workers] for w in range(workers)]
             _parts = [pickles.dumps(LockstepRuns(self.params, None, root_seed=root_seed, run_indices=sh,
-                                                layout=self.layout)) for sh in shares]
+                                                layout=self.layout, engine=engine)) for sh in shares]
             self.run_indices = indices
         ctx = mp.get_context("spawn")
         self._conns, self._procs = [], []

@@ -20,7 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ss_taichi.evo.algorithms import build_policy
-from ss_taichi.evo.neat import Genome, InnovationTracker, Layout, crossover, mutate, seed_genome, spawn_genome
+from ss_taichi.evo.neat import Genome, InnovationTracker, Layout, seed_genome, spawn_genome
+from ss_taichi.evo.neat_compiled import ENGINES
 from ss_taichi.evo.params import SteadyStateParams
 from ss_taichi.evo.population import PopulationStore
 from ss_taichi.evo.replacement import ReplacementPolicy, SpeciesReplacement
@@ -111,11 +112,17 @@ class SteadyStateRun(PopulationStore, Speciation):
             ``(C, 1)``, for single scores); ``fitness`` then holds the first objective (logs only).
         policy: who breeds and who is removed (:mod:`ss_taichi.evo.replacement`; default from the algorithm,
             :func:`~ss_taichi.evo.algorithms.build_policy`); ``policy_state`` its per-run cache.
+        engine: the birth operators' implementation, a name of :data:`~ss_taichi.evo.neat_compiled.ENGINES`
+            (``compiled``, the default, or ``reference``: the same decisions).
     """
 
+    #: a class default, so that runs pickled before engines existed read as compiled (the same decisions)
+    engine: str = "compiled"
+
     def __init__(self, params: SteadyStateParams, scorer: Scorer, run_index: int, seed_sequence: np.random.SeedSequence,
-                 layout: Layout | None = None, policy: ReplacementPolicy | None = None) -> None:
+                 layout: Layout | None = None, policy: ReplacementPolicy | None = None, engine: str = "compiled") -> None:
         self.params = params
+        self.engine = ENGINES[engine].name
         self.neat = params.neat
         self.scorer = scorer
         self.run_index = int(run_index)
@@ -235,7 +242,7 @@ class SteadyStateRun(PopulationStore, Speciation):
         if pool == 0 or rng.random() < p.mutate_only_prob:
             mom = int(ranked[rng.integers(0, pool + 1)])
             child = self.genomes[mom].copy()
-            mutate(child, self.tracker, rng, p)
+            ENGINES[self.engine].mutate(child, self.tracker, rng, p)
             return child
         mom = int(ranked[rng.integers(0, pool + 1)])
         if rng.random() > p.interspecies_mate_rate:
@@ -250,13 +257,14 @@ class SteadyStateRun(PopulationStore, Speciation):
                 tries += 1
             dad = other.members[0]
         average = not (rng.random() < p.mate_multipoint_prob)
-        child = crossover(self.genomes[mom], self.genomes[dad], rng, average=average)
+        ops = ENGINES[self.engine]
+        child = ops.crossover(self.genomes[mom], self.genomes[dad], rng, average=average)
         gm, gd = self.genomes[mom], self.genomes[dad]
         # δ = 0 exactly iff same innovations and equal mutation numbers (no need to compute δ)
         same = mom == dad or (gm.innov.shape == gd.innov.shape and bool((gm.innov == gd.innov).all())
                               and bool((gm.mutnum == gd.mutnum).all()))
         if rng.random() > p.mate_only_prob or same:
-            mutate(child, self.tracker, rng, p)
+            ops.mutate(child, self.tracker, rng, p)
         return child
 
     def propose(self, count: int) -> list[Child]:
@@ -277,16 +285,17 @@ class SteadyStateRun(PopulationStore, Speciation):
         p = self.neat
         rng = self.rng
         gm, gd = self.genomes[mom], self.genomes[dad]
+        ops = ENGINES[self.engine]
         if mom == dad or rng.random() < p.mutate_only_prob:
             child = gm.copy()
-            mutate(child, self.tracker, rng, p)
+            ops.mutate(child, self.tracker, rng, p)
             return child
         average = not (rng.random() < p.mate_multipoint_prob)
-        child = crossover(gm, gd, rng, average=average)
+        child = ops.crossover(gm, gd, rng, average=average)
         same = (gm.innov.shape == gd.innov.shape and bool((gm.innov == gd.innov).all())
                 and bool((gm.mutnum == gd.mutnum).all()))
         if rng.random() > p.mate_only_prob or same:
-            mutate(child, self.tracker, rng, p)
+            ops.mutate(child, self.tracker, rng, p)
         return child
 
     def place(self, child: Child) -> int:

@@ -34,7 +34,7 @@ def label(algorithm: str) -> str:
 
 def efficiency(rows: Sequence[dict]) -> dict:
     """:func:`ss_taichi.maze.search.summarise` of the store rows of one cell."""
-    from ss_taichi.maze.search import summarise  # noqa: PLC0415  (SciPy import cost)
+    from ss_taichi.maze.search import summarise  # noqa: PLC0415  (Numba, SciPy import cost)
 
     results = [SimpleNamespace(evaluations_to_solve=r["evaluations_to_solve"],
                                connections=r["connections"] if r["connections"] is not None else math.nan,

@@ -109,7 +109,7 @@ def _soft_robustness(out: Path, instances, series, by) -> list[str]:
 
 def _soft_structures(store, out: Path, instances, series, by) -> list[str]:
     """Fig. 4.15 (explored feature-map bins, normalised) and Fig. 4.16 (the feature map of a typical run)."""
-    from ss_taichi.softbody.search import feature_map  # noqa: PLC0415  (SciPy import cost)
+    from ss_taichi.softbody.search import feature_map  # noqa: PLC0415  (Numba, SciPy import cost)
 
     plt = _plt()
     fig, ax = plt.subplots(figsize=(max(5.0, 0.5 * len(instances) * max(1, len(series)) + 2), 3.6))

@@ -36,7 +36,8 @@ import numpy as np
 from ss_taichi.errors import require
 from ss_taichi.evo import nsga2
 from ss_taichi.evo.generational import GenerationalNEAT, GenerationalParams, soft_neat_params
-from ss_taichi.evo.neat import InnovationTracker, NeatParams, crossover, mutate, spawn_genome
+from ss_taichi.evo.neat import InnovationTracker, NeatParams, spawn_genome
+from ss_taichi.evo.neat_compiled import ENGINES
 from ss_taichi.evo.novelty import ArchiveParams
 from ss_taichi.evo.params import validate_neat
 from ss_taichi.evo.scorers import (
@@ -204,6 +205,15 @@ class SoftRun:
     #: The champion's behaviour as ``(S, 2)`` ground-plane points (body lengths, start at the origin, rotated as the
     #: behaviour is); a class default so that runs pickled before it existed read as "not recorded".
     best_trajectory: np.ndarray | None = None
+    #: the birth operators (:data:`~ss_taichi.evo.neat_compiled.ENGINES`; ``reference`` makes the same decisions); a
+    #: class default for runs pickled before engines existed
+    engine: str = "compiled"
+
+    def use_engine(self, name: str) -> None:
+        """Make births with the operators called ``name`` (:data:`~ss_taichi.evo.neat_compiled.ENGINES`)."""
+        self.engine = ENGINES[name].name
+        if self.neat is not None:
+            self.neat.engine = self.engine
 
     def __init__(self, params: SoftSearchParams, seed: np.random.SeedSequence, index: int = 0) -> None:
         validate_soft(params)
@@ -343,15 +353,16 @@ class SoftRun:
         self.tracker.clear()
         winners = nsga2.tournament(rank, crowd, 2 * p.population_size, self.rng)
         children = []
+        ops = ENGINES[self.engine]
         for j in range(p.population_size):
             mom, dad = self.parents[int(winners[2 * j])], self.parents[int(winners[2 * j + 1])]
             if self.rng.random() < p.neat.mutate_only_prob:
                 child = mom.copy()
-                mutate(child, self.tracker, self.rng, p.neat)
+                ops.mutate(child, self.tracker, self.rng, p.neat)
             else:
-                child = crossover(mom, dad, self.rng, average=self.rng.random() < p.neat.mate_multipoint_avg_prob)
+                child = ops.crossover(mom, dad, self.rng, average=self.rng.random() < p.neat.mate_multipoint_avg_prob)
                 if self.rng.random() >= p.neat.mate_only_prob or mom is dad:
-                    mutate(child, self.tracker, self.rng, p.neat)
+                    ops.mutate(child, self.tracker, self.rng, p.neat)
             self.activations.assign(child, self.rng)
             children.append(child)
         self.offspring = children
@@ -430,16 +441,20 @@ class SoftSearch:
         cache_size: lattices whose results are remembered (the simulation is deterministic and independent of
             the batch, so an identical lattice, e.g. a copied champion or a mutant whose weights changed no
             voxel, is not simulated again; Cheney's code caches phenotypes the same way). 0 disables it.
+        engine: the birth operators (:data:`~ss_taichi.evo.neat_compiled.ENGINES`: ``compiled`` or ``reference``,
+            the same decisions).
     """
 
     def __init__(self, params_list: list[SoftSearchParams], root_seed: int, *, run_indices: list[int] | None = None,
-                 cache_size: int = 20000) -> None:
+                 cache_size: int = 20000, engine: str = "compiled") -> None:
         self.root_seed = int(root_seed)
         indices = list(range(len(params_list))) if run_indices is None else [int(i) for i in run_indices]
         if len(indices) != len(params_list) or len(set(indices)) != len(indices):
             raise ValueError(f"run_indices {run_indices!r} must be {len(params_list)} distinct indices")
         self.runs = [SoftRun(p, np.random.SeedSequence(self.root_seed, spawn_key=(i,)), i)
                      for p, i in zip(params_list, indices)]
+        for run in self.runs:
+            run.use_engine(engine)
         self.wall_simulation = 0.0
         self.wall_total = 0.0
         self.cache_size = cache_size

@@ -1,0 +1,72 @@
+"""Whole runs with the compiled engine make the reference engine's decisions: the same genomes, species and scores.
+
+Every maze algorithm runs a few generations of a small population on a cheap stand-in evaluator with both engines
+from the same seeds; the soft robots' generational CPPN-NEAT loop reproduces a few generations with both.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from ss_taichi.evo.algorithms import ALGORITHMS
+from ss_taichi.evo.generational import GenerationalNEAT, GenerationalParams, soft_neat_params
+from ss_taichi.evo.lockstep import LockstepRuns, WeightHashEvaluator
+from ss_taichi.evo.neat import seed_genome
+from ss_taichi.evo.params import apply_overrides
+from ss_taichi.maze.domain import MazeDomain
+from ss_taichi.softbody.cppn import cppn_seed_genome
+
+
+def _run_state(run) -> tuple:
+    """Everything a run decided: its genomes in population order, their species and scores, its counters."""
+    genomes = [run.genomes[s] for s in run.order]
+    return (genomes, run.spid[run.order].tolist(), run.fitness[run.order].tolist(), run.births,
+            run.evaluations, run.solved_at, run.compat_threshold, run.tracker.next_innov, run.tracker.next_node,
+            [sp.id for sp in run.species])
+
+
+def _lockstep(algorithm: str, engine: str) -> LockstepRuns:
+    domain = MazeDomain()
+    params = domain.default_params("medium", algorithm)
+    # structural mutations 20x the thesis' rates, so that genomes grow in a few generations
+    params = apply_overrides(params, {"population_size": 40, "generations": 4, "stop_at_solution": False,
+                                      "mutate_add_node_prob": 0.1, "mutate_add_link_prob": 0.3})
+    params = dataclasses.replace(params, record_positions=False)
+    driver = LockstepRuns(params, WeightHashEvaluator(goal=(299.0, 1.0), radius=0.5), root_seed=5,
+                          run_indices=[0, 3], engine=engine)
+    driver.run()
+    return driver
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_every_maze_algorithm_decides_the_same_with_either_engine(algorithm):
+    compiled, reference = _lockstep(algorithm, "compiled"), _lockstep(algorithm, "reference")
+    assert [r.engine for r in compiled.runs] == ["compiled", "compiled"]
+    assert [r.engine for r in reference.runs] == ["reference", "reference"]
+    for a, b in zip(compiled.runs, reference.runs):
+        assert a.births > 100
+        assert _run_state(a) == _run_state(b)
+    grown = max(len(g) for r in compiled.runs for g in r.genomes if g is not None)
+    assert grown > len(seed_genome()), "structural mutations should have grown some genome"
+
+
+def _generational(engine: str) -> GenerationalNEAT:
+    loop = GenerationalNEAT(soft_neat_params(), GenerationalParams(population_size=30), cppn_seed_genome(),
+                            np.random.default_rng(9))
+    loop.engine = engine
+    for _ in range(6):
+        # a fixed score per genome (a hash of its weights), so that both loops see the same scores
+        scores = np.array([abs(float(np.sin(g.weight.sum() * 7.0))) for g in loop.population])
+        loop.reproduce(scores)
+    return loop
+
+
+def test_the_generational_cppn_loop_decides_the_same_with_either_engine():
+    compiled, reference = _generational("compiled"), _generational("reference")
+    assert compiled.population == reference.population
+    assert compiled.threshold == reference.threshold
+    assert compiled.tracker.next_innov == reference.tracker.next_innov > cppn_seed_genome().innov.max() + 1
+    assert compiled.rng.random() == reference.rng.random()
