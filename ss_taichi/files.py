@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ss_taichi.errors import InputError
 
-__all__ = ["atomic_write", "DirectoryLock", "LOCK_NAME"]
+__all__ = ["atomic_write", "check_output_dir", "DirectoryLock", "LOCK_NAME"]
 
 #: The lock file a writing process holds in a run directory.
 LOCK_NAME = ".lock"
@@ -23,6 +23,14 @@ def atomic_write(path: Path, data: bytes) -> None:
         handle.flush()
         os.fsync(handle.fileno())
     os.replace(tmp, path)
+
+
+def check_output_dir(path: Path, flag: str) -> None:
+    """Raise :class:`InputError` (``flag``, one line naming ``path``) unless ``path`` is a directory or can become
+    one (it does not exist)."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise InputError(flag, "", f"{path} is an existing file; expected a directory (a new or an existing one)")
 
 
 class DirectoryLock:

@@ -8,11 +8,10 @@ import sys
 
 from ss_taichi import runtime
 from ss_taichi.errors import InputError
-from ss_taichi.files import DirectoryLock
 from ss_taichi.runtime import ARCHES
 
 __all__ = ["OneLineErrorParser", "build_dispatcher", "dispatch", "add_arch_flag", "start_runtime", "print_json",
-           "parse_int_range", "require_positive", "open_run_dir", "add_search_flags", "parse_overrides",
+           "parse_int_range", "require_positive", "add_search_flags", "parse_overrides",
            "at_least_one", "seed_value"]
 
 
@@ -48,7 +47,7 @@ def dispatch(parser: argparse.ArgumentParser, argv) -> int:
         print("interrupted", file=sys.stderr)
         return 130
     finally:
-        lock = getattr(args, "run_dir_lock", None)  # taken by open_run_dir: the run directory is ours until here
+        lock = getattr(args, "run_dir_lock", None)  # taken by cli.run_dir: the run directory is ours until here
         if lock is not None:
             lock.release()
 
@@ -116,57 +115,6 @@ def require_positive(args: argparse.Namespace, *names: str) -> None:
         if not value > 0:
             kind = "integer" if isinstance(value, int) else "number"
             raise InputError("--" + name.replace("_", "-"), "", f"expected a positive {kind}, got {value}")
-
-
-def open_run_dir(args: argparse.Namespace, checkpoint: str, default_out, same_run, config: dict) -> tuple[int, dict]:
-    """Resolve the root seed and ``config.json`` of a checkpointed run directory (``--out``, ``--resume``).
-
-    Args:
-        args: needs ``out`` (a Path or None), ``resume`` and ``seed``.
-        checkpoint: checkpoint file name inside the directory.
-        default_out: ``seed -> Path`` of the default directory when ``--out`` is not given.
-        same_run: ``stored config -> bool``; False when ``--resume`` was given other parameters.
-        config: the new run's ``config.json`` content (without ``seed``).
-    Returns:
-        ``(seed, config)``: the stored config when resuming, else the written one (``args.out`` is set).
-    Raises:
-        InputError: ``--resume`` without a run to continue or with other parameters, or ``--out`` holding a run.
-    """
-    from pathlib import Path  # noqa: PLC0415
-
-    import numpy as np  # noqa: PLC0415
-
-    if args.resume:
-        if args.out is None:
-            raise InputError("--resume", "", "needs --out DIR of the run to continue")
-        config_path, ckpt = Path(args.out) / "config.json", Path(args.out) / checkpoint
-        if not ckpt.exists() or not config_path.exists():
-            raise InputError(args.out, "", f"no {checkpoint} and config.json to resume from")
-        _lock_run_dir(args, Path(args.out))
-        stored = json.loads(config_path.read_text())
-        if not same_run(stored):
-            raise InputError(config_path, "params", "the resumed run was started with other parameters; repeat "
-                             "the original command with --resume")
-        return int(stored["seed"]), stored
-    seed = int(np.random.SeedSequence().entropy % 2**63) if args.seed is None else args.seed
-    if args.out is None:
-        args.out = default_out(seed)
-    out = Path(args.out)
-    if (out / checkpoint).exists() or (out / "results.json").exists():
-        raise InputError(args.out, "", "already holds a run: pass --resume to continue it, or another --out")
-    out.mkdir(parents=True, exist_ok=True)
-    _lock_run_dir(args, out)
-    if (out / checkpoint).exists() or (out / "results.json").exists():  # a writer that held the lock before us
-        raise InputError(args.out, "", "already holds a run: pass --resume to continue it, or another --out")
-    config = {**config, "seed": seed}
-    (out / "config.json").write_text(json.dumps(config, indent=1) + "\n")
-    return seed, config
-
-
-def _lock_run_dir(args: argparse.Namespace, directory) -> None:
-    """Hold ``directory``'s :class:`~ss_taichi.files.DirectoryLock` until the command ends (:func:`dispatch`
-    releases it); a second writer gets one line naming the holder's pid."""
-    args.run_dir_lock = DirectoryLock(directory)
 
 
 def add_search_flags(group, defaults: dict[str, str] | None = None) -> None:

@@ -22,11 +22,18 @@ from ss_taichi import __version__
 from ss_taichi.cli.common import (
     add_arch_flag,
     add_search_flags,
-    open_run_dir,
     parse_overrides,
     require_positive,
     seed_value,
     start_runtime,
+)
+from ss_taichi.cli.run_dir import (
+    ElapsedTime,
+    load_checkpoint,
+    mark_run_flags,
+    open_run_dir,
+    recorded_flags,
+    start_run_flags,
 )
 from ss_taichi.errors import InputError
 from ss_taichi.files import atomic_write
@@ -34,6 +41,10 @@ from ss_taichi.files import atomic_write
 __all__ = ["add_parser"]
 
 CHECKPOINT = "checkpoint.pkl"
+#: The flags that define a run (recorded in config.json; ``--resume --out DIR`` alone takes them from there).
+RUN_FLAGS = ("maze", "algorithm", "runs", "chapter", "population_size", "generations", "episode_steps", "n_ns",
+             "k_ss", "n_ss", "history", "lam", "n_lc", "moea", "metric", "archive_threshold", "offspring_per_step",
+             "overrides", "sensor_layout", "round_weights", "no_positions")
 
 
 def add_parser(subparsers) -> None:
@@ -49,7 +60,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--runs", type=int, default=10, help="independent runs advanced together (default 10)")
     p.add_argument("--seed", type=seed_value, default=None, help="root seed (default: fresh entropy, recorded)")
     p.add_argument("--out", type=Path, default=None, help="run directory (default runs/<maze>-<algo>-seed<S>)")
-    p.add_argument("--resume", action="store_true", help="continue the run whose checkpoint is in --out")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run whose checkpoint is in --out, with its recorded flags (--resume --out DIR "
+                   "alone; a flag given with it must have the recorded value)")
     p.add_argument("--workers", type=int, default=1,
                    help="processes for the NEAT bookkeeping (default 1 = in-process; results are identical)")
     p.add_argument("--checkpoint-every", type=float, default=60.0, help="seconds between checkpoints (default 60)")
@@ -78,6 +91,7 @@ def add_parser(subparsers) -> None:
     s.add_argument("--no-positions", action="store_true", help="do not record every evaluation's final position")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_arch_flag(p)
+    mark_run_flags(p, RUN_FLAGS)
     p.set_defaults(func=_run)
 
 
@@ -99,22 +113,24 @@ def _run(args: argparse.Namespace) -> int:
 
     if args.max_rounds is not None and args.max_rounds < 0:
         raise InputError("--max-rounds", "", f"expected a non-negative integer, got {args.max_rounds}")
+    stored = start_run_flags(args, "maze", CHECKPOINT, lambda c: c.get("params") or {})
     require_positive(args, "runs", "workers", "checkpoint_every")
     maze = resolve_maze(args.maze)
     params = _params(args, maze)
     config = {"command": "maze", "ss_taichi_version": __version__, "runs": args.runs,
               "maze": maze.name, "maze_source": str(maze.source), "sensor_layout": args.sensor_layout,
               "round_weights": args.round_weights, "arch": args.arch, "params": _jsonable(params),
-              "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+              "flags": recorded_flags(args, params), "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
     seed, config = open_run_dir(
         args, CHECKPOINT, lambda s: Path("runs") / f"{maze.name}-{args.algorithm}-seed{s}",
-        lambda c: (c["params"], c["runs"], c["maze"]) == (_jsonable(params), args.runs, maze.name), config)
+        lambda c: (c.get("params"), c.get("runs"), c.get("maze")) == (_jsonable(params), args.runs, maze.name),
+        config, stored)
     start_runtime(args)
     evaluator = MazeDomain().evaluator([maze], params, {"sensor_layout": args.sensor_layout,
                                                         "round_weights": args.round_weights})
     driver = _make_driver(args, params, evaluator, seed)
     try:
-        return _drive(args, params, driver, maze)
+        return _drive(args, params, driver, maze, config)
     finally:
         if hasattr(driver, "close"):
             driver.close()
@@ -128,22 +144,22 @@ def _make_driver(args, params, evaluator, seed: int):
 
     domain = MazeDomain()
     if args.resume:
-        return domain.resume_driver((args.out / CHECKPOINT).read_bytes(), evaluator)
+        return load_checkpoint(args.out / CHECKPOINT, lambda state: domain.resume_driver(state, evaluator))
     return domain.new_driver(params, evaluator, root_seed=seed, run_indices=list(range(args.runs)),
                              workers=args.workers)
 
 
-def _drive(args, params, driver, maze) -> int:
+def _drive(args, params, driver, maze, config: dict) -> int:
     from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (SciPy, NumPy import cost)
 
     bar = _progress(args.runs * params.max_evaluations, driver.evaluations, disable=args.no_progress,
                     desc=f"{args.algorithm} {maze.name}")
     last_checkpoint = time.monotonic()
-    began = time.perf_counter()
-    done_before = driver.evaluations
+    elapsed = ElapsedTime(config, driver.evaluations)
 
     def checkpoint() -> None:
         atomic_write(args.out / CHECKPOINT, MazeDomain().driver_state(driver))
+        elapsed.save(args.out, driver.evaluations)
 
     previous_term = signal.signal(signal.SIGTERM, _terminate)
     rounds = 0
@@ -157,21 +173,23 @@ def _drive(args, params, driver, maze) -> int:
     except KeyboardInterrupt:
         checkpoint()
         bar.close()
-        print(f"interrupted: checkpoint saved; continue with --resume --out {args.out}", file=sys.stderr)
+        print(f"interrupted: checkpoint saved; continue with python -m ss_taichi.run maze --resume --out {args.out}",
+              file=sys.stderr)
         return 130
     finally:
         signal.signal(signal.SIGTERM, previous_term)
     if driver.any_active or not driver.initialised:
         checkpoint()
         bar.close()
-        print(f"stopped after {rounds} rounds: checkpoint saved; continue with --resume --out {args.out}",
-              file=sys.stderr)
+        print(f"stopped after {rounds} rounds: checkpoint saved; continue with python -m ss_taichi.run maze --resume "
+              f"--out {args.out}", file=sys.stderr)
         return 0
     _show(bar, driver)
     bar.close()
     checkpoint()
-    summary = MazeDomain().write_results(args.out, driver, None, seconds=time.perf_counter() - began,
-                                         evaluations_this_process=driver.evaluations - done_before)
+    seconds, timed_evaluations = elapsed.totals(driver.evaluations)
+    summary = MazeDomain().write_results(args.out, driver, None, seconds=seconds,
+                                         timed_evaluations=timed_evaluations)
     mean, ci = summary["mean_evaluations_to_solve"], summary["ci95_evaluations_to_solve"]
     efficiency = "no run solved the maze" if not math.isfinite(mean) else (
         f"mean evaluations to solve {mean:,.0f}" + (f" ± {ci:,.0f} (95% CI)" if math.isfinite(ci) else ""))

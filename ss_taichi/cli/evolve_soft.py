@@ -28,11 +28,18 @@ from ss_taichi import __version__
 from ss_taichi.cli.common import (
     add_arch_flag,
     add_search_flags,
-    open_run_dir,
     parse_overrides,
     require_positive,
     seed_value,
     start_runtime,
+)
+from ss_taichi.cli.run_dir import (
+    ElapsedTime,
+    load_checkpoint,
+    mark_run_flags,
+    open_run_dir,
+    recorded_flags,
+    start_run_flags,
 )
 from ss_taichi.errors import InputError
 from ss_taichi.files import atomic_write
@@ -40,6 +47,9 @@ from ss_taichi.files import atomic_write
 __all__ = ["add_parser"]
 
 CHECKPOINT = "checkpoint.pkl"
+#: The flags that define a run (recorded in config.json; ``--resume --out DIR`` alone takes them from there).
+RUN_FLAGS = ("resolution", "algorithms", "runs", "model", "population_size", "generations", "n_ns", "k_ss", "n_ss",
+             "history", "lam", "archive_threshold", "overrides")
 
 
 def add_parser(subparsers) -> None:
@@ -51,7 +61,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--runs", type=int, default=1, help="runs per algorithm, advanced together (default 1)")
     p.add_argument("--seed", type=seed_value, default=None, help="root seed (default: fresh entropy, recorded)")
     p.add_argument("--out", type=Path, default=None, help="run directory (default runs/soft-<algos>-res<n>-seed<S>)")
-    p.add_argument("--resume", action="store_true", help="continue the run whose checkpoint is in --out")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run whose checkpoint is in --out, with its recorded flags (--resume --out DIR "
+                   "alone; a flag given with it must have the recorded value)")
     p.add_argument("--model", choices=("mass-spring", "fem"), default="mass-spring", help="simulation model")
     p.add_argument("--max-generations", type=int, default=None,
                    help="stop after this many generations in this call, leaving a checkpoint (continue with --resume)")
@@ -65,6 +77,7 @@ def add_parser(subparsers) -> None:
                    help="any other parameter, e.g. --set body_length=bbox or --set mutate_add_node_prob=0.05")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_arch_flag(p)
+    mark_run_flags(p, RUN_FLAGS)
     p.set_defaults(func=_run)
 
 
@@ -101,9 +114,10 @@ def _jsonable(obj) -> dict:
 
 
 def _run(args: argparse.Namespace) -> int:
-    require_positive(args, "runs", "resolution")
     if args.max_generations is not None and args.max_generations < 0:
         raise InputError("--max-generations", "", f"expected a non-negative integer, got {args.max_generations}")
+    stored = start_run_flags(args, "soft", CHECKPOINT, _recorded_params)
+    require_positive(args, "runs", "resolution")
     algos = _algorithms(args.algorithms)
     per_algo = [_params(args, a) for a in algos]
     params_list = [p for p in per_algo for _ in range(args.runs)]
@@ -111,34 +125,43 @@ def _run(args: argparse.Namespace) -> int:
     config = {"command": "soft", "ss_taichi_version": __version__, "runs": args.runs, "algorithms": algos,
               "model": args.model, "arch": args.arch, "params": config_params,
               "seeding": "run i (algorithm-major order) uses numpy SeedSequence(seed).spawn(n_runs)[i]",
-              "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+              "flags": recorded_flags(args, per_algo[0]), "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
     seed, config = open_run_dir(
         args, CHECKPOINT, lambda s: Path("runs") / f"soft-{'+'.join(algos)}-res{args.resolution}-seed{s}",
-        lambda c: (c["params"], c["runs"], c["model"]) == (config_params, args.runs, args.model), config)
+        lambda c: (c.get("params"), c.get("runs"), c.get("model")) == (config_params, args.runs, args.model),
+        config, stored)
     start_runtime(args)
     from ss_taichi.softbody.domain import SoftDomain  # noqa: PLC0415  (SciPy, NumPy import cost)
 
     domain = SoftDomain()
     evaluator = domain.evaluator([args.resolution], per_algo[0], {"model": args.model})
     if args.resume:
-        search = domain.resume_driver((args.out / CHECKPOINT).read_bytes(), evaluator)
+        search = load_checkpoint(args.out / CHECKPOINT, lambda state: domain.resume_driver(state, evaluator))
     else:
         search = domain.new_driver(params_list, evaluator, root_seed=seed, run_indices=list(range(len(params_list))))
-    return _drive(args, domain, search, evaluator)
+    return _drive(args, domain, search, evaluator, config)
 
 
-def _drive(args, domain, search, evaluator) -> int:
+def _recorded_params(config: dict) -> dict:
+    """The recorded parameters of the first algorithm (flags and ``--set`` apply to every algorithm alike)."""
+    per_algorithm = config.get("params") or {}
+    return next(iter(per_algorithm.values()), {}) if isinstance(per_algorithm, dict) else {}
+
+
+def _drive(args, domain, search, evaluator, config: dict) -> int:
     total = max(r.params.generations for r in search.runs)
     done = min(r.generation for r in search.runs)
     bar = _progress(total, done, disable=args.no_progress, desc=f"soft res{args.resolution} {args.algorithms}")
 
+    elapsed = ElapsedTime(config, search.evaluations)
+    began, evals0 = time.perf_counter(), search.evaluations  # this process's rate, for the progress bar
+
     def checkpoint() -> None:
         atomic_write(args.out / CHECKPOINT, domain.driver_state(search))
+        elapsed.save(args.out, search.evaluations)
 
     previous_term = signal.signal(signal.SIGTERM, _terminate)
     steps = 0
-    began = time.perf_counter()
-    evals0 = search.evaluations
     try:
         while not search.done and (args.max_generations is None or steps < args.max_generations):
             search.step(evaluator)
@@ -152,15 +175,15 @@ def _drive(args, domain, search, evaluator) -> int:
     except KeyboardInterrupt:
         bar.close()
         print(f"interrupted: checkpoint of generation {min(r.generation for r in search.runs)} saved; continue "
-              f"with the same command plus --resume --out {args.out}", file=sys.stderr)
+              f"with python -m ss_taichi.run soft --resume --out {args.out}", file=sys.stderr)
         return 130
     finally:
         signal.signal(signal.SIGTERM, previous_term)
     bar.close()
-    summary = domain.write_results(args.out, search, evaluator, seconds=time.perf_counter() - began)
+    summary = domain.write_results(args.out, search, evaluator, seconds=elapsed.totals(search.evaluations)[0])
     if not search.done:
-        print(f"stopped after {steps} generations: checkpoint and partial results saved; continue with the same "
-              f"command plus --resume --out {args.out}", file=sys.stderr)
+        print(f"stopped after {steps} generations: checkpoint and partial results saved; continue with "
+              f"python -m ss_taichi.run soft --resume --out {args.out}", file=sys.stderr)
     for algo, row in summary["by_algorithm"].items():
         ci = row["ci95_best_fitness"]  # NaN for a single run: then no interval is printed
         print(f"{algo}: mean best fitness {row['mean_best_fitness']:.2f}" + (f" ± {ci:.2f}" if math.isfinite(ci) else "")

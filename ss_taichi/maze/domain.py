@@ -107,14 +107,15 @@ class MazeDomain:
     def driver_state(self, driver) -> bytes:
         return pickles.dumps(driver.state_dict())
 
-    def write_results(self, out, driver, evaluator: Any, *, seconds: float, evaluations_this_process: int) -> dict:
+    def write_results(self, out, driver, evaluator: Any, *, seconds: float, timed_evaluations: int) -> dict:
         """``results.json``, ``runs.csv``, the champions, generation logs and ``positions.npz`` of ``run maze``;
-        returns the summary (thesis §4.1.3 statistics, plus the time and rate of this process)."""
+        returns the summary (thesis §4.1.3 statistics, plus the wall time ``seconds`` of the run, over every
+        process that advanced it, and the rate of the ``timed_evaluations`` done in that time)."""
 
         results = driver.results()
         summary = summarise(results, driver.params.max_evaluations)
         summary.update(seconds=seconds, evaluations=driver.evaluations,
-                       evaluations_per_second=evaluations_this_process / max(seconds, 1e-9))
+                       evaluations_per_second=timed_evaluations / max(seconds, 1e-9))
         write_results(out, results, summary)
         return summary
 
