@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-__all__ = ["InputError", "FLAGS", "flag_of", "param_of", "require"]
+__all__ = ["InputError", "OutputError", "FLAGS", "flag_of", "param_of", "require"]
 
 
 class InputError(ValueError):
@@ -22,6 +22,23 @@ class InputError(ValueError):
         self.message = message
         location = f"{self.source}: {where}" if where else self.source
         super().__init__(f"{location}: {message}")
+
+
+class OutputError(RuntimeError):
+    """A file the program writes could not be written (a full disk, a folder made read-only mid-run...).
+
+    The command line prints ``str(error)`` as a single line and exits with status 1; the file's previous version
+    (a checkpoint) is left as it was.
+
+    Args:
+        path: the file that could not be written.
+        message: what happened.
+    """
+
+    def __init__(self, path: object, message: str) -> None:
+        self.path = str(path)
+        self.message = message
+        super().__init__(f"{self.path}: {message}")
 
 
 #: Parameters whose command-line flag is not their name with dashes (the flags users type: ``run maze --population``).

@@ -25,6 +25,7 @@ from pathlib import Path
 
 from ss_taichi.cli.common import OneLineErrorParser, add_arch_flag, dispatch, start_runtime
 from ss_taichi.errors import InputError
+from ss_taichi.files import check_output_file
 from ss_taichi.physics.softbody_params import SoftBodyParams
 
 __all__ = ["main", "export_mesh", "deformed_positions", "render_gif", "gif_axes", "GIF_VIEWS", "FORMATS"]
@@ -198,6 +199,9 @@ def _run(args: argparse.Namespace) -> int:
 
     if args.out is None and args.gif is None:
         raise InputError("--out", "", "give --out FILE for a mesh and/or --gif FILE for a render")
+    for flag, path in (("--out", args.out), ("--gif", args.gif)):
+        if path is not None:
+            check_output_file(path, flag)
     fmt = args.format
     if args.out is not None and fmt is None:
         fmt = args.out.suffix.lower().lstrip(".")

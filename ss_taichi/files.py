@@ -6,9 +6,9 @@ import fcntl
 import os
 from pathlib import Path
 
-from ss_taichi.errors import InputError
+from ss_taichi.errors import InputError, OutputError
 
-__all__ = ["atomic_write", "check_output_dir", "DirectoryLock", "LOCK_NAME"]
+__all__ = ["atomic_write", "check_output_dir", "check_output_file", "DirectoryLock", "LOCK_NAME"]
 
 #: The lock file a writing process holds in a run directory.
 LOCK_NAME = ".lock"
@@ -16,13 +16,24 @@ LOCK_NAME = ".lock"
 
 def atomic_write(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` so that a kill leaves either the old file or the new one, never a torn one
-    (write a sibling ``.tmp``, fsync, rename over)."""
+    (write a sibling ``.tmp``, fsync, rename over).
+
+    Raises:
+        OutputError: the file could not be written (one line naming it); ``path`` keeps its previous content.
+    """
+    path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as handle:
-        handle.write(data)
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as handle:
+            handle.write(data)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except OSError as error:
+        if tmp.is_file():
+            tmp.unlink(missing_ok=True)
+        raise OutputError(path, f"cannot be written ({error.strerror or type(error).__name__}); "
+                          f"{'its previous version was kept' if path.exists() else 'nothing was written'}") from None
 
 
 def check_output_dir(path: Path, flag: str) -> None:
@@ -31,6 +42,16 @@ def check_output_dir(path: Path, flag: str) -> None:
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise InputError(flag, "", f"{path} is an existing file; expected a directory (a new or an existing one)")
+
+
+def check_output_file(path: Path, flag: str) -> None:
+    """Raise :class:`InputError` (``flag``, one line naming ``path``) unless ``path`` can be written as a file: not a
+    directory, and in a folder that exists."""
+    path = Path(path)
+    if path.is_dir():
+        raise InputError(flag, "", f"{path} is a directory; expected a file to write")
+    if not path.parent.is_dir():
+        raise InputError(flag, "", f"{path}: the folder {path.parent} does not exist (create it first)")
 
 
 class DirectoryLock:

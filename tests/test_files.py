@@ -10,7 +10,7 @@ import sys
 import pytest
 from conftest import REPO
 
-from ss_taichi.errors import InputError
+from ss_taichi.errors import InputError, OutputError
 from ss_taichi.files import LOCK_NAME, DirectoryLock, atomic_write
 
 HOLD = """
@@ -67,3 +67,17 @@ def test_the_same_process_cannot_take_a_lock_twice_until_it_releases(tmp_path):
         DirectoryLock(tmp_path)
     first.release()
     DirectoryLock(tmp_path).release()
+
+
+def test_a_failed_atomic_write_is_one_line_and_keeps_the_old_file(tmp_path, monkeypatch):
+    path = tmp_path / "f.bin"
+    atomic_write(path, b"old")
+
+    def refuse(src, dst):
+        raise PermissionError(13, "Permission denied", str(dst))
+
+    monkeypatch.setattr(os, "replace", refuse)
+    with pytest.raises(OutputError) as err:
+        atomic_write(path, b"new")
+    assert str(err.value) == f"{path}: cannot be written (Permission denied); its previous version was kept"
+    assert path.read_bytes() == b"old" and not (tmp_path / "f.bin.tmp").exists()

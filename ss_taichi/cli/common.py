@@ -7,7 +7,7 @@ import json
 import sys
 
 from ss_taichi import runtime
-from ss_taichi.errors import InputError
+from ss_taichi.errors import InputError, OutputError
 from ss_taichi.runtime import ARCHES
 
 __all__ = ["OneLineErrorParser", "build_dispatcher", "dispatch", "add_arch_flag", "start_runtime", "print_json",
@@ -35,7 +35,8 @@ def build_dispatcher(prog: str, description: str, registry: dict[str, str], meta
 
 
 def dispatch(parser: argparse.ArgumentParser, argv) -> int:
-    """Parse ``argv`` and run the chosen command: :class:`InputError` -> one line and exit status 2."""
+    """Parse ``argv`` and run the chosen command: :class:`InputError` -> one line and exit status 2; a file that
+    could not be written (:class:`OutputError`, or any ``OSError`` naming a file) -> one line and exit status 1."""
 
     args = parser.parse_args(argv)
     try:
@@ -43,6 +44,14 @@ def dispatch(parser: argparse.ArgumentParser, argv) -> int:
     except InputError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
+    except OutputError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
+    except OSError as error:  # any other file a command reads or writes (results, figures, meshes): one line too
+        if error.filename is None:
+            raise
+        print(f"error: {error.filename}: {error.strerror or type(error).__name__}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

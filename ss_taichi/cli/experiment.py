@@ -16,6 +16,7 @@ from pathlib import Path
 
 from ss_taichi.cli.common import add_arch_flag
 from ss_taichi.errors import InputError
+from ss_taichi.files import check_output_dir
 
 __all__ = ["add_parser"]
 
@@ -68,6 +69,7 @@ def _run(args: argparse.Namespace) -> int:
         value = getattr(args, name)
         if value is not None and not value > 0:
             raise InputError("--" + name.replace("_", "-"), "", f"expected a positive number, got {value}")
+    check_output_dir(args.out, "--out")
     exp = load_experiment(args.file, runs=args.runs)
     cells = _subset(exp.cells, "instance", args.instances, "--instances")
     cells = _subset(cells, "algorithm", args.algorithms, "--algorithms")
