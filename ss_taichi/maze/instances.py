@@ -29,6 +29,7 @@ __all__ = [
     "EPISODE_STEPS",
     "GENERATED_EPISODE_STEPS",
     "MAZE_DIR",
+    "MAX_COORDINATE",
     "Maze",
     "parse_maze",
     "load_maze",
@@ -49,6 +50,10 @@ EPISODE_STEPS = {"medium": 400, "hard": 400, "very_hard": 500, "extremely_hard":
 GENERATED_EPISODE_STEPS = 300
 #: Folder holding the authored maze files (the repository's ``mazes/``).
 MAZE_DIR = Path(__file__).resolve().parents[2] / "mazes"
+
+#: Largest coordinate or heading magnitude a maze file may hold: the kernel computes in float32, where squared
+#: distances of larger values lose all precision (the authored mazes span about 300 units).
+MAX_COORDINATE = 1e6
 
 _NUMBER = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?$")
 
@@ -137,9 +142,10 @@ def _tokenize(text: str) -> list[tuple[str, int]]:
 def parse_maze(text: str, *, source: str = "<string>", name: str = "maze") -> Maze:
     """Parse and validate maze text; raises :class:`InputError` naming ``source`` and the line.
 
-    Checks: the wall count is a non-negative integer and matches the number of wall lines; every
-    token is a number; start and goal lie inside the walls' bounding box and at least
-    :data:`ROBOT_RADIUS` from every wall (the collision rule is strict ``< radius``).
+    Checks, before anything is allocated: the wall count is a non-negative integer and matches the number of
+    wall lines; every token is a number within :data:`MAX_COORDINATE` (no NaN, infinity or 1e308); start and
+    goal lie inside the walls' bounding box and at least :data:`ROBOT_RADIUS` from every wall (the collision rule
+    is strict ``< radius``).
     """
     tokens = _tokenize(text)
     if not tokens:
@@ -152,12 +158,20 @@ def parse_maze(text: str, *, source: str = "<string>", name: str = "maze") -> Ma
         tok, lineno = tokens[index]
         if not _NUMBER.match(tok):
             raise InputError(source, f"line {lineno}", f"expected a number for {what}, got {tok!r}")
-        return float(tok)
+        value = float(tok)
+        if not abs(value) <= MAX_COORDINATE:
+            raise InputError(source, f"line {lineno}", f"{what} is {tok}: expected a finite number within "
+                             f"±{MAX_COORDINATE:g}")
+        return value
 
     count_tok, count_line = tokens[0]
     if not re.fullmatch(r"\+?\d+", count_tok):
         raise InputError(source, f"line {count_line}", f"expected the wall count N (a non-negative integer), got {count_tok!r}")
     n_walls = int(count_tok)
+    held = max(len(tokens) - 6, 0) // 4
+    if n_walls > held:  # before the walls are allocated: a count of 10^12 is refused, not attempted
+        raise InputError(source, f"line {last_line}", f"file ends early: the wall count N (line {count_line}) says "
+                         f"{n_walls} walls but the file holds {held} lines of 'ax ay bx by'")
     sx, sy = number(1, "start x"), number(2, "start y")
     heading = number(3, "initial heading")
     gx, gy = number(4, "goal x"), number(5, "goal y")

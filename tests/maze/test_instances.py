@@ -103,3 +103,42 @@ def test_cli_reports_a_bad_maze_file_in_one_line_with_exit_code_2(tmp_path):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and str(bad) in lines[0] and "line 6" in lines[0], proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+HUGE = {  # a maze file that would allocate terabytes or poison the float32 geometry
+    "count": (GOOD.replace("2\n", "999999999999\n", 1), "wall count N (line 1) says 999999999999 walls"),
+    "1e308": (GOOD.replace("0 20 50 20", "0 20 1e308 20"), "wall 2 of 2 (bx) is 1e308"),
+    "nan": (GOOD.replace("10 10\n", "nan 10\n", 1), "expected a number for start x, got 'nan'"),
+    "inf": (GOOD.replace("40 10\n", "40 -inf\n"), "expected a number for goal y, got '-inf'"),
+    "heading": (GOOD.replace("\n0\n", "\n1e30\n", 1), "initial heading is 1e30"),
+}
+
+
+@pytest.mark.parametrize("name", HUGE)
+def test_counts_and_coordinates_are_checked_before_any_allocation(name):
+    text, fragment = HUGE[name]
+    with pytest.raises(InputError) as info:
+        parse_maze(text, source="bad.txt")
+    assert str(info.value).startswith("bad.txt: line ") and fragment in str(info.value), str(info.value)
+
+
+@pytest.mark.parametrize("name", ["count", "1e308"])
+@pytest.mark.parametrize("command", ["mazes path", "replay", "run maze"])
+def test_every_command_reading_a_maze_file_refuses_it_in_one_line(tmp_path, capsys, name, command):
+    """mazes path, replay and run maze share the one check: one line naming the file and the field, exit 2, and
+    no parameter flag (``--behaviour-bounds``) the user never passed."""
+    from ss_taichi.networks import random_network
+    from ss_taichi.run import main
+
+    bad = tmp_path / "bad.txt"
+    bad.write_text(HUGE[name][0])
+    net = tmp_path / "net.json"
+    random_network(np.random.default_rng(1)).save(net)
+    argv = {"mazes path": ["mazes", "path", str(bad)],
+            "replay": ["replay", "--maze", str(bad), "--network", str(net)],
+            "run maze": ["maze", "--maze", str(bad), "--runs", "1", "--out", str(tmp_path / "run")]}[command]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"error: {bad}: line ") and HUGE[name][1] in err, err
+    assert "Traceback" not in err and "--behaviour-bounds" not in err
+    assert not (tmp_path / "run").exists()
