@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 
 from ss_taichi import runtime
@@ -98,8 +99,20 @@ def start_runtime(args: argparse.Namespace):
 
 
 def print_json(obj) -> None:
-    json.dump(obj, sys.stdout)
+    """``obj`` as one line of strict JSON on stdout (NaN and infinities, e.g. the interval of a single run, as
+    null)."""
+    json.dump(_strict_json(obj), sys.stdout, allow_nan=False)
     sys.stdout.write("\n")
+
+
+def _strict_json(obj):
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _strict_json(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_strict_json(v) for v in obj]
+    return obj
 
 
 def parse_int_range(text: str) -> tuple[int, int]:

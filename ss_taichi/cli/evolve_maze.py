@@ -23,6 +23,7 @@ from ss_taichi.cli.common import (
     add_arch_flag,
     add_search_flags,
     parse_overrides,
+    print_json,
     require_positive,
     seed_value,
     start_runtime,
@@ -90,6 +91,9 @@ def add_parser(subparsers) -> None:
     s.add_argument("--round-weights", action="store_true", help="round weights to 1/1000 like the original")
     s.add_argument("--no-positions", action="store_true", help="do not record every evaluation's final position")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true",
+                   help="print only a JSON summary on stdout (per algorithm: runs, solved, mean and 95%% CI of the "
+                   "evaluations to solve, and with unsolved runs counted at the budget); messages go to stderr")
     add_arch_flag(p)
     mark_run_flags(p, RUN_FLAGS)
     p.set_defaults(func=_run)
@@ -183,6 +187,8 @@ def _drive(args, params, driver, maze, config: dict) -> int:
         bar.close()
         print(f"stopped after {rounds} rounds: checkpoint saved; continue with python -m ss_taichi.run maze --resume "
               f"--out {args.out}", file=sys.stderr)
+        if args.json:
+            print_json({"command": "maze", "out": str(args.out), "complete": False, "evaluations": driver.evaluations})
         return 0
     _show(bar, driver)
     bar.close()
@@ -190,6 +196,9 @@ def _drive(args, params, driver, maze, config: dict) -> int:
     seconds, timed_evaluations = elapsed.totals(driver.evaluations)
     summary = MazeDomain().write_results(args.out, driver, None, seconds=seconds,
                                          timed_evaluations=timed_evaluations)
+    if args.json:
+        print_json(_json_summary(args, maze, summary))
+        return 0
     mean, ci = summary["mean_evaluations_to_solve"], summary["ci95_evaluations_to_solve"]
     efficiency = "no run solved the maze" if not math.isfinite(mean) else (
         f"mean evaluations to solve {mean:,.0f}" + (f" ± {ci:,.0f} (95% CI)" if math.isfinite(ci) else ""))
@@ -197,6 +206,19 @@ def _drive(args, params, driver, maze, config: dict) -> int:
           f"{summary['evaluations_per_second']:,.0f} evaluations/s")
     print(f"results in {args.out}/ (results.json, runs.csv, runs/, positions.npz, config.json)")
     return 0
+
+
+def _json_summary(args, maze, summary: dict) -> dict:
+    """``--json``: the finished run's statistics per algorithm (thesis §4.1.3; NaN, e.g. no run solved, as null)."""
+    row = {"runs": summary["runs"], "solved": summary["successes"],
+           "mean_evaluations_to_solve": summary["mean_evaluations_to_solve"],
+           "ci95_evaluations_to_solve": summary["ci95_evaluations_to_solve"],
+           "mean_evaluations_unsolved_at_budget": summary["mean_evaluations_unsolved_at_budget"],
+           "ci95_evaluations_unsolved_at_budget": summary["ci95_evaluations_unsolved_at_budget"],
+           "max_evaluations": summary["max_evaluations"]}
+    return {"command": "maze", "out": str(args.out), "complete": True, "maze": maze.name,
+            "algorithms": {args.algorithm: row}, "evaluations": summary["evaluations"],
+            "seconds": summary["seconds"], "evaluations_per_second": summary["evaluations_per_second"]}
 
 
 def _show(bar, driver) -> None:

@@ -29,6 +29,7 @@ from ss_taichi.cli.common import (
     add_arch_flag,
     add_search_flags,
     parse_overrides,
+    print_json,
     require_positive,
     seed_value,
     start_runtime,
@@ -76,6 +77,9 @@ def add_parser(subparsers) -> None:
     g.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE",
                    help="any other parameter, e.g. --set body_length=bbox or --set mutate_add_node_prob=0.05")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true",
+                   help="print only a JSON summary on stdout (per algorithm: runs, mean and 95%% CI of the best "
+                   "fitness and of the explored bins); messages go to stderr")
     add_arch_flag(p)
     mark_run_flags(p, RUN_FLAGS)
     p.set_defaults(func=_run)
@@ -184,6 +188,9 @@ def _drive(args, domain, search, evaluator, config: dict) -> int:
     if not search.done:
         print(f"stopped after {steps} generations: checkpoint and partial results saved; continue with "
               f"python -m ss_taichi.run soft --resume --out {args.out}", file=sys.stderr)
+    if args.json:
+        print_json(_json_summary(args, search, summary))
+        return 0
     for algo, row in summary["by_algorithm"].items():
         ci = row["ci95_best_fitness"]  # NaN for a single run: then no interval is printed
         print(f"{algo}: mean best fitness {row['mean_best_fitness']:.2f}" + (f" ± {ci:.2f}" if math.isfinite(ci) else "")
@@ -191,6 +198,16 @@ def _drive(args, domain, search, evaluator, config: dict) -> int:
               f"lengths, explored bins {row['mean_explored_bins']:.1f} of {row['bins']} ({row['runs']} runs)")
     print(f"results in {args.out}/ (results.json, runs.csv, runs/, config.json)")
     return 0
+
+
+def _json_summary(args, search, summary: dict) -> dict:
+    """``--json``: the statistics per algorithm (of the generations done so far when the run is not complete;
+    NaN, e.g. the interval of a single run, as null)."""
+    keys = ("runs", "generations", "mean_best_fitness", "ci95_best_fitness", "mean_explored_bins",
+            "ci95_explored_bins", "bins")
+    return {"command": "soft", "out": str(args.out), "complete": bool(search.done), "resolution": args.resolution,
+            "algorithms": {algo: {k: row[k] for k in keys} for algo, row in summary["by_algorithm"].items()},
+            "evaluations": summary["evaluations"], "seconds": summary["seconds"]}
 
 
 def _terminate(signum, frame):  # noqa: ARG001

@@ -1,9 +1,15 @@
 """Every output the program writes has one error path: an ``--out`` of the wrong kind is one line before any work
-(exit 2); a file that cannot be written mid-run is one line (exit 1) and the previous checkpoint stays intact."""
+(exit 2); a file that cannot be written mid-run is one line (exit 1) and the previous checkpoint stays intact;
+``--json`` keeps stdout to one JSON summary."""
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
+
 import pytest
+from conftest import REPO
 from test_resume import MAZE, SOFT, one_error_line
 
 from ss_taichi import export
@@ -25,8 +31,6 @@ def test_an_out_that_is_a_file_is_one_line(taichi_cpu, tmp_path, capsys, argv):
 
 @pytest.mark.parametrize("flag", ["--out", "--gif"])
 def test_an_export_target_that_is_a_folder_or_in_a_missing_folder_is_one_line(tmp_path, capsys, flag):
-    from conftest import REPO
-
     robot = str(REPO / WALKER)
     name = "robot.glb" if flag == "--out" else "walk.gif"
     assert export.main([robot, flag, str(tmp_path)]) == 2
@@ -50,3 +54,23 @@ def test_a_checkpoint_that_cannot_be_written_mid_run_keeps_the_previous_one(taic
     err = one_error_line(capsys)
     assert err.startswith(f"error: {checkpoint}: cannot be written") and "previous version was kept" in err
     assert checkpoint.read_bytes() == before
+
+
+@pytest.mark.parametrize("argv", [MAZE, SOFT], ids=["maze", "soft"])
+def test_json_prints_only_a_summary_on_stdout(tmp_path, argv):
+    """A fresh process (Taichi's banner and the progress bar included): stdout is one JSON object."""
+    argv = [a for a in argv if a != "--no-progress"]
+    proc = subprocess.run([sys.executable, "-m", "ss_taichi.run", *argv, "--out", str(tmp_path / "run"), "--json"],
+                          capture_output=True, text=True, cwd=REPO)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    assert summary["command"] == argv[0] and summary["complete"] and summary["out"] == str(tmp_path / "run")
+    if argv[0] == "maze":
+        row = summary["algorithms"]["ss"]
+        assert row["runs"] == 2 and 0 <= row["solved"] <= 2 and row["max_evaluations"] == 160
+        assert row["mean_evaluations_unsolved_at_budget"] <= 160 and "ci95_evaluations_to_solve" in row
+    else:
+        row = summary["algorithms"]["ns-ss"]
+        assert row["runs"] == 1 and row["generations"] == 3 and row["ci95_best_fitness"] is None
+        assert row["mean_best_fitness"] > 0
+    assert "Traceback" not in proc.stderr

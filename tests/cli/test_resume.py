@@ -161,3 +161,4 @@ def test_timings_add_up_over_resumed_processes(taichi_cpu, stopped_runs, tmp_pat
     assert main(["maze", "--resume", "--out", str(out), "--no-progress"]) == 0  # already finished
     again = json.loads((out / "results.json").read_text())["summary"]
     assert again["seconds"] >= summary["seconds"] and again["runs"] == summary["runs"]
+
