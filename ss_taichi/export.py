@@ -9,7 +9,9 @@ Examples::
 
 Mesh: the outer surface only (faces between a filled and an empty voxel, vertices merged; :mod:`.softbody.mesh`),
 in m. GLB holds one node per material with that material's colour (baseColorFactor); PLY has per-face colours;
-STL and OBJ carry no colour (``--split-materials`` writes one closed shell per material, ``<out>_<material>.<ext>``).
+OBJ carries vertex colours (each vertex blends the colours of the faces around it); STL carries none.
+``--split-materials`` writes one closed shell per material: one file each, ``<out>_<material>.<ext>``, for STL, OBJ
+and PLY; for GLB the one file ``<out>`` with one node per material.
 ``--deformed-at T`` simulates the robot for T seconds (thesis parameters) and exports the deformed shape.
 ``--gif`` renders the walk cycle (frames at evenly spaced times of the episode) with matplotlib's Agg backend; no
 display is needed. The camera follows the body at the scale of its own size (``--view follow``, default) or frames
@@ -40,7 +42,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None, help="mesh file to write")
     p.add_argument("--deformed-at", dest="deformed_at", type=float, default=None, metavar="T",
                    help="export the shape simulated up to T seconds")
-    p.add_argument("--split-materials", action="store_true", help="one closed shell (file) per material")
+    p.add_argument("--split-materials", action="store_true",
+                   help="one closed shell per material: FILE_<material>.<ext> each for stl, obj, ply; one GLB with "
+                   "a node per material")
     p.add_argument("--gif", type=Path, default=None, help="render the walk cycle to this GIF")
     p.add_argument("--frames", type=int, default=20, help="GIF frames (default 20)")
     p.add_argument("--view", choices=GIF_VIEWS, default="follow",

@@ -22,7 +22,11 @@ __all__ = ["add_parser", "neat_sized_networks"]
 
 
 def add_parser(subparsers) -> None:
-    parser = subparsers.add_parser("maze", help="maze raycaster: evaluations (whole episodes) per second")
+    parser = subparsers.add_parser(
+        "maze", help="maze raycaster: evaluations (whole episodes) per second",
+        description="Maze raycaster throughput: whole-episode evaluations per second of random networks of the size "
+        "NEAT evolves. The headline figure times the kernel launch (launch, episode, transfers); the end-to-end "
+        "figure adds packing the networks into arrays on the host.")
     parser.add_argument("--maze", default="medium", help="maze name or file (default medium)")
     parser.add_argument("--batch", type=int, default=4000, help="robots per kernel launch (default 4000)")
     parser.add_argument("--steps", type=int, default=None, help="episode length (default: the maze's, 400 for medium)")

@@ -24,15 +24,19 @@ __all__ = ["add_parser", "run"]
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     parser = subparsers.add_parser("physics", help="soft-body simulator throughput", description=__doc__.splitlines()[0])
-    parser.add_argument("--model", choices=("mass-spring", "fem"), default="mass-spring")
+    parser.add_argument("--model", choices=("mass-spring", "fem"), default="mass-spring",
+                        help="simulation model: mass-spring (default: springs on each voxel's corner pairs) or fem "
+                        "(one neo-Hookean hexahedral element per voxel); docs/softbody.md")
     parser.add_argument("--res", type=int, default=10, help="lattice resolution R (R×R×R, default 10)")
     parser.add_argument("--batch", type=int, default=30, help="robots per kernel launch (default 30)")
     parser.add_argument("--time", type=float, default=0.4, help="simulated seconds per episode (default 0.4)")
     parser.add_argument("--robots", choices=("random", "full"), default="random", help="random connected robots or full blocks")
     parser.add_argument("--fill", type=float, default=0.6, help="fill probability of random robots (default 0.6)")
-    parser.add_argument("--seed", type=seed_value, default=0)
+    parser.add_argument("--seed", type=seed_value, default=0,
+                        help="seed of the random robots and their materials (default 0)")
     parser.add_argument("--fast-math", action="store_true", help="initialise Taichi with fast_math=True")
-    parser.add_argument("--json", action="store_true")
+    parser.add_argument("--json", action="store_true",
+                        help="print the result as one JSON object (voxel-steps/s, dt, steps, evaluations/s...)")
     add_arch_flag(parser)
     parser.set_defaults(func=run)
     return parser

@@ -102,3 +102,18 @@ def test_parameter_errors_name_the_flag_users_type(tmp_path, capsys):
     assert main(["maze", "--population", "0", "--runs", "1", "--no-progress", "--out", str(tmp_path / "m")]) == 2
     err = capsys.readouterr().err
     assert "--population:" in err and "--population-size" not in err
+
+
+def test_bench_help_describes_every_flag(capsys):
+    """``bench maze --help`` has a description; ``bench physics --help`` explains --model, --seed and --json."""
+    from ss_taichi.bench import main as bench
+
+    with pytest.raises(SystemExit):
+        bench(["maze", "--help"])
+    assert "Maze raycaster throughput" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        bench(["physics", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    for explained in ("--model {mass-spring,fem} simulation model", "--seed SEED seed of the random robots",
+                      "--json print the result as one JSON object"):
+        assert explained in text
