@@ -9,7 +9,9 @@ Examples::
 
 Mesh: the outer surface only (faces between a filled and an empty voxel, vertices merged; :mod:`.softbody.mesh`),
 in m. GLB holds one node per material with that material's colour (baseColorFactor); PLY has per-face colours;
-STL and OBJ carry no colour (``--split-materials`` writes one closed shell per material, ``<out>_<material>.<ext>``).
+OBJ carries vertex colours (each vertex blends the colours of the faces around it); STL carries none.
+``--split-materials`` writes one closed shell per material: one file each, ``<out>_<material>.<ext>``, for STL, OBJ
+and PLY; for GLB the one file ``<out>`` with one node per material.
 ``--deformed-at T`` simulates the robot for T seconds (thesis parameters) and exports the deformed shape.
 ``--gif`` renders the walk cycle (frames at evenly spaced times of the episode) with matplotlib's Agg backend; no
 display is needed. The camera follows the body at the scale of its own size (``--view follow``, default) or frames
@@ -25,6 +27,7 @@ from pathlib import Path
 
 from ss_taichi.cli.common import OneLineErrorParser, add_arch_flag, dispatch, start_runtime
 from ss_taichi.errors import InputError
+from ss_taichi.files import check_output_file
 from ss_taichi.physics.softbody_params import SoftBodyParams
 
 __all__ = ["main", "export_mesh", "deformed_positions", "render_gif", "gif_axes", "GIF_VIEWS", "FORMATS"]
@@ -39,7 +42,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None, help="mesh file to write")
     p.add_argument("--deformed-at", dest="deformed_at", type=float, default=None, metavar="T",
                    help="export the shape simulated up to T seconds")
-    p.add_argument("--split-materials", action="store_true", help="one closed shell (file) per material")
+    p.add_argument("--split-materials", action="store_true",
+                   help="one closed shell per material: FILE_<material>.<ext> each for stl, obj, ply; one GLB with "
+                   "a node per material")
     p.add_argument("--gif", type=Path, default=None, help="render the walk cycle to this GIF")
     p.add_argument("--frames", type=int, default=20, help="GIF frames (default 20)")
     p.add_argument("--view", choices=GIF_VIEWS, default="follow",
@@ -198,6 +203,9 @@ def _run(args: argparse.Namespace) -> int:
 
     if args.out is None and args.gif is None:
         raise InputError("--out", "", "give --out FILE for a mesh and/or --gif FILE for a render")
+    for flag, path in (("--out", args.out), ("--gif", args.gif)):
+        if path is not None:
+            check_output_file(path, flag)
     fmt = args.format
     if args.out is not None and fmt is None:
         fmt = args.out.suffix.lower().lstrip(".")
