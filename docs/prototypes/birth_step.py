@@ -7,15 +7,20 @@ weight mutation (a perturbation or replacement of every gene with the maze code'
   run's own NumPy stream (ss_taichi.evo.pcg64) - what a steady-state run does;
 * **Taichi**: the same arithmetic in one Taichi kernel over a batch of B births (B = 1: one launch per birth, as a
   steady-state run needs; B = 50: one round of 50 lock-stepped runs), fed uniforms drawn beforehand in NumPy (a
-  Taichi kernel cannot draw from a run's NumPy stream), copies in and out included.
+  Taichi kernel cannot draw from a run's NumPy stream), copies in and out included;
+* **Numba, batched**: that kernel's arithmetic in one Numba call over the same B births and pre-drawn uniforms.
 
 Run: ``python docs/prototypes/birth_step.py`` (one thread; ~1 minute). Prints microseconds per birth.
+``python docs/prototypes/birth_step.py --first-use`` instead times the engine's first births in a fresh process:
+with ``--first-use --cold`` after deleting Numba's cache of the engine (the first run after install).
 """
 
-from __future__ import annotations
 
+import sys
 import time
+from pathlib import Path
 
+import numba
 import numpy as np
 import taichi as ti
 
@@ -72,28 +77,72 @@ def _births(mom_w: ti.types.ndarray(), dad_w: ti.types.ndarray(), draws: ti.type
             child_w[b, i] = ti.min(ti.max(w, -3.0), 3.0)
 
 
-def time_taichi(n_genes: int, batch: int) -> float:
+@numba.njit(cache=True)
+def _births_numba(mom_w, dad_w, draws, child_w, power):
+    """:func:`_births` in Numba: the same arithmetic on the same pre-drawn uniforms."""
+    for b in range(child_w.shape[0]):
+        n = child_w.shape[1]
+        severe = draws[b, 0] < 0.5
+        for i in range(n):
+            w = mom_w[b, i] if draws[b, 1 + i] < 0.5 else dad_w[b, i]
+            step = -power + 2.0 * power * draws[b, 1 + n + i]
+            u = draws[b, 1 + 2 * n + i]
+            g, c = 0.0, 0.0
+            if severe:
+                g, c = 0.3, 0.1
+            elif n >= 10 and i > 0.8 * n:
+                g, c = 0.5, 0.3
+            if u > g:
+                w = w + step
+            elif u > c:
+                w = step
+            child_w[b, i] = min(max(w, -3.0), 3.0)
+
+
+def time_batched(kernel, n_genes: int, batch: int) -> float:
     rng = np.random.default_rng(0)
     mom = rng.uniform(-1, 1, (batch, n_genes))
     dad = rng.uniform(-1, 1, (batch, n_genes))
     child = np.zeros((batch, n_genes))
     for _ in range(5):
-        _births(mom, dad, rng.random((batch, 1 + 3 * n_genes)), child, 0.8)
+        kernel(mom, dad, rng.random((batch, 1 + 3 * n_genes)), child, 0.8)
     launches = max(1, REPEATS // batch)
     began = time.perf_counter()
     for _ in range(launches):
         draws = rng.random((batch, 1 + 3 * n_genes))  # each run's uniforms, drawn on the host
-        _births(mom, dad, draws, child, 0.8)
+        kernel(mom, dad, draws, child, 0.8)
     ti.sync()
     return (time.perf_counter() - began) / (launches * batch) * 1e6
 
 
+def time_first_use(cold: bool) -> None:
+    """Seconds of the first crossover and mutations in this process (compiling them, or loading Numba's cache)."""
+    from ss_taichi.evo import neat_compiled as engine
+    from ss_taichi.evo.neat import InnovationTracker
+
+    if cold:
+        for path in Path(engine.__file__).parent.glob("__pycache__/*.nb[ic]"):
+            path.unlink()
+    rng = np.random.default_rng(0)
+    genome = spawn_genome(seed_genome(Layout()), rng)
+    tracker = InnovationTracker.for_seed(genome)
+    began = time.perf_counter()
+    child = engine.crossover(genome, genome, rng, average=False)
+    engine.mutate(child, tracker, rng, NeatParams(mutate_add_node_prob=0.0, mutate_add_link_prob=1.0))
+    engine.mutate(child, tracker, rng, NeatParams(mutate_add_node_prob=0.0, mutate_add_link_prob=0.0))
+    print(f"first births ({'compiling' if cold else 'from the cache, if any'}): {time.perf_counter() - began:.2f} s")
+
+
 def main() -> None:
+    if "--first-use" in sys.argv:
+        time_first_use("--cold" in sys.argv)
+        return
     ti.init(arch=ti.cpu, cpu_max_num_threads=1, default_fp=ti.f64, log_level=ti.WARN)
     print(f"{GENES} genes per genome, one thread; microseconds per birth (crossover + weight mutation)")
     print(f"  Numba, one call per birth:        {time_numba(GENES):7.2f}")
     for batch in (1, 50, 1000):
-        print(f"  Taichi, {batch:4d} births per launch:  {time_taichi(GENES, batch):7.2f}")
+        print(f"  Taichi, {batch:4d} births per launch:  {time_batched(_births, GENES, batch):7.2f}")
+        print(f"  Numba,  {batch:4d} births per call:    {time_batched(_births_numba, GENES, batch):7.2f}")
 
 
 if __name__ == "__main__":

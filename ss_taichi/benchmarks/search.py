@@ -11,7 +11,7 @@ import dataclasses
 import os
 import time
 
-from ss_taichi.cli.common import add_arch_flag, print_json, require_positive, seed_value, start_runtime
+from ss_taichi.cli.common import add_arch_flag, add_engine_flag, print_json, require_positive, seed_value, start_runtime
 
 __all__ = ["add_parser"]
 
@@ -31,6 +31,7 @@ def add_parser(subparsers) -> None:
                         help="time the search driver alone, with a cheap stand-in for the simulator")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     add_arch_flag(parser)
+    add_engine_flag(parser)
     parser.set_defaults(func=_run)
 
 
@@ -55,6 +56,7 @@ def _run(args: argparse.Namespace) -> int:
         domain.new_driver(params, evaluator, root_seed=args.seed + 1, run_indices=[0, 1]).step()  # compile; untimed
     driver = domain.new_driver(params, evaluator, root_seed=args.seed, run_indices=list(range(args.runs)),
                                workers=args.workers)
+    driver.use_engine(args.engine)
     began, cpu = time.perf_counter(), time.process_time()
     try:
         driver.run()

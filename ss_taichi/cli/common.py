@@ -94,6 +94,17 @@ def add_arch_flag(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=at_least_one, default=None, help="cap on CPU threads (default: all cores)")
 
 
+#: The birth operators' implementations (:data:`ss_taichi.evo.neat_compiled.ENGINES`; named here so that parsing
+#: the command line does not load Numba).
+ENGINE_CHOICES = ("compiled", "reference")
+
+
+def add_engine_flag(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--engine", choices=ENGINE_CHOICES, default="compiled",
+                        help="NEAT birth operators: compiled (Numba, default) or reference (the NumPy oracle); "
+                             "both make the same decisions from the same seed")
+
+
 def start_runtime(args: argparse.Namespace):
     return runtime.init(args.arch, threads=getattr(args, "threads", None))
 

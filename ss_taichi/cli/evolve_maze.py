@@ -21,6 +21,7 @@ from pathlib import Path
 from ss_taichi import __version__
 from ss_taichi.cli.common import (
     add_arch_flag,
+    add_engine_flag,
     add_search_flags,
     parse_overrides,
     print_json,
@@ -95,6 +96,7 @@ def add_parser(subparsers) -> None:
                    help="print only a JSON summary on stdout (per algorithm: runs, solved, mean and 95%% CI of the "
                    "evaluations to solve, and with unsolved runs counted at the budget); messages go to stderr")
     add_arch_flag(p)
+    add_engine_flag(p)
     mark_run_flags(p, RUN_FLAGS)
     p.set_defaults(func=_run)
 
@@ -133,6 +135,7 @@ def _run(args: argparse.Namespace) -> int:
     evaluator = MazeDomain().evaluator([maze], params, {"sensor_layout": args.sensor_layout,
                                                         "round_weights": args.round_weights})
     driver = _make_driver(args, params, evaluator, seed)
+    driver.use_engine(args.engine)
     try:
         return _drive(args, params, driver, maze, config)
     finally:

@@ -27,6 +27,7 @@ from pathlib import Path
 from ss_taichi import __version__
 from ss_taichi.cli.common import (
     add_arch_flag,
+    add_engine_flag,
     add_search_flags,
     parse_overrides,
     print_json,
@@ -81,6 +82,7 @@ def add_parser(subparsers) -> None:
                    help="print only a JSON summary on stdout (per algorithm: runs, mean and 95%% CI of the best "
                    "fitness and of the explored bins); messages go to stderr")
     add_arch_flag(p)
+    add_engine_flag(p)
     mark_run_flags(p, RUN_FLAGS)
     p.set_defaults(func=_run)
 
@@ -143,6 +145,7 @@ def _run(args: argparse.Namespace) -> int:
         search = load_checkpoint(args.out / CHECKPOINT, lambda state: domain.resume_driver(state, evaluator))
     else:
         search = domain.new_driver(params_list, evaluator, root_seed=seed, run_indices=list(range(len(params_list))))
+    search.use_engine(args.engine)
     return _drive(args, domain, search, evaluator, config)
 
 

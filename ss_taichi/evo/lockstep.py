@@ -34,6 +34,7 @@ import numpy as np
 from ss_taichi import pickles
 from ss_taichi.evo.algorithms import build_scorer
 from ss_taichi.evo.neat import Layout, SpecBatch
+from ss_taichi.evo.neat_compiled import ENGINES
 from ss_taichi.evo.params import SteadyStateParams
 from ss_taichi.evo.population import DenseStore
 from ss_taichi.evo.speciation import first_match_many
@@ -145,6 +146,12 @@ class LockstepRuns:
         self.rounds = 0
         self.eval_seconds = 0.0
         self.total_seconds = 0.0
+
+    def use_engine(self, name: str) -> None:
+        """Make every run's births with the operators called ``name`` from now on
+        (:data:`~ss_taichi.evo.neat_compiled.ENGINES`; the same decisions)."""
+        for run in self.runs:
+            run.engine = ENGINES[name].name
 
     # --------------------------------------------------------------------------------------- helpers
     def _stack(self) -> None:

@@ -59,6 +59,8 @@ def _worker(conn, blob: bytes) -> None:
                 out = driver.progress()
             elif cmd == "state":
                 out = pickles.dumps(driver)
+            elif cmd == "engine":
+                out = driver.use_engine(arg)
             elif cmd == "close":
                 conn.send(("ok", None))
                 return
@@ -107,6 +109,10 @@ class ParallelLockstepRuns:
         self.total_seconds = 0.0
 
     # ------------------------------------------------------------------------------------ plumbing
+    def use_engine(self, name: str) -> None:
+        """Make every run's births with the operators called ``name`` from now on (the same decisions)."""
+        self._call("engine", [name] * len(self._conns))
+
     def _call(self, cmd: str, args=None) -> list:
         args = args if args is not None else [None] * len(self._conns)
         for conn, a in zip(self._conns, args):

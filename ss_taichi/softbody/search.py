@@ -453,13 +453,17 @@ class SoftSearch:
             raise ValueError(f"run_indices {run_indices!r} must be {len(params_list)} distinct indices")
         self.runs = [SoftRun(p, np.random.SeedSequence(self.root_seed, spawn_key=(i,)), i)
                      for p, i in zip(params_list, indices)]
-        for run in self.runs:
-            run.use_engine(engine)
+        self.use_engine(engine)
         self.wall_simulation = 0.0
         self.wall_total = 0.0
         self.cache_size = cache_size
         self._cache: dict[bytes, tuple[float, np.ndarray]] = {}
         self.simulated = 0
+
+    def use_engine(self, name: str) -> None:
+        """Make every run's births with the operators called ``name`` from now on (the same decisions)."""
+        for run in self.runs:
+            run.use_engine(name)
 
     @property
     def done(self) -> bool:

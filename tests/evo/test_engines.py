@@ -70,3 +70,10 @@ def test_the_generational_cppn_loop_decides_the_same_with_either_engine():
     assert compiled.threshold == reference.threshold
     assert compiled.tracker.next_innov == reference.tracker.next_innov > cppn_seed_genome().innov.max() + 1
     assert compiled.rng.random() == reference.rng.random()
+
+
+def test_the_command_line_offers_the_engines_there_are():
+    from ss_taichi.cli.common import ENGINE_CHOICES
+    from ss_taichi.evo.neat_compiled import ENGINE_NAMES
+
+    assert set(ENGINE_CHOICES) == set(ENGINE_NAMES)
