@@ -94,7 +94,7 @@ def add_arch_flag(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=at_least_one, default=None, help="cap on CPU threads (default: all cores)")
 
 
-#: The birth operators' implementations (:data:`ss_taichi.evo.neat_compiled.ENGINES`; named here so that parsing
+#: The birth operators' implementations (:data:`ss_taichi.evo.engines.ENGINES`; named here so that parsing
 #: the command line does not load Numba).
 ENGINE_CHOICES = ("compiled", "reference")
 

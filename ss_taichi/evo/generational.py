@@ -31,6 +31,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ss_taichi.evo.engines import ENGINES
 from ss_taichi.evo.neat import (
     Genome,
     InnovationTracker,
@@ -38,7 +39,6 @@ from ss_taichi.evo.neat import (
     compatibility_many,
     spawn_genome,
 )
-from ss_taichi.evo.neat_compiled import ENGINES
 from ss_taichi.evo.speciation import Species
 
 __all__ = ["GenerationalParams", "GenerationalNEAT", "soft_neat_params"]
@@ -91,7 +91,7 @@ class GenerationalNEAT:
         on_new_genome: called with every new offspring (e.g. to draw CPPN activations of new nodes).
     """
 
-    #: the birth operators (:data:`~ss_taichi.evo.neat_compiled.ENGINES`; ``reference`` makes the same decisions); a
+    #: the birth operators (:data:`~ss_taichi.evo.engines.ENGINES`; ``reference`` makes the same decisions); a
     #: class default for loops pickled before engines existed
     engine: str = "compiled"
 

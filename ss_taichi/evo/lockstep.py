@@ -33,8 +33,8 @@ import numpy as np
 
 from ss_taichi import pickles
 from ss_taichi.evo.algorithms import build_scorer
+from ss_taichi.evo.engines import ENGINES
 from ss_taichi.evo.neat import Layout, SpecBatch
-from ss_taichi.evo.neat_compiled import ENGINES
 from ss_taichi.evo.params import SteadyStateParams
 from ss_taichi.evo.population import DenseStore
 from ss_taichi.evo.speciation import first_match_many
@@ -118,7 +118,7 @@ class LockstepRuns:
         root_seed: the experiment's root seed.
         n_runs: number of runs (indices ``0 .. n_runs-1``), or
         run_indices: explicit run indices (e.g. ``[7]`` to replay run 7 alone).
-        engine: the birth operators (:data:`~ss_taichi.evo.neat_compiled.ENGINES`: ``compiled`` or ``reference``,
+        engine: the birth operators (:data:`~ss_taichi.evo.engines.ENGINES`: ``compiled`` or ``reference``,
             the same decisions).
 
     Attributes:
@@ -149,7 +149,7 @@ class LockstepRuns:
 
     def use_engine(self, name: str) -> None:
         """Make every run's births with the operators called ``name`` from now on
-        (:data:`~ss_taichi.evo.neat_compiled.ENGINES`; the same decisions)."""
+        (:data:`~ss_taichi.evo.engines.ENGINES`; the same decisions)."""
         for run in self.runs:
             run.engine = ENGINES[name].name
 

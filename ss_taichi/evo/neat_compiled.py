@@ -11,13 +11,11 @@ Why Numba and not a Taichi kernel for the births: docs/architecture.md, "The bir
 microseconds of branchy work on ~20–100 genes; a Taichi launch costs tens of microseconds and its random numbers
 are not the run's NumPy stream). Functions are compiled on first use and cached on disk (``cache=True``).
 
-:func:`crossover` and :func:`mutate` have the signatures of their reference twins; :data:`ENGINES` names both.
+:func:`crossover` and :func:`mutate` have the signatures of their reference twins; :mod:`ss_taichi.evo.engines`
+names the engines.
 """
 
 from __future__ import annotations
-
-from dataclasses import dataclass
-from typing import Callable
 
 import numba
 import numpy as np
@@ -26,7 +24,7 @@ from ss_taichi.evo import neat
 from ss_taichi.evo.neat import WEIGHT_CAP, Genome, InnovationTracker, NeatParams
 from ss_taichi.evo.pcg64 import integers, next_double, random_array, stream_state, uniform_array
 
-__all__ = ["Engine", "ENGINES", "ENGINE_NAMES", "get_engine", "crossover", "mutate"]
+__all__ = ["crossover", "mutate"]
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -302,29 +300,3 @@ def mutate(genome: Genome, tracker: InnovationTracker, rng: np.random.Generator,
         _nonstructural_kernel(genome.weight, genome.mutnum, genome.enabled, genome.src, st.words, st.buffer,
                               p.mutate_link_weights_prob, p.weight_mut_power, p.mutate_toggle_enable_prob,
                               p.mutate_gene_reenable_prob)
-
-
-# ------------------------------------------------------------------------------------------------- engines
-@dataclass(frozen=True)
-class Engine:
-    """A set of birth operators with :mod:`ss_taichi.evo.neat`'s signatures (``crossover(mom, dad, rng, *,
-    average)``, ``mutate(genome, tracker, rng, params)``)."""
-
-    name: str
-    crossover: Callable
-    mutate: Callable
-
-
-#: ``compiled`` (this module, the default) and ``reference`` (:mod:`ss_taichi.evo.neat`, the oracle): the same
-#: decisions from the same seeds.
-ENGINES = {"compiled": Engine("compiled", crossover, mutate), "reference": Engine("reference", neat.crossover,
-                                                                                  neat.mutate)}
-ENGINE_NAMES = tuple(ENGINES)
-
-
-def get_engine(name: str) -> Engine:
-    """The engine called ``name`` (``compiled`` or ``reference``); ValueError naming the choices otherwise."""
-    try:
-        return ENGINES[name]
-    except KeyError:
-        raise ValueError(f"unknown engine {name!r}; expected one of {', '.join(ENGINE_NAMES)}") from None

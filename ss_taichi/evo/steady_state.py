@@ -20,8 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ss_taichi.evo.algorithms import build_policy
+from ss_taichi.evo.engines import ENGINES
 from ss_taichi.evo.neat import Genome, InnovationTracker, Layout, seed_genome, spawn_genome
-from ss_taichi.evo.neat_compiled import ENGINES
 from ss_taichi.evo.params import SteadyStateParams
 from ss_taichi.evo.population import PopulationStore
 from ss_taichi.evo.replacement import ReplacementPolicy, SpeciesReplacement
@@ -112,7 +112,7 @@ class SteadyStateRun(PopulationStore, Speciation):
             ``(C, 1)``, for single scores); ``fitness`` then holds the first objective (logs only).
         policy: who breeds and who is removed (:mod:`ss_taichi.evo.replacement`; default from the algorithm,
             :func:`~ss_taichi.evo.algorithms.build_policy`); ``policy_state`` its per-run cache.
-        engine: the birth operators' implementation, a name of :data:`~ss_taichi.evo.neat_compiled.ENGINES`
+        engine: the birth operators' implementation, a name of :data:`~ss_taichi.evo.engines.ENGINES`
             (``compiled``, the default, or ``reference``: the same decisions).
     """
 
@@ -183,6 +183,10 @@ class SteadyStateRun(PopulationStore, Speciation):
             self._recent = np.zeros((self.params.population_size, 2))
         self._present = None
         self._ensure_dense()
+
+    def respeciate(self) -> None:
+        """:meth:`Speciation.respeciate`, by this run's engine (the same outcome)."""
+        ENGINES[self.engine].respeciate(self)
 
     # -------------------------------------------------------------------------------- initialisation
     def initial_networks(self) -> list:

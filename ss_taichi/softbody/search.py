@@ -35,9 +35,9 @@ import numpy as np
 
 from ss_taichi.errors import require
 from ss_taichi.evo import nsga2
+from ss_taichi.evo.engines import ENGINES
 from ss_taichi.evo.generational import GenerationalNEAT, GenerationalParams, soft_neat_params
 from ss_taichi.evo.neat import InnovationTracker, NeatParams, spawn_genome
-from ss_taichi.evo.neat_compiled import ENGINES
 from ss_taichi.evo.novelty import ArchiveParams
 from ss_taichi.evo.params import validate_neat
 from ss_taichi.evo.scorers import (
@@ -205,12 +205,12 @@ class SoftRun:
     #: The champion's behaviour as ``(S, 2)`` ground-plane points (body lengths, start at the origin, rotated as the
     #: behaviour is); a class default so that runs pickled before it existed read as "not recorded".
     best_trajectory: np.ndarray | None = None
-    #: the birth operators (:data:`~ss_taichi.evo.neat_compiled.ENGINES`; ``reference`` makes the same decisions); a
+    #: the birth operators (:data:`~ss_taichi.evo.engines.ENGINES`; ``reference`` makes the same decisions); a
     #: class default for runs pickled before engines existed
     engine: str = "compiled"
 
     def use_engine(self, name: str) -> None:
-        """Make births with the operators called ``name`` (:data:`~ss_taichi.evo.neat_compiled.ENGINES`)."""
+        """Make births with the operators called ``name`` (:data:`~ss_taichi.evo.engines.ENGINES`)."""
         self.engine = ENGINES[name].name
         if self.neat is not None:
             self.neat.engine = self.engine
@@ -441,7 +441,7 @@ class SoftSearch:
         cache_size: lattices whose results are remembered (the simulation is deterministic and independent of
             the batch, so an identical lattice, e.g. a copied champion or a mutant whose weights changed no
             voxel, is not simulated again; Cheney's code caches phenotypes the same way). 0 disables it.
-        engine: the birth operators (:data:`~ss_taichi.evo.neat_compiled.ENGINES`: ``compiled`` or ``reference``,
+        engine: the birth operators (:data:`~ss_taichi.evo.engines.ENGINES`: ``compiled`` or ``reference``,
             the same decisions).
     """
 

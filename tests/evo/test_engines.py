@@ -74,6 +74,6 @@ def test_the_generational_cppn_loop_decides_the_same_with_either_engine():
 
 def test_the_command_line_offers_the_engines_there_are():
     from ss_taichi.cli.common import ENGINE_CHOICES
-    from ss_taichi.evo.neat_compiled import ENGINE_NAMES
+    from ss_taichi.evo.engines import ENGINE_NAMES
 
     assert set(ENGINE_CHOICES) == set(ENGINE_NAMES)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from ss_taichi.evo import neat, neat_compiled
+from ss_taichi.evo.engines import get_engine
 from ss_taichi.evo.neat import InnovationTracker, Layout, NeatParams, seed_genome, spawn_genome
 
 #: Structural mutations far more often than in the thesis, so that a few hundred births grow varied genomes.
@@ -97,7 +98,7 @@ def test_mutate_leaves_the_parent_alone():
 
 
 def test_engines_are_named():
-    assert neat_compiled.get_engine("reference").crossover is neat.crossover
-    assert neat_compiled.get_engine("compiled").mutate is neat_compiled.mutate
+    assert get_engine("reference").crossover is neat.crossover
+    assert get_engine("compiled").mutate is neat_compiled.mutate
     with pytest.raises(ValueError, match="compiled, reference"):
-        neat_compiled.get_engine("fast")
+        get_engine("fast")

@@ -1,0 +1,44 @@
+"""The engines: which implementation makes a steady-state run's births and re-speciations.
+
+``compiled`` (the default: :mod:`ss_taichi.evo.neat_compiled`, :mod:`ss_taichi.evo.speciation_compiled`, Numba) and
+``reference`` (:mod:`ss_taichi.evo.neat` and :class:`~ss_taichi.evo.speciation.Speciation`, NumPy: the oracle)
+make the same decisions from the same seeds, bit for bit (tests/evo/test_engines.py); docs/architecture.md, "The
+birth step", has the measurements behind the compiled one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from ss_taichi.evo import neat, neat_compiled, speciation_compiled
+from ss_taichi.evo.speciation import Speciation
+
+__all__ = ["Engine", "ENGINES", "ENGINE_NAMES", "get_engine"]
+
+
+@dataclass(frozen=True)
+class Engine:
+    """Implementations with the reference signatures: ``crossover(mom, dad, rng, *, average)``,
+    ``mutate(genome, tracker, rng, params)`` (:mod:`ss_taichi.evo.neat`) and ``respeciate(run)``
+    (:meth:`~ss_taichi.evo.speciation.Speciation.respeciate`)."""
+
+    name: str
+    crossover: Callable
+    mutate: Callable
+    respeciate: Callable
+
+
+ENGINES = {
+    "compiled": Engine("compiled", neat_compiled.crossover, neat_compiled.mutate, speciation_compiled.respeciate),
+    "reference": Engine("reference", neat.crossover, neat.mutate, Speciation.respeciate),
+}
+ENGINE_NAMES = tuple(ENGINES)
+
+
+def get_engine(name: str) -> Engine:
+    """The engine called ``name`` (``compiled`` or ``reference``); ValueError naming the choices otherwise."""
+    try:
+        return ENGINES[name]
+    except KeyError:
+        raise ValueError(f"unknown engine {name!r}; expected one of {', '.join(ENGINE_NAMES)}") from None

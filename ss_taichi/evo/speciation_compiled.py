@@ -1,0 +1,276 @@
+"""Re-speciation of a steady-state run compiled with Numba: bit for bit :meth:`Speciation.respeciate`.
+
+The reference (:meth:`ss_taichi.evo.speciation.Speciation.respeciate`) reassigns every organism in population order
+to the first species whose representative is within the threshold (the original's ``reassign_species``), with a
+vectorised (organism × representative) test matrix patched after each switch. This module runs the same pass in one
+compiled call and reproduces not only its decisions but its compatibility cache: which pairs it computes, from
+whose genes (the sum of mutation-number differences runs over one genome's genes, and NumPy's pairwise summation
+makes its last bit depend on that genome), and in what order entries are overwritten. So later decisions that read
+the cache are the reference's too. ``tests/evo/test_engines.py`` compares whole runs with both.
+
+Compatibility (maze-domain.md §7.6, Table A.1), from genome ``a``'s genes against genome ``b``'s dense tables:
+``δ = c_d · (G_a + G_b − 2 M) + c_w · (Σ_matching |mutnum_a − mutnum_b|) / max(M, 1)`` with ``M`` matching genes (the
+fast path of :meth:`~ss_taichi.evo.population.PopulationStore._compat_one_many`, used when ``c_d == c_e``); other
+cases take the reference.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from ss_taichi.evo.speciation import Speciation
+
+__all__ = ["respeciate", "pairwise_sum"]
+
+_jit = numba.njit(cache=True, nogil=True)
+
+
+@_jit
+def pairwise_sum(values, start, n):
+    """NumPy's pairwise summation of ``values[start:start + n]`` (``np.add.reduce`` of float64 over a contiguous
+    axis: 8 accumulators in blocks of up to 128, halves above), bit for bit."""
+    if n < 8:
+        total = 0.0
+        for i in range(n):
+            total += values[start + i]
+        return total
+    if n <= 128:
+        r0, r1, r2, r3 = values[start], values[start + 1], values[start + 2], values[start + 3]
+        r4, r5, r6, r7 = values[start + 4], values[start + 5], values[start + 6], values[start + 7]
+        i = 8
+        while i < n - (n % 8):
+            r0 += values[start + i]
+            r1 += values[start + i + 1]
+            r2 += values[start + i + 2]
+            r3 += values[start + i + 3]
+            r4 += values[start + i + 4]
+            r5 += values[start + i + 5]
+            r6 += values[start + i + 6]
+            r7 += values[start + i + 7]
+            i += 8
+        total = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        while i < n:
+            total += values[start + i]
+            i += 1
+        return total
+    half = n // 2
+    half -= half % 8
+    return pairwise_sum(values, start, half) + pairwise_sum(values, start + half, n - half)
+
+
+@_jit
+def _compat(pos_a, b, gene_off, gene_innov, gene_mut, present, mut, glen, disjoint, mutdiff, scratch):
+    """δ of the genome at population position ``pos_a`` (its genes in ``gene_*[gene_off[pos_a]:...]``) against the
+    genome in slot ``b`` (its dense tables), summed over ``a``'s genes as the reference does."""
+    g0, g1 = gene_off[pos_a], gene_off[pos_a + 1]
+    n_genes = g1 - g0
+    n_match = 0
+    for i in range(n_genes):
+        w = gene_innov[g0 + i]
+        if present[b, w]:
+            n_match += 1
+            scratch[i] = abs(mut[b, w] - gene_mut[g0 + i])
+        else:
+            scratch[i] = 0.0
+    sum_diff = pairwise_sum(scratch, 0, n_genes)
+    unmatched = n_genes + glen[b] - 2 * n_match
+    return disjoint * unmatched + mutdiff * (sum_diff / max(n_match, 1))
+
+
+@_jit
+def _column(order, pos_of, col, gene_off, gene_innov, gene_mut, present, mut, glen, compat, disjoint, mutdiff,
+            scratch, out):
+    """``_compat_column(order, col)``: ``out[j]`` = δ(order[j], col), computing unknown entries from ``col``'s genes
+    and caching them both ways."""
+    pc = pos_of[col]
+    for j in range(order.shape[0]):
+        s = order[j]
+        v = compat[s, col]
+        if v != v:
+            v = _compat(pc, s, gene_off, gene_innov, gene_mut, present, mut, glen, disjoint, mutdiff, scratch)
+            compat[s, col] = v
+            compat[col, s] = v
+        out[j] = v
+
+
+@_jit
+def _respeciate_kernel(order, pos_of, gene_off, gene_innov, gene_mut, present, mut, glen, compat, disjoint, mutdiff,
+                       threshold, spid, sp_size, members, counts, live, n_live, sp_id, last_id):
+    """The reference's re-speciation pass on array state, in place.
+
+    Species are local indices ``k`` (the run's species in list order first, new ones appended): ``sp_id[k]``,
+    ``members[k, :counts[k]]`` (representative first), ``live[:n_live]`` the species list in order. ``spid`` and
+    ``sp_size`` are the run's arrays (by slot, by species id). Returns ``(n_live, number of species, last_id,
+    touched)`` where ``touched[k]`` marks the species whose averages must be re-estimated.
+    """
+    n = order.shape[0]
+    n_species = n_live
+    touched = np.zeros(members.shape[0], np.bool_)
+    max_genes = 0
+    for j in range(n):
+        max_genes = max(max_genes, gene_off[j + 1] - gene_off[j])
+    scratch = np.empty(max_genes + 1)
+    ok = np.zeros((n, members.shape[0]), np.bool_)  # ok[j, k]: organism j within the threshold of k's representative
+    # the initial (organism x representative) block, filled column- or row-wise like _compat_block
+    missing = np.zeros((n, n_live), np.bool_)
+    block = np.empty((n, n_live))
+    miss_rows = np.zeros(n, np.bool_)
+    miss_cols = np.zeros(n_live, np.bool_)
+    for j in range(n):
+        for c in range(n_live):
+            v = compat[order[j], members[live[c], 0]]
+            block[j, c] = v
+            if v != v:
+                missing[j, c] = True
+                miss_rows[j] = True
+                miss_cols[c] = True
+    if miss_cols.sum() <= miss_rows.sum():
+        for c in range(n_live):
+            if not miss_cols[c]:
+                continue
+            rep = members[live[c], 0]
+            pr = pos_of[rep]
+            for j in range(n):
+                if missing[j, c]:
+                    v = _compat(pr, order[j], gene_off, gene_innov, gene_mut, present, mut, glen, disjoint, mutdiff,
+                                scratch)
+                    compat[order[j], rep] = v
+                    compat[rep, order[j]] = v
+                    block[j, c] = v
+    else:
+        for j in range(n):
+            if not miss_rows[j]:
+                continue
+            s = order[j]
+            for c in range(n_live):
+                if missing[j, c]:
+                    rep = members[live[c], 0]
+                    v = _compat(j, rep, gene_off, gene_innov, gene_mut, present, mut, glen, disjoint, mutdiff,
+                                scratch)
+                    compat[s, rep] = v
+                    compat[rep, s] = v
+                    block[j, c] = v
+    cur = np.empty(n, np.int64)  # local species index of each organism
+    local_of_id = np.full(last_id + n + 2, -1, np.int64)
+    for c in range(n_live):
+        local_of_id[sp_id[live[c]]] = live[c]
+        for j in range(n):
+            ok[j, live[c]] = block[j, c] < threshold
+    for j in range(n):
+        cur[j] = local_of_id[spid[order[j]]]
+    column = np.empty(n)
+    for j in range(n):
+        first = -1
+        for c in range(n_live):
+            if ok[j, live[c]]:
+                first = live[c]
+                break
+        if first == cur[j]:
+            continue
+        slot = order[j]
+        old = cur[j]
+        was_rep = members[old, 0] == slot
+        if first < 0:  # a new species, represented by this organism
+            last_id += 1
+            first = n_species
+            n_species += 1
+            sp_id[first] = last_id
+            counts[first] = 0
+            live[n_live] = first
+            n_live += 1
+            _column(order, pos_of, slot, gene_off, gene_innov, gene_mut, present, mut, glen, compat, disjoint,
+                    mutdiff, scratch, column)
+            for r in range(n):
+                ok[r, first] = column[r] < threshold
+        # leave the old species (keeping its members' order), join the new one at the end
+        at = 0
+        while members[old, at] != slot:
+            at += 1
+        for q in range(at, counts[old] - 1):
+            members[old, q] = members[old, q + 1]
+        counts[old] -= 1
+        sp_size[sp_id[old]] -= 1
+        members[first, counts[first]] = slot
+        counts[first] += 1
+        spid[slot] = sp_id[first]
+        sp_size[sp_id[first]] += 1
+        cur[j] = first
+        if counts[old] == 0:  # dropped from the species list
+            at = 0
+            while live[at] != old:
+                at += 1
+            for q in range(at, n_live - 1):
+                live[q] = live[q + 1]
+            n_live -= 1
+        else:
+            touched[old] = True
+            if was_rep:  # its next member represents it now
+                _column(order, pos_of, members[old, 0], gene_off, gene_innov, gene_mut, present, mut, glen, compat,
+                        disjoint, mutdiff, scratch, column)
+                for r in range(n):
+                    ok[r, old] = column[r] < threshold
+        touched[first] = True
+    return n_live, n_species, last_id, touched
+
+
+def _compiled_path_applies(run) -> bool:
+    p = run.neat
+    return (p.disjoint_coeff == p.excess_coeff and not getattr(run, "_empty_writes", 0) and len(run.order) > 0
+            and run.species and all(len(run.genomes[s]) for s in run.order))
+
+
+def respeciate(run) -> None:
+    """:meth:`~ss_taichi.evo.speciation.Speciation.respeciate` of ``run`` (a steady-state run), compiled; the
+    reference where its fast compatibility path does not apply (unequal disjoint and excess coefficients, or
+    gene-less genomes)."""
+    run._ensure_dense()
+    if not _compiled_path_applies(run):
+        Speciation.respeciate(run)
+        return
+    order = np.asarray(run.order, np.int64)
+    n = len(order)
+    pos_of = np.full(run.capacity, -1, np.int64)
+    pos_of[order] = np.arange(n)
+    genomes = [run.genomes[s] for s in run.order]
+    lengths = np.fromiter((len(g) for g in genomes), np.int64, n)
+    gene_off = np.zeros(n + 1, np.int64)
+    np.cumsum(lengths, out=gene_off[1:])
+    gene_innov = np.concatenate([g.innov for g in genomes])
+    gene_mut = np.concatenate([g.mutnum for g in genomes])
+    species = run.species
+    n_old = len(species)
+    rows = n_old + n
+    members = np.zeros((rows, n + 1), np.int64)
+    counts = np.zeros(rows, np.int64)
+    for k, sp in enumerate(species):
+        counts[k] = len(sp.members)
+        members[k, : counts[k]] = sp.members
+    sp_id = np.zeros(rows, np.int64)
+    sp_id[:n_old] = [sp.id for sp in species]
+    live = np.zeros(rows, np.int64)
+    live[:n_old] = np.arange(n_old)
+    need = run.last_species_id + n + 2
+    if len(run.sp_size) < need:
+        run.sp_size = np.concatenate([run.sp_size, np.zeros(need - len(run.sp_size))])
+    p = run.neat
+    n_live, n_species, last_id, touched = _respeciate_kernel(
+        order, pos_of, gene_off, gene_innov, gene_mut, run._present, run._mut, run._glen, run.compat,
+        float(p.disjoint_coeff), float(p.mutdiff_coeff), float(run.compat_threshold), run.spid, run.sp_size,
+        members, counts, live, n_old, sp_id, int(run.last_species_id))
+    # back to Species objects: the old ones keep their identity, new ones are made like new_species() makes them
+    objects = list(species)
+    for k in range(n_old, n_species):
+        sp = run.new_species()  # ids come out in the kernel's order: last_species_id + 1, + 2, ...
+        assert sp.id == sp_id[k]
+        objects.append(sp)
+    for k, sp in enumerate(objects):
+        sp.members = members[k, : counts[k]].tolist()
+    for k in range(n_species):
+        if counts[k] == 0:
+            del run.sp_by_id[objects[k].id]
+    run.species[:] = [objects[k] for k in live[:n_live]]
+    assert run.last_species_id == last_id
+    for k in np.flatnonzero(touched):
+        if counts[k]:
+            run.estimate(objects[k])
