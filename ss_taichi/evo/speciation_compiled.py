@@ -27,36 +27,71 @@ _jit = numba.njit(cache=True, nogil=True)
 
 
 @_jit
-def pairwise_sum(values, start, n):
-    """NumPy's pairwise summation of ``values[start:start + n]`` (``np.add.reduce`` of float64 over a contiguous
-    axis: 8 accumulators in blocks of up to 128, halves above), bit for bit."""
+def _block_sum(values, start, n):
+    """NumPy's pairwise summation of at most 128 values: sequential below 8, else 8 accumulators."""
     if n < 8:
         total = 0.0
         for i in range(n):
             total += values[start + i]
         return total
+    r0, r1, r2, r3 = values[start], values[start + 1], values[start + 2], values[start + 3]
+    r4, r5, r6, r7 = values[start + 4], values[start + 5], values[start + 6], values[start + 7]
+    i = 8
+    while i < n - (n % 8):
+        r0 += values[start + i]
+        r1 += values[start + i + 1]
+        r2 += values[start + i + 2]
+        r3 += values[start + i + 3]
+        r4 += values[start + i + 4]
+        r5 += values[start + i + 5]
+        r6 += values[start + i + 6]
+        r7 += values[start + i + 7]
+        i += 8
+    total = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        total += values[start + i]
+        i += 1
+    return total
+
+
+@_jit
+def pairwise_sum(values, start, n):
+    """NumPy's pairwise summation of ``values[start:start + n]`` (``np.add.reduce`` of float64 over a contiguous
+    axis: blocks of up to 128 values, halves above, ``sum(left) + sum(right)``), bit for bit.
+
+    Above 128 values the halving runs on an explicit stack (Numba's on-disk cache mishandles recursive functions).
+    """
     if n <= 128:
-        r0, r1, r2, r3 = values[start], values[start + 1], values[start + 2], values[start + 3]
-        r4, r5, r6, r7 = values[start + 4], values[start + 5], values[start + 6], values[start + 7]
-        i = 8
-        while i < n - (n % 8):
-            r0 += values[start + i]
-            r1 += values[start + i + 1]
-            r2 += values[start + i + 2]
-            r3 += values[start + i + 3]
-            r4 += values[start + i + 4]
-            r5 += values[start + i + 5]
-            r6 += values[start + i + 6]
-            r7 += values[start + i + 7]
-            i += 8
-        total = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-        while i < n:
-            total += values[start + i]
-            i += 1
-        return total
-    half = n // 2
-    half -= half % 8
-    return pairwise_sum(values, start, half) + pairwise_sum(values, start + half, n - half)
+        return _block_sum(values, start, n)
+    depth = 64
+    frame_start = np.empty(depth, np.int64)
+    frame_n = np.empty(depth, np.int64)
+    frame_phase = np.zeros(depth, np.int64)  # 0: left half to do, 1: right half to do, 2: both done
+    frame_left = np.empty(depth)
+    frame_right = np.empty(depth)
+    frame_start[0], frame_n[0] = start, n
+    top = 1
+    value = 0.0
+    while top:
+        f = top - 1
+        m = frame_n[f]
+        half = m // 2
+        half -= half % 8
+        if m <= 128 or frame_phase[f] == 2:
+            value = _block_sum(values, frame_start[f], m) if m <= 128 else frame_left[f] + frame_right[f]
+            top -= 1
+            if top:  # hand the value to the parent frame
+                if frame_phase[top - 1] == 1:
+                    frame_left[top - 1] = value
+                else:
+                    frame_right[top - 1] = value
+            continue
+        frame_phase[f] += 1
+        frame_start[top] = frame_start[f] if frame_phase[f] == 1 else frame_start[f] + half
+        frame_n[top] = half if frame_phase[f] == 1 else m - half
+        frame_phase[top] = 0
+        top += 1
+    return value
 
 
 @_jit
@@ -214,10 +249,10 @@ def _respeciate_kernel(order, pos_of, gene_off, gene_innov, gene_mut, present, m
     return n_live, n_species, last_id, touched
 
 
-def _compiled_path_applies(run) -> bool:
+def _compiled_path_applies(run, lengths: np.ndarray) -> bool:
     p = run.neat
-    return (p.disjoint_coeff == p.excess_coeff and not getattr(run, "_empty_writes", 0) and len(run.order) > 0
-            and run.species and all(len(run.genomes[s]) for s in run.order))
+    return (p.disjoint_coeff == p.excess_coeff and not getattr(run, "_empty_writes", 0) and len(lengths) > 0
+            and bool(run.species) and bool(lengths.all()))
 
 
 def respeciate(run) -> None:
@@ -225,15 +260,15 @@ def respeciate(run) -> None:
     reference where its fast compatibility path does not apply (unequal disjoint and excess coefficients, or
     gene-less genomes)."""
     run._ensure_dense()
-    if not _compiled_path_applies(run):
+    order = np.asarray(run.order, np.int64)
+    lengths = run._glen[order]  # gene counts (the dense tables keep them)
+    if not _compiled_path_applies(run, lengths):
         Speciation.respeciate(run)
         return
-    order = np.asarray(run.order, np.int64)
     n = len(order)
     pos_of = np.full(run.capacity, -1, np.int64)
     pos_of[order] = np.arange(n)
     genomes = [run.genomes[s] for s in run.order]
-    lengths = np.fromiter((len(g) for g in genomes), np.int64, n)
     gene_off = np.zeros(n + 1, np.int64)
     np.cumsum(lengths, out=gene_off[1:])
     gene_innov = np.concatenate([g.innov for g in genomes])
@@ -241,7 +276,7 @@ def respeciate(run) -> None:
     species = run.species
     n_old = len(species)
     rows = n_old + n
-    members = np.zeros((rows, n + 1), np.int64)
+    members = np.empty((rows, n + 1), np.int64)  # only members[k, :counts[k]] is read
     counts = np.zeros(rows, np.int64)
     for k, sp in enumerate(species):
         counts[k] = len(sp.members)

@@ -1,0 +1,48 @@
+"""The compiled re-speciation's parts: NumPy's pairwise summation, and loading the compiled code from Numba's cache."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+from conftest import REPO
+
+from ss_taichi.evo.speciation_compiled import pairwise_sum
+
+
+def test_pairwise_sum_is_numpys_reduction_bit_for_bit():
+    rng = np.random.default_rng(4)
+    lengths = [*range(0, 40), 127, 128, 129, 255, 256, 257, 300, 511, 1000, 1031, 2049, 5000]
+    for t, n in enumerate(lengths * 20):
+        values = rng.standard_normal(n) * 10.0 ** rng.integers(-6, 7, n)
+        if t % 3 == 0:
+            values[rng.random(n) < 0.6] = 0.0
+        start = int(rng.integers(0, 5))
+        padded = np.concatenate([rng.standard_normal(start), values, rng.standard_normal(3)])
+        assert pairwise_sum(padded, start, n) == np.add.reduce(values), f"n = {n}"
+        assert pairwise_sum(padded, start, n) == np.add.reduce(np.stack([values, values]), axis=1)[1]
+
+
+_RUN = """
+import dataclasses
+from ss_taichi.evo.lockstep import LockstepRuns, WeightHashEvaluator
+from ss_taichi.evo.params import apply_overrides
+from ss_taichi.maze.domain import MazeDomain
+params = apply_overrides(MazeDomain().default_params("medium", "ns"), {"population_size": 30, "generations": 3})
+driver = LockstepRuns(dataclasses.replace(params, record_positions=False), WeightHashEvaluator(), root_seed=1,
+                      run_indices=[0])
+driver.run()
+run = driver.runs[0]
+print(run.births, len(run.species), run.compat_threshold, sum(len(run.genomes[s]) for s in run.order))
+"""
+
+
+def test_a_fresh_process_runs_the_compiled_engine_from_numbas_cache():
+    # the first process may compile and write the cache, the second loads it (a recursive function once crashed
+    # there); both must finish with the same run
+    outs = [subprocess.run([sys.executable, "-c", _RUN], capture_output=True, text=True, cwd=REPO, timeout=600)
+            for _ in range(2)]
+    for proc in outs:
+        assert proc.returncode == 0, proc.stderr[-2000:]
+    assert outs[0].stdout == outs[1].stdout and outs[0].stdout.split()[0] == "60"
