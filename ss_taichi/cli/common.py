@@ -97,6 +97,12 @@ def add_arch_flag(parser: argparse.ArgumentParser) -> None:
 #: The birth operators' implementations (:data:`ss_taichi.evo.neat_compiled.ENGINES`; named here so that parsing
 #: the command line does not load Numba).
 ENGINE_CHOICES = ("compiled", "reference")
+#: The maze algorithms (:data:`ss_taichi.evo.algorithms.ALGORITHMS`) and behaviour distances of ``run maze --metric``
+#: (:data:`ss_taichi.evo.novelty.METRICS`' first two), named here so that parsing the command line does not load
+#: SciPy (a refusal of a bad flag takes well under a second).
+MAZE_ALGORITHM_CHOICES = ("os", "rs", "ns", "ss", "ss-r", "ss-np", "nss", "ns-ss", "ns-lc", "ss-lc", "nss-lc",
+                          "ns-ss-lc", "ssa-lc")
+BEHAVIOUR_METRIC_CHOICES = ("euclidean", "mean_abs")
 
 
 def add_engine_flag(parser: argparse.ArgumentParser) -> None:

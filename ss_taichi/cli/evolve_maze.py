@@ -20,6 +20,8 @@ from pathlib import Path
 
 from ss_taichi import __version__
 from ss_taichi.cli.common import (
+    BEHAVIOUR_METRIC_CHOICES,
+    MAZE_ALGORITHM_CHOICES,
     add_arch_flag,
     add_engine_flag,
     add_search_flags,
@@ -50,14 +52,11 @@ RUN_FLAGS = ("maze", "algorithm", "runs", "chapter", "population_size", "generat
 
 
 def add_parser(subparsers) -> None:
-    from ss_taichi.evo.algorithms import ALGORITHMS  # noqa: PLC0415  (SciPy, NumPy import cost)
-    from ss_taichi.evo.novelty import METRICS  # noqa: PLC0415  (SciPy, NumPy import cost)
-
     p = subparsers.add_parser("maze", help="evolve maze controllers (os, rs, ns, ss, ss-r, ss-np, nss and the "
                               "multi-objective ns-ss, ns-lc, ss-lc, nss-lc, ns-ss-lc, ssa-lc)",
                               description=__doc__.splitlines()[0])
     p.add_argument("--maze", default="medium", help="authored maze name or maze file (default medium)")
-    p.add_argument("--algo", "--algorithm", dest="algorithm", default="ss", choices=ALGORITHMS,
+    p.add_argument("--algo", "--algorithm", dest="algorithm", default="ss", choices=MAZE_ALGORITHM_CHOICES,
                    help="search algorithm (default ss)")
     p.add_argument("--runs", type=int, default=10, help="independent runs advanced together (default 10)")
     p.add_argument("--seed", type=seed_value, default=None, help="root seed (default: fresh entropy, recorded)")
@@ -81,7 +80,7 @@ def add_parser(subparsers) -> None:
     g.add_argument("--n-lc", dest="n_lc", type=int, help="local competition: nearest neighbours n_LC")
     g.add_argument("--moea", choices=("nsga2", "nsga3"),
                    help="multi-objective replacement: steady-state NSGA-II (default) or NSGA-III survival")
-    g.add_argument("--metric", choices=METRICS[:2], help="behaviour distance (euclidean = thesis, mean_abs = original code)")
+    g.add_argument("--metric", choices=BEHAVIOUR_METRIC_CHOICES, help="behaviour distance (euclidean = thesis, mean_abs = original code)")
     g.add_argument("--archive-threshold", dest="archive_threshold", type=float, help="initial archive threshold")
     g.add_argument("--offspring-per-step", dest="offspring_per_step", type=int,
                    help="offspring per run per kernel launch (1 = exact steady state)")

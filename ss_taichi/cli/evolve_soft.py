@@ -45,6 +45,7 @@ from ss_taichi.cli.run_dir import (
 )
 from ss_taichi.errors import InputError
 from ss_taichi.files import atomic_write
+from ss_taichi.physics import softbody_cost
 
 __all__ = ["add_parser"]
 
@@ -124,8 +125,10 @@ def _run(args: argparse.Namespace) -> int:
         raise InputError("--max-generations", "", f"expected a non-negative integer, got {args.max_generations}")
     stored = start_run_flags(args, "soft", CHECKPOINT, _recorded_params)
     require_positive(args, "runs", "resolution")
+    refuse_beyond_memory(args.resolution, 1)  # a lattice too large for one robot, before the costly imports
     algos = _algorithms(args.algorithms)
     per_algo = [_params(args, a) for a in algos]
+    refuse_beyond_memory(args.resolution, args.runs * sum(p.population_size for p in per_algo))
     params_list = [p for p in per_algo for _ in range(args.runs)]
     config_params = {p.algorithm: _jsonable(p) for p in per_algo}
     config = {"command": "soft", "ss_taichi_version": __version__, "runs": args.runs, "algorithms": algos,
@@ -136,7 +139,7 @@ def _run(args: argparse.Namespace) -> int:
         args, CHECKPOINT, lambda s: Path("runs") / f"soft-{'+'.join(algos)}-res{args.resolution}-seed{s}",
         lambda c: (c.get("params"), c.get("runs"), c.get("model")) == (config_params, args.runs, args.model),
         config, stored)
-    start_runtime(args)
+    info = start_runtime(args)
     from ss_taichi.softbody.domain import SoftDomain  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
 
     domain = SoftDomain()
@@ -146,7 +149,43 @@ def _run(args: argparse.Namespace) -> int:
     else:
         search = domain.new_driver(params_list, evaluator, root_seed=seed, run_indices=list(range(len(params_list))))
     search.use_engine(args.engine)
+    if not info.is_gpu:
+        announce_duration(args, search.runs, info.threads)
     return _drive(args, domain, search, evaluator, config)
+
+
+#: Above this estimate (seconds) the announced run time comes with a warning.
+LONG_RUN_SECONDS = 3600.0
+
+
+def refuse_beyond_memory(resolution: int, robots: int) -> None:
+    """Refuse (``--res``) a run whose ``robots`` robots of ``resolution³`` voxels, simulated in one launch, need
+    more memory than is available (:func:`ss_taichi.physics.softbody_cost.estimate_bytes`; no check where the
+    available memory is unknown)."""
+    available = softbody_cost.available_memory()
+    needed = softbody_cost.estimate_bytes(resolution, robots)
+    if available is not None and needed > available:
+        raise InputError("--res", "", f"a launch of {robots} robot{'s' if robots > 1 else ''} of {resolution}³ "
+                         f"voxels needs about {_gib(needed)} of memory, more than the {_gib(available)} available; "
+                         "lower --res, --population or --runs")
+
+
+def _gib(n_bytes: int) -> str:
+    return f"{n_bytes / 2**30:,.1f} GiB"
+
+
+def announce_duration(args: argparse.Namespace, runs, threads: int | None) -> None:
+    """One stderr line with the estimated wall time of the generations left (``runs``: the driver's runs, with
+    ``params`` and ``generation``), a warning when above :data:`LONG_RUN_SECONDS`
+    (:func:`ss_taichi.physics.softbody_cost.estimate_seconds`, every robot a full lattice: an upper bound)."""
+    episodes = sum(max(0, r.params.generations - r.generation) * r.params.population_size for r in runs)
+    seconds = softbody_cost.estimate_seconds(episodes, args.resolution, softbody_cost.episode_steps(args.model),
+                                             softbody_cost.cpu_cores(threads))
+    line = (f"estimated run time: at most about {softbody_cost.describe_duration(seconds)} on this machine "
+            f"({episodes:,} robot-episodes of up to {args.resolution}³ voxels)")
+    if seconds > LONG_RUN_SECONDS:
+        line += "; warning: more than an hour (stop early with --max-generations, continue with --resume)"
+    print(line, file=sys.stderr)
 
 
 def _recorded_params(config: dict) -> dict:
