@@ -6,13 +6,14 @@ import argparse
 import json
 import math
 import sys
+from contextlib import contextmanager
 
 from ss_taichi import runtime
-from ss_taichi.errors import InputError, OutputError
+from ss_taichi.errors import InputError, OutputError, flag_of
 from ss_taichi.runtime import ARCHES
 
 __all__ = ["OneLineErrorParser", "build_dispatcher", "dispatch", "add_arch_flag", "start_runtime", "print_json",
-           "parse_int_range", "require_positive", "add_search_flags", "parse_overrides",
+           "parse_int_range", "require_positive", "add_search_flags", "parse_overrides", "override_key", "set_items_named",
            "at_least_one", "seed_value"]
 
 
@@ -188,3 +189,22 @@ def parse_overrides(items: list[str]) -> dict:
             value = raw
         out[name.strip()] = value
     return out
+
+
+def override_key(name: str) -> str:
+    """The parameter field a ``--set NAME=VALUE`` item sets (``mutate-add-node-prob`` and
+    ``neat.mutate_add_node_prob`` -> ``mutate_add_node_prob``)."""
+    return name.replace("-", "_").removeprefix("neat.")
+
+
+@contextmanager
+def set_items_named(overrides: dict):
+    """Inside, an :class:`InputError` about a parameter that ``overrides`` (:func:`parse_overrides`) set names
+    ``--set NAME``, the flag the user typed, rather than the parameter's own flag (which may not exist)."""
+    try:
+        yield
+    except InputError as error:
+        given = {flag_of(override_key(name)): name for name in overrides}
+        if error.source not in given:
+            raise
+        raise InputError(f"--set {given[error.source]}", error.where, error.message) from None

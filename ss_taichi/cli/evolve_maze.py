@@ -29,6 +29,7 @@ from ss_taichi.cli.common import (
     print_json,
     require_positive,
     seed_value,
+    set_items_named,
     start_runtime,
 )
 from ss_taichi.cli.run_dir import (
@@ -106,7 +107,9 @@ def _params(args: argparse.Namespace, maze):
 
     params = MazeDomain().default_params(maze, args.algorithm, chapter=args.chapter)
     params = apply_overrides(params, args)
-    params = apply_overrides(params, parse_overrides(args.overrides))
+    overrides = parse_overrides(args.overrides)
+    with set_items_named(overrides):
+        params = apply_overrides(params, overrides)
     if args.no_positions:
         params = dataclasses.replace(params, record_positions=False)
     return params

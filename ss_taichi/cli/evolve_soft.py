@@ -33,6 +33,7 @@ from ss_taichi.cli.common import (
     print_json,
     require_positive,
     seed_value,
+    set_items_named,
     start_runtime,
 )
 from ss_taichi.cli.run_dir import (
@@ -113,7 +114,8 @@ def _params(args: argparse.Namespace, algorithm: str):
     overrides = parse_overrides(args.overrides)
     if "algorithm" in overrides:
         raise InputError("--set", "algorithm", "use --algo")
-    return apply_overrides(params, overrides, validate_soft)
+    with set_items_named(overrides):
+        return apply_overrides(params, overrides, validate_soft)
 
 
 def _jsonable(obj) -> dict:

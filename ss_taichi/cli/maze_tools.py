@@ -28,7 +28,7 @@ def add_parser(subparsers) -> None:
     sub = parser.add_subparsers(dest="mazes_command", metavar="ACTION", required=True)
 
     path = sub.add_parser("path", help="shortest start-to-goal path (A*, the thesis' maze complexity)")
-    path.add_argument("maze", help="authored maze name (medium, hard, very_hard, extremely_hard) or a maze file")
+    path.add_argument("maze", metavar="MAZE", help="authored maze name (medium, hard, very_hard, extremely_hard) or a maze file")
     path.add_argument("--clearance", type=float, default=None,
                       help="minimum distance of grid points from walls (default 0.75; see docs/maze.md)")
     path.add_argument("--metric", choices=METRICS, default="chebyshev",
@@ -89,7 +89,7 @@ def add_parser(subparsers) -> None:
     tour.set_defaults(func=_tournament)
 
     show = sub.add_parser("show", help="draw a maze (with its A* path) as PNG")
-    show.add_argument("maze", help="maze name or file")
+    show.add_argument("maze", metavar="MAZE", help="maze name or file")
     show.add_argument("--out", type=Path, required=True, help="PNG file to write")
     show.set_defaults(func=_show)
 
@@ -101,7 +101,7 @@ def _path(args: argparse.Namespace) -> int:
     clearance = DEFAULT_CLEARANCE if args.clearance is None else args.clearance
     if not clearance > 0:
         raise InputError("--clearance", "", f"expected a positive number, got {clearance}")
-    maze = resolve_maze(args.maze)
+    maze = resolve_maze(args.maze, "MAZE")
     result = shortest_path(maze, clearance, args.metric)
     length = result.length if result.solvable else None
     if args.json:
@@ -152,7 +152,7 @@ def _show(args: argparse.Namespace) -> int:
     from ss_taichi.maze.instances import resolve_maze  # noqa: PLC0415  (NumPy import cost)
     from ss_taichi.maze.plot import save_maze_png  # noqa: PLC0415  (NumPy import cost)
 
-    maze = resolve_maze(args.maze)
+    maze = resolve_maze(args.maze, "MAZE")
     result = shortest_path(maze)
     save_maze_png(maze, args.out, path=result.path, title=f"{maze.name}: A* length {result.length:g}")
     print(f"wrote {args.out}")
@@ -188,6 +188,7 @@ def _select(args: argparse.Namespace) -> int:
 
 def _tournament(args: argparse.Namespace) -> int:
     from ss_taichi.evo.algorithms import ALGORITHMS  # noqa: PLC0415  (SciPy, NumPy import cost)
+    from ss_taichi.maze.instances import load_maze  # noqa: PLC0415  (NumPy import cost)
     from ss_taichi.maze.selection import tournament  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
 
     require_positive(args, "runs", "checkpoint_every")
@@ -198,6 +199,8 @@ def _tournament(args: argparse.Namespace) -> int:
     files = sorted(p for p in args.mazes.glob("*.txt")) if args.mazes.is_dir() else []
     if not files:
         raise InputError(args.mazes, "", "no maze files (*.txt) in this folder")
+    for file in files:  # a malformed maze is refused before the runtime starts
+        load_maze(file)
     start_runtime(args)
     try:
         tournament(algos, files, args.runs, args.seed, args.out, overrides=parse_overrides(args.overrides),

@@ -27,15 +27,16 @@ def add_parser(subparsers) -> None:
 
 def _replay(args: argparse.Namespace) -> int:
     from ss_taichi.maze.evaluate import N_OUTPUTS, N_SENSORS, MazeEvaluator  # noqa: PLC0415  (NumPy import cost)
-    from ss_taichi.maze.instances import episode_steps_for, resolve_maze  # noqa: PLC0415  (NumPy import cost)
+    from ss_taichi.maze.instances import MAX_EPISODE_STEPS, episode_steps_for, resolve_maze  # noqa: PLC0415  (NumPy import cost)
     from ss_taichi.networks import Network  # noqa: PLC0415  (NumPy import cost)
 
     maze = resolve_maze(args.maze)
     network = Network.load(args.network)
     network.check_interface(N_SENSORS, N_OUTPUTS, source=args.network)
     steps = episode_steps_for(maze) if args.steps is None else args.steps
-    if steps < 0:
-        raise InputError("--steps", "", f"expected a non-negative integer, got {steps}")
+    if not 0 <= steps <= MAX_EPISODE_STEPS:
+        raise InputError("--steps", "", f"expected an integer in [0, {MAX_EPISODE_STEPS}] (the kernel's int32 step "
+                         f"counter), got {steps}")
     start_runtime(args)
     evaluator = MazeEvaluator([maze], [steps], sensor_layout=args.sensor_layout, round_weights=args.round_weights)
     rollout = evaluator.evaluate([network], 0, record_trajectory=True)

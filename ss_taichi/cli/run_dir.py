@@ -15,7 +15,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from ss_taichi.cli.common import parse_overrides
+from ss_taichi.cli.common import override_key, parse_overrides
 from ss_taichi.errors import InputError
 from ss_taichi.files import DirectoryLock, atomic_write, check_output_dir
 
@@ -120,7 +120,7 @@ def _refuse_contradictions(args: argparse.Namespace, stored: dict, recorded: dic
         if _as_json(given) != recorded[dest]:
             _contradiction(flag, recorded[dest], out)
     for name, value in parse_overrides(args.overrides or []).items():
-        key = name.replace("-", "_").removeprefix("neat.")
+        key = override_key(name)
         have = params.get(key, (params.get("neat") or {}).get(key, _MISSING))
         if have is not _MISSING and _as_json(value) != have:
             _contradiction(f"--set {name}", have, out)

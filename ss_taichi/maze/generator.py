@@ -21,6 +21,7 @@ maze is always solvable. :func:`generate_maze` still checks it with A* at the ro
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,8 +45,9 @@ class GeneratorParams:
     cell: float = 25.0
 
     def __post_init__(self) -> None:
-        if self.cell <= 2 * ROBOT_RADIUS:
-            raise ValueError(f"cell must exceed the robot diameter {2 * ROBOT_RADIUS:g}, got {self.cell:g}")
+        if not 2 * ROBOT_RADIUS < self.cell < math.inf:  # NaN and infinity included
+            raise ValueError(f"cell must be a finite number above the robot diameter {2 * ROBOT_RADIUS:g}, got "
+                             f"{self.cell:g}")
         if self.size < 2 * self.cell:
             raise ValueError("size must hold at least 2 x 2 cells")
 

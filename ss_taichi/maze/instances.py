@@ -30,6 +30,7 @@ __all__ = [
     "GENERATED_EPISODE_STEPS",
     "MAZE_DIR",
     "MAX_COORDINATE",
+    "MAX_EPISODE_STEPS",
     "Maze",
     "parse_maze",
     "load_maze",
@@ -54,6 +55,8 @@ MAZE_DIR = Path(__file__).resolve().parents[2] / "mazes"
 #: Largest coordinate or heading magnitude a maze file may hold: the kernel computes in float32, where squared
 #: distances of larger values lose all precision (the authored mazes span about 300 units).
 MAX_COORDINATE = 1e6
+#: Longest episode: the raycaster kernel counts steps in int32 (``physics.maze_raycaster.pack_mazes``).
+MAX_EPISODE_STEPS = 2**31 - 1
 
 _NUMBER = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?$")
 
@@ -220,9 +223,10 @@ def load_maze(path: str | Path, *, name: str | None = None) -> Maze:
     return parse_maze(text, source=str(path), name=name or path.stem)
 
 
-def resolve_maze(name_or_file: str | Path) -> Maze:
+def resolve_maze(name_or_file: str | Path, flag: str = "--maze") -> Maze:
     """Load an authored maze by name (``medium``, ``hard``, ``very_hard``, ``extremely_hard``;
-    dashes accepted) or a maze file by path."""
+    dashes accepted) or a maze file by path (an unknown name is an :class:`InputError` naming ``flag``, the
+    command-line flag or argument it came from; a bad file names the file)."""
     text = str(name_or_file)
     key = text.replace("-", "_")
     if key in AUTHORED_MAZES and not Path(text).is_file():
@@ -230,7 +234,8 @@ def resolve_maze(name_or_file: str | Path) -> Maze:
     path = Path(text)
     if path.is_file() or path.suffix or "/" in text:
         return load_maze(path)
-    raise InputError(text, "", f"unknown maze: expected one of {', '.join(AUTHORED_MAZES)} or a maze file path")
+    raise InputError(flag, "", f"unknown maze {text!r}: expected one of {', '.join(AUTHORED_MAZES)} or a maze "
+                     "file path")
 
 
 def episode_steps_for(maze: Maze) -> int:

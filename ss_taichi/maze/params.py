@@ -17,10 +17,13 @@ import numpy as np
 from ss_taichi.errors import InputError, require
 from ss_taichi.evo.algorithms import ALGORITHMS, MULTI_OBJECTIVE
 from ss_taichi.evo.params import SteadyStateParams, validate_steady_state
+from ss_taichi.maze.instances import MAX_EPISODE_STEPS
 
 __all__ = ["SearchParams", "MAZES", "defaults_for", "validate", "objective_fitness"]
 
 MAZES = ("medium", "hard", "very_hard", "extremely_hard", "generated")
+#: Most robots of one kernel launch (the raycaster indexes its batch in int32).
+MAX_BATCH = 2**31 - 1
 
 
 @dataclass(frozen=True)
@@ -47,8 +50,11 @@ def objective_fitness(distance, max_fitness: float = SearchParams.OBJECTIVE_OFFS
 
 def validate(p: SearchParams) -> SearchParams:
     """Raise :class:`InputError` (source = the flag) for out-of-range or inconsistent values; return ``p``."""
-    require(isinstance(p.episode_steps, int) and p.episode_steps > 0, "episode_steps",
-            f"must be a positive integer, got {p.episode_steps!r}")
+    require(isinstance(p.episode_steps, int) and 0 < p.episode_steps <= MAX_EPISODE_STEPS, "episode_steps",
+            f"must be a positive integer <= {MAX_EPISODE_STEPS} (the kernel's int32 step counter), got "
+            f"{p.episode_steps!r}")
+    require(not isinstance(p.population_size, int) or p.population_size <= MAX_BATCH, "population_size",
+            f"must be <= {MAX_BATCH} (the kernel's int32 robot index), got {p.population_size!r}")
     return validate_steady_state(p)
 
 
