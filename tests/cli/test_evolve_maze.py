@@ -61,7 +61,7 @@ def test_same_seed_same_results_and_resume_equals_uninterrupted(taichi_cpu, tmp_
 @pytest.mark.parametrize("extra, flag", [
     (["--n-ss", "50"], "--n-ss"),
     (["--lam", "1.5"], "--lam"),
-    (["--set", "no_such_parameter=3"], "--no-such-parameter"),
+    (["--set", "no_such_parameter=3"], "--set no_such_parameter:"),  # the flag typed, not one that does not exist
     (["--runs", "0"], "--runs"),
 ])
 def test_bad_parameters_are_one_line_errors(taichi_cpu, tmp_path, capsys, extra, flag):

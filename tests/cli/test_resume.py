@@ -24,7 +24,9 @@ def snapshot(directory):
 
 
 def one_error_line(capsys) -> str:
-    err = capsys.readouterr().err
+    """The one line on stderr (besides ``run soft``'s announced run time, printed before the run starts)."""
+    err = "".join(line for line in capsys.readouterr().err.splitlines(keepends=True)
+                  if not line.startswith("estimated run time: "))
     assert err.count("\n") == 1 and "Traceback" not in err, err
     return err.strip()
 
