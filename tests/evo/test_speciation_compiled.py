@@ -8,7 +8,7 @@ import sys
 import numpy as np
 from conftest import REPO
 
-from ss_taichi.evo.speciation_compiled import pairwise_sum
+from ss_taichi.evo.numpy_sums import pairwise_sum
 
 
 def test_pairwise_sum_is_numpys_reduction_bit_for_bit():
