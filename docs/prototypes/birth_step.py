@@ -11,8 +11,9 @@ weight mutation (a perturbation or replacement of every gene with the maze code'
 * **Numba, batched**: that kernel's arithmetic in one Numba call over the same B births and pre-drawn uniforms.
 
 Run: ``python docs/prototypes/birth_step.py`` (one thread; ~1 minute). Prints microseconds per birth.
-``python docs/prototypes/birth_step.py --first-use`` instead times the engine's first births in a fresh process:
-with ``--first-use --cold`` after deleting Numba's cache of the engine (the first run after install).
+``python docs/prototypes/birth_step.py --first-use`` instead times a small run's first births and re-speciations in
+a fresh process; with ``--first-use --cold`` after deleting Numba's cache of the engine (the first run after
+install).
 """
 
 
@@ -116,21 +117,28 @@ def time_batched(kernel, n_genes: int, batch: int) -> float:
 
 
 def time_first_use(cold: bool) -> None:
-    """Seconds of the first crossover and mutations in this process (compiling them, or loading Numba's cache)."""
-    from ss_taichi.evo import neat_compiled as engine
-    from ss_taichi.evo.neat import InnovationTracker
+    """Seconds of a small steady-state run's first births and re-speciations in this process (compiling the
+    engine, or loading Numba's cache), against the same run once compiled."""
+    import dataclasses
+
+    from ss_taichi.evo import neat_compiled
+    from ss_taichi.evo.lockstep import LockstepRuns, WeightHashEvaluator
+    from ss_taichi.evo.params import apply_overrides
+    from ss_taichi.maze.domain import MazeDomain
 
     if cold:
-        for path in Path(engine.__file__).parent.glob("__pycache__/*.nb[ic]"):
+        for path in Path(neat_compiled.__file__).parent.glob("__pycache__/*.nb[ic]"):
             path.unlink()
-    rng = np.random.default_rng(0)
-    genome = spawn_genome(seed_genome(Layout()), rng)
-    tracker = InnovationTracker.for_seed(genome)
-    began = time.perf_counter()
-    child = engine.crossover(genome, genome, rng, average=False)
-    engine.mutate(child, tracker, rng, NeatParams(mutate_add_node_prob=0.0, mutate_add_link_prob=1.0))
-    engine.mutate(child, tracker, rng, NeatParams(mutate_add_node_prob=0.0, mutate_add_link_prob=0.0))
-    print(f"first births ({'compiling' if cold else 'from the cache, if any'}): {time.perf_counter() - began:.2f} s")
+    params = apply_overrides(MazeDomain().default_params("medium", "ns"), {"population_size": 30, "generations": 3})
+    params = dataclasses.replace(params, record_positions=False)
+    seconds = []
+    for _ in range(2):
+        driver = LockstepRuns(params, WeightHashEvaluator(), root_seed=1, run_indices=[0])
+        began = time.perf_counter()
+        driver.run()
+        seconds.append(time.perf_counter() - began)
+    print(f"a 90-birth run: first {seconds[0]:.2f} s ({'compiling' if cold else 'from the cache, if any'}), "
+          f"then {seconds[1]:.2f} s: the first use costs {seconds[0] - seconds[1]:.2f} s")
 
 
 def main() -> None:

@@ -36,6 +36,7 @@ def add_parser(subparsers) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from ss_taichi.evo.engine_warm_up import compile_engine  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
     from ss_taichi.evo.lockstep import WeightHashEvaluator  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
     from ss_taichi.evo.params import apply_overrides  # noqa: PLC0415  (SciPy, NumPy import cost)
     from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
@@ -49,6 +50,7 @@ def _run(args: argparse.Namespace) -> int:
                                       "stop_at_solution": False})
     params = dataclasses.replace(params, record_positions=False)
     info = start_runtime(args)
+    compile_engine()  # untimed: Numba compiles the engine (or loads its cache) here, not inside the timing
     if args.fake_evaluator:  # the driver alone: a cheap deterministic stand-in whose goal is never reached
         evaluator = WeightHashEvaluator(goal=(299.0, 1.0), radius=0.5)
     else:

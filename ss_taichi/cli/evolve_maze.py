@@ -116,6 +116,7 @@ def _params(args: argparse.Namespace, maze):
 
 
 def _run(args: argparse.Namespace) -> int:
+    from ss_taichi.evo.engine_warm_up import EngineWarmUp  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
     from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
     from ss_taichi.maze.instances import resolve_maze  # noqa: PLC0415  (NumPy import cost)
 
@@ -137,10 +138,11 @@ def _run(args: argparse.Namespace) -> int:
     evaluator = MazeDomain().evaluator([maze], params, {"sensor_layout": args.sensor_layout,
                                                         "round_weights": args.round_weights})
     driver = _make_driver(args, params, evaluator, seed)
-    driver.use_engine(args.engine)
+    warm_up = EngineWarmUp(driver, args.engine)  # the reference engine until the compiled one is ready
     try:
-        return _drive(args, params, driver, maze, config)
+        return _drive(args, params, driver, maze, config, warm_up)
     finally:
+        warm_up.close()
         if hasattr(driver, "close"):
             driver.close()
 
@@ -158,7 +160,7 @@ def _make_driver(args, params, evaluator, seed: int):
                              workers=args.workers)
 
 
-def _drive(args, params, driver, maze, config: dict) -> int:
+def _drive(args, params, driver, maze, config: dict, warm_up) -> int:
     from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
 
     bar = _progress(args.runs * params.max_evaluations, driver.evaluations, disable=args.no_progress,
@@ -175,6 +177,7 @@ def _drive(args, params, driver, maze, config: dict) -> int:
     try:
         while (args.max_rounds is None or rounds < args.max_rounds) and driver.step():
             rounds += 1
+            warm_up.poll()
             _show(bar, driver)
             if time.monotonic() - last_checkpoint >= args.checkpoint_every:
                 checkpoint()

@@ -142,6 +142,7 @@ def _run(args: argparse.Namespace) -> int:
         lambda c: (c.get("params"), c.get("runs"), c.get("model")) == (config_params, args.runs, args.model),
         config, stored)
     info = start_runtime(args)
+    from ss_taichi.evo.engine_warm_up import EngineWarmUp  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
     from ss_taichi.softbody.domain import SoftDomain  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
 
     domain = SoftDomain()
@@ -150,10 +151,13 @@ def _run(args: argparse.Namespace) -> int:
         search = load_checkpoint(args.out / CHECKPOINT, lambda state: domain.resume_driver(state, evaluator))
     else:
         search = domain.new_driver(params_list, evaluator, root_seed=seed, run_indices=list(range(len(params_list))))
-    search.use_engine(args.engine)
     if not info.is_gpu:
         announce_duration(args, search.runs, info.threads)
-    return _drive(args, domain, search, evaluator, config)
+    warm_up = EngineWarmUp(search, args.engine)  # the reference engine until the compiled one is ready
+    try:
+        return _drive(args, domain, search, evaluator, config, warm_up)
+    finally:
+        warm_up.close()
 
 
 #: Above this estimate (seconds) the announced run time comes with a warning.
@@ -196,7 +200,7 @@ def _recorded_params(config: dict) -> dict:
     return next(iter(per_algorithm.values()), {}) if isinstance(per_algorithm, dict) else {}
 
 
-def _drive(args, domain, search, evaluator, config: dict) -> int:
+def _drive(args, domain, search, evaluator, config: dict, warm_up) -> int:
     total = max(r.params.generations for r in search.runs)
     done = min(r.generation for r in search.runs)
     bar = _progress(total, done, disable=args.no_progress, desc=f"soft res{args.resolution} {args.algorithms}")
@@ -214,6 +218,7 @@ def _drive(args, domain, search, evaluator, config: dict) -> int:
         while not search.done and (args.max_generations is None or steps < args.max_generations):
             search.step(evaluator)
             steps += 1
+            warm_up.poll()
             checkpoint()
             rate = (search.evaluations - evals0) / max(time.perf_counter() - began, 1e-9)
             best = max(r.best_fitness for r in search.runs)

@@ -42,3 +42,4 @@ def get_engine(name: str) -> Engine:
         return ENGINES[name]
     except KeyError:
         raise ValueError(f"unknown engine {name!r}; expected one of {', '.join(ENGINE_NAMES)}") from None
+
