@@ -148,12 +148,12 @@ def parse_int_range(text: str) -> tuple[int, int]:
 
 
 def require_positive(args: argparse.Namespace, *names: str) -> None:
-    """Raise ``InputError("--name", ...)`` unless every named flag is a positive number."""
+    """Raise ``InputError("--name", ...)`` unless every named flag is a positive (finite) number."""
 
     for name in names:
         value = getattr(args, name)
-        if not value > 0:
-            kind = "integer" if isinstance(value, int) else "number"
+        if not (value > 0 and math.isfinite(value)):
+            kind = "integer" if isinstance(value, int) else "finite number"
             raise InputError("--" + name.replace("_", "-"), "", f"expected a positive {kind}, got {value}")
 
 

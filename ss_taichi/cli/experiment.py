@@ -14,7 +14,7 @@ import signal
 import sys
 from pathlib import Path
 
-from ss_taichi.cli.common import add_arch_flag
+from ss_taichi.cli.common import add_arch_flag, require_positive
 from ss_taichi.errors import InputError
 from ss_taichi.files import check_output_dir
 
@@ -65,10 +65,8 @@ def _run(args: argparse.Namespace) -> int:
     from ss_taichi.experiment.runner import plan_batches, run_experiment  # noqa: PLC0415  (NumPy import cost)
     from ss_taichi.experiment.store import STORE_NAME, Store  # noqa: PLC0415  (NumPy import cost)
 
-    for name in ("batch_runs", "ray_workers", "checkpoint_every"):
-        value = getattr(args, name)
-        if value is not None and not value > 0:
-            raise InputError("--" + name.replace("_", "-"), "", f"expected a positive number, got {value}")
+    require_positive(args, *(name for name in ("batch_runs", "ray_workers", "checkpoint_every")
+                             if getattr(args, name) is not None))
     check_output_dir(args.out, "--out")
     exp = load_experiment(args.file, runs=args.runs)
     cells = _subset(exp.cells, "instance", args.instances, "--instances")

@@ -178,7 +178,7 @@ def validate_steady_state(p: SteadyStateParams) -> SteadyStateParams:
     need(bounds_ok, "behaviour_bounds",
          f"expected ((x0, x1), (y0, y1)) with x0 < x1 and y0 < y1, got {p.behaviour_bounds!r}")
     need(isinstance(p.offspring_per_step, int) and 1 <= p.offspring_per_step <= p.population_size,
-         "offspring_per_step", f"must be an integer in [1, population_size ({p.population_size})], "
+         "offspring_per_step", f"must be an integer in [1, {flag_of('population_size')} ({p.population_size})], "
          f"got {p.offspring_per_step!r}")
     need(isinstance(p.n_lc, int) and p.n_lc >= 1, "n_lc", f"must be an integer >= 1, got {p.n_lc!r}")
     need(p.periodic_rescore in (True, False), "periodic_rescore",

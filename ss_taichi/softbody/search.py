@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ss_taichi.errors import require
+from ss_taichi.errors import flag_of, require
 from ss_taichi.evo import nsga2
 from ss_taichi.evo.engines import ENGINES
 from ss_taichi.evo.generational import GenerationalNEAT, GenerationalParams, soft_neat_params
@@ -142,7 +142,7 @@ def validate_soft(p: SoftSearchParams) -> SoftSearchParams:
     integer("archive_lower_after", 1)
     integer("archive_raise_above", 0)
     need(p.n_ss <= p.k_ss, "n_ss", f"must be <= k_ss ({p.k_ss})")
-    need(p.k_ss <= p.population_size, "k_ss", f"must be <= population_size ({p.population_size})")
+    need(p.k_ss <= p.population_size, "k_ss", f"must be <= {flag_of('population_size')} ({p.population_size})")
     need(0.0 <= p.lam <= 1.0, "lam", f"must be in [0, 1], got {p.lam!r}")
     need(p.nss_normalise in ("none", "running_max"), "nss_normalise",
          f"expected none or running_max, got {p.nss_normalise!r}")

@@ -153,6 +153,8 @@ CASES = [
     ("experiment-batch-runs-zero", [*EXPERIMENT, "--batch-runs", "0"], {"x.toml": experiment()}, "--batch-runs"),
     ("experiment-checkpoint-nan", [*EXPERIMENT, "--checkpoint-every", "nan"], {"x.toml": experiment()},
      "--checkpoint-every"),
+    ("experiment-checkpoint-inf", [*EXPERIMENT, "--checkpoint-every", "inf"], {"x.toml": experiment()},
+     "--checkpoint-every"),
     ("experiment-unknown-instance", [*EXPERIMENT, "--instances", "hard"], {"x.toml": experiment()}, "--instances"),
     # command-line values of the evolution commands
     ("maze-runs-zero", [*MAZE, "--runs", "0"], {}, "--runs"),
@@ -171,6 +173,7 @@ CASES = [
     ("maze-archive-threshold-negative", [*MAZE, "--algo", "ns", "--archive-threshold", "-1"], {},
      "--archive-threshold"),
     ("maze-checkpoint-every-nan", [*MAZE, "--checkpoint-every", "nan"], {}, "--checkpoint-every"),
+    ("maze-checkpoint-every-inf", [*MAZE, "--checkpoint-every", "inf"], {}, "--checkpoint-every"),
     ("maze-workers-zero", [*MAZE, "--workers", "0"], {}, "--workers"),
     ("maze-max-rounds-negative", [*MAZE, "--max-rounds", "-1"], {}, "--max-rounds"),
     ("maze-seed-negative", [*MAZE, "--seed", "-1"], {}, "--seed"),

@@ -138,7 +138,7 @@ def test_defaults_follow_thesis_tables():
     ({"population_size": 0}, "--population", "positive"),  # the flag users type (issue 21)
     ({"metric": "manhattan"}, "--metric", "euclidean"),
     ({"mutate_add_node_prob": 2.0}, "--mutate-add-node-prob", "probability"),
-    ({"offspring_per_step": 0}, "--offspring-per-step", "[1, population_size"),
+    ({"offspring_per_step": 0}, "--offspring-per-step", "[1, --population"),
     ({"bogus": 1}, "--bogus", "unknown parameter"),
     ({"behaviour_bounds": (1, 2)}, "--behaviour-bounds", "x0 < x1"),
     ({"behaviour_bounds": ((0, 1), (5, 5))}, "--behaviour-bounds", "x0 < x1"),
