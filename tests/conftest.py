@@ -1,4 +1,6 @@
-"""Shared fixtures. The Taichi runtime is started once per session through ss_taichi.runtime."""
+"""Shared fixtures. The Taichi runtime is started once per session through ss_taichi.runtime; the compiled NEAT
+engine is compiled (or loaded from Numba's cache) once at the start, so that the commands tests run in child
+processes find the cache warm instead of each compiling it."""
 
 from __future__ import annotations
 
@@ -23,6 +25,15 @@ def taichi_cpu():
     if info is None or info.is_gpu:
         info = runtime.init("cpu")
     return info
+
+
+@pytest.fixture(scope="session", autouse=True)
+def compiled_engine():
+    """Fill Numba's on-disk cache of the compiled engine before any test (a fresh clone compiles it here, once)."""
+    from ss_taichi.evo.engine_warm_up import cache_is_warm, compile_engine
+
+    compile_engine()
+    assert cache_is_warm()
 
 
 @pytest.fixture

@@ -18,7 +18,7 @@ from ss_taichi.evo.engines import get_engine
 from ss_taichi.evo.lockstep import LockstepRuns, WeightHashEvaluator
 from ss_taichi.evo.params import SteadyStateParams
 
-__all__ = ["COMPILED_MODULES", "EngineWarmUp", "compile_engine"]
+__all__ = ["COMPILED_MODULES", "EngineWarmUp", "cache_is_warm", "compile_engine"]
 
 
 #: The modules whose Numba functions the compiled engine uses (their on-disk cache is what a warm-up fills).
@@ -35,7 +35,7 @@ def _compiled_functions() -> list:
     return list(seen.values())
 
 
-def _cache_is_warm() -> bool:
+def cache_is_warm() -> bool:
     """True when every compiled function has a Numba cache index newer than its source (then nothing compiles;
     Numba's cache locations are read from the dispatchers, and anything unexpected counts as cold)."""
     try:
@@ -66,7 +66,7 @@ class EngineWarmUp:
         self.driver = driver
         self.engine = get_engine(engine).name
         self.child: subprocess.Popen | None = None
-        if self.engine == "compiled" and not _cache_is_warm():
+        if self.engine == "compiled" and not cache_is_warm():
             self.child = subprocess.Popen([sys.executable, "-m", "ss_taichi.evo.engine_warm_up"], stdin=subprocess.DEVNULL,
                                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             driver.use_engine("reference")

@@ -29,16 +29,16 @@ class _Child:
 
 
 def test_a_warm_cache_or_the_reference_engine_starts_nothing(monkeypatch):
-    monkeypatch.setattr(engine_warm_up, "_cache_is_warm", lambda: True)
+    monkeypatch.setattr(engine_warm_up, "cache_is_warm", lambda: True)
     driver = _Driver()
     assert EngineWarmUp(driver, "compiled").child is None and driver.engines == ["compiled"]
-    monkeypatch.setattr(engine_warm_up, "_cache_is_warm", lambda: False)
+    monkeypatch.setattr(engine_warm_up, "cache_is_warm", lambda: False)
     driver = _Driver()
     assert EngineWarmUp(driver, "reference").child is None and driver.engines == ["reference"]
 
 
 def test_a_cold_cache_compiles_in_a_child_and_the_driver_switches_when_it_is_done(monkeypatch):
-    monkeypatch.setattr(engine_warm_up, "_cache_is_warm", lambda: False)
+    monkeypatch.setattr(engine_warm_up, "cache_is_warm", lambda: False)
     driver = _Driver()
     warm = EngineWarmUp(driver, "compiled")  # a real child: it compiles (or loads) the engine and exits 0
     assert driver.engines == ["reference"]
@@ -50,7 +50,7 @@ def test_a_cold_cache_compiles_in_a_child_and_the_driver_switches_when_it_is_don
 
 
 def test_a_failed_child_keeps_the_reference_engine_and_says_so_once(monkeypatch, capsys):
-    monkeypatch.setattr(engine_warm_up, "_cache_is_warm", lambda: True)
+    monkeypatch.setattr(engine_warm_up, "cache_is_warm", lambda: True)
     driver = _Driver()
     warm = EngineWarmUp(driver, "compiled")
     warm.child = _Child(None)
