@@ -42,6 +42,7 @@ from ss_taichi.cli.run_dir import (
 )
 from ss_taichi.errors import InputError
 from ss_taichi.files import atomic_write
+from ss_taichi.physics.softbody_cost import available_memory
 
 __all__ = ["add_parser"]
 
@@ -126,6 +127,7 @@ def _run(args: argparse.Namespace) -> int:
     require_positive(args, "runs", "workers", "checkpoint_every")
     maze = resolve_maze(args.maze)
     params = _params(args, maze)
+    _refuse_beyond_memory(args.runs, params)
     config = {"command": "maze", "ss_taichi_version": __version__, "runs": args.runs,
               "maze": maze.name, "maze_source": str(maze.source), "sensor_layout": args.sensor_layout,
               "round_weights": args.round_weights, "arch": args.arch, "params": _jsonable(params),
@@ -145,6 +147,18 @@ def _run(args: argparse.Namespace) -> int:
         warm_up.close()
         if hasattr(driver, "close"):
             driver.close()
+
+
+def _refuse_beyond_memory(runs: int, params) -> None:
+    """Refuse (``--population``) runs whose search state alone (:func:`ss_taichi.evo.population.state_bytes`) needs
+    more memory than is available (no check where that is unknown)."""
+    from ss_taichi.evo.population import state_bytes  # noqa: PLC0415  (NumPy, SciPy import cost)
+
+    needed, available = runs * state_bytes(params.population_size, params.offspring_per_step), available_memory()
+    if available is not None and needed > available:
+        raise InputError("--population", "", f"{runs} run{'s' if runs > 1 else ''} of population "
+                         f"{params.population_size} need at least {needed / 2**30:,.1f} GiB of memory, more than the "
+                         f"{available / 2**30:,.1f} GiB available; lower --population or --runs")
 
 
 def _make_driver(args, params, evaluator, seed: int):

@@ -18,7 +18,15 @@ import numpy as np
 from ss_taichi.evo.neat import Genome, compatibility_many
 from ss_taichi.evo.scorers import ScoreBatch
 
-__all__ = ["PopulationStore", "DenseStore"]
+__all__ = ["PopulationStore", "DenseStore", "state_bytes"]
+
+
+def state_bytes(population: int, offspring_per_step: int = 1, width: int = 256) -> int:
+    """Lower bound on the bytes one steady-state run holds: its ``(C, C)`` float64 compatibility cache and its
+    ``(C, W)`` dense gene tables (bool + float64) for ``C = population + offspring_per_step`` slots and ``W``
+    innovations (256 at the start, growing), plus about 2 KB per genome."""
+    capacity = int(population) + int(offspring_per_step)
+    return capacity * capacity * 8 + capacity * int(width) * 9 + capacity * 2048
 
 
 class PopulationStore:

@@ -174,6 +174,7 @@ CASES = [
      "--archive-threshold"),
     ("maze-checkpoint-every-nan", [*MAZE, "--checkpoint-every", "nan"], {}, "--checkpoint-every"),
     ("maze-checkpoint-every-inf", [*MAZE, "--checkpoint-every", "inf"], {}, "--checkpoint-every"),
+    ("maze-population-beyond-memory", [*MAZE, "--population", "2000000"], {}, "--population"),
     ("maze-workers-zero", [*MAZE, "--workers", "0"], {}, "--workers"),
     ("maze-max-rounds-negative", [*MAZE, "--max-rounds", "-1"], {}, "--max-rounds"),
     ("maze-seed-negative", [*MAZE, "--seed", "-1"], {}, "--seed"),

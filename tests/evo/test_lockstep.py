@@ -392,3 +392,10 @@ def test_species_refresh_reestimates_averages_after_bulk_rescore():
     assert all(seen[True][0]) and len(seen[True][0]) > 10
     assert not all(seen[False][0])  # surprise re-scores leave some averages stale by default
     assert seen[True][1] != seen[False][1]  # and refreshing them changes the runs
+
+
+def test_state_bytes_counts_the_compatibility_cache_and_gene_tables():
+    from ss_taichi.evo.population import state_bytes
+
+    assert state_bytes(250, 1) == 251 * 251 * 8 + 251 * 256 * 9 + 251 * 2048
+    assert state_bytes(250, 1) < state_bytes(250, 5) < state_bytes(251, 5)
