@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from ss_taichi.evo import neat, neat_compiled, speciation_compiled
+from ss_taichi.evo import neat, neat_compiled, population, population_compiled, speciation_compiled
 from ss_taichi.evo.speciation import Speciation
 
 __all__ = ["Engine", "ENGINES", "ENGINE_NAMES", "get_engine"]
@@ -20,18 +20,21 @@ __all__ = ["Engine", "ENGINES", "ENGINE_NAMES", "get_engine"]
 @dataclass(frozen=True)
 class Engine:
     """Implementations with the reference signatures: ``crossover(mom, dad, rng, *, average)``,
-    ``mutate(genome, tracker, rng, params)`` (:mod:`ss_taichi.evo.neat`) and ``respeciate(run)``
-    (:meth:`~ss_taichi.evo.speciation.Speciation.respeciate`)."""
+    ``mutate(genome, tracker, rng, params)`` (:mod:`ss_taichi.evo.neat`), ``respeciate(run)``
+    (:meth:`~ss_taichi.evo.speciation.Speciation.respeciate`) and ``worst_slot(fitness, sp_size, spid, alive, stamp)``
+    (:func:`~ss_taichi.evo.population.worst_slot`)."""
 
     name: str
     crossover: Callable
     mutate: Callable
     respeciate: Callable
+    worst_slot: Callable
 
 
 ENGINES = {
-    "compiled": Engine("compiled", neat_compiled.crossover, neat_compiled.mutate, speciation_compiled.respeciate),
-    "reference": Engine("reference", neat.crossover, neat.mutate, Speciation.respeciate),
+    "compiled": Engine("compiled", neat_compiled.crossover, neat_compiled.mutate, speciation_compiled.respeciate,
+                       population_compiled.worst_slot),
+    "reference": Engine("reference", neat.crossover, neat.mutate, Speciation.respeciate, population.worst_slot),
 }
 ENGINE_NAMES = tuple(ENGINES)
 

@@ -18,7 +18,25 @@ import numpy as np
 from ss_taichi.evo.neat import Genome, compatibility_many
 from ss_taichi.evo.scorers import ScoreBatch
 
-__all__ = ["PopulationStore", "DenseStore", "state_bytes"]
+__all__ = ["PopulationStore", "DenseStore", "state_bytes", "worst_slot"]
+
+
+def worst_slot(fitness: np.ndarray, sp_size: np.ndarray, spid: np.ndarray, alive: np.ndarray,
+               stamp: np.ndarray) -> int:
+    """The slot :meth:`~ss_taichi.evo.steady_state.SteadyStateRun.remove_worst` removes: the lowest fitness ÷ species size among the occupied
+    slots (``alive``), ties to the smallest ``stamp`` (the earliest in population order); with NaN keys the first
+    NaN in population order. Arrays are the run's ``(C,)`` slot arrays (``sp_size`` by species id)."""
+    key = np.divide(fitness, sp_size[spid], out=np.full(len(fitness), np.inf), where=alive)
+    low = key.min()
+    ties = (key == low).nonzero()[0]
+    if low == np.inf:  # every organism at +inf: free slots tie too
+        ties = ties[alive[ties]]
+    if ties.size == 1:
+        return int(ties[0])
+    if ties.size:
+        return int(ties[np.argmin(stamp[ties])])
+    nan = np.flatnonzero(alive & np.isnan(key))  # NaN keys: the first in population order (smallest stamp)
+    return int(nan[np.argmin(stamp[nan])])
 
 
 def state_bytes(population: int, offspring_per_step: int = 1, width: int = 256) -> int:

@@ -325,23 +325,11 @@ class SteadyStateRun(PopulationStore, Speciation):
     def remove_worst(self) -> Species:
         """Remove the organism with the lowest fitness ÷ species size; ties go to the earliest (§7.3 step 7).
 
-        Computed over all slots (free ones masked to +inf); the earliest in ``order`` is the smallest stamp.
-        Returns the victim's species (re-estimated, or dropped if it became empty).
+        The victim is chosen by the run's engine (:func:`~ss_taichi.evo.population.worst_slot`, or its compiled twin). Returns the victim's
+        species (re-estimated, or dropped if it became empty).
         """
-        key = np.divide(self.fitness, self.sp_size[self.spid], out=np.full(self.capacity, np.inf),
-                        where=self.alive)
-        low = key.min()
-        ties = (key == low).nonzero()[0]
-        if low == np.inf:  # every organism at +inf: free slots tie too
-            ties = ties[self.alive[ties]]
-        if ties.size == 1:
-            victim = int(ties[0])
-        elif ties.size:
-            victim = int(ties[np.argmin(self.stamp[ties])])
-        else:  # NaN keys: the first NaN in population order, as argmin over ``order`` would pick
-            order = np.asarray(self.order, np.int64)
-            victim = int(order[int(np.argmin(key[order]))])
-        return self.remove(victim)
+        return self.remove(ENGINES[self.engine].worst_slot(self.fitness, self.sp_size, self.spid, self.alive,
+                                                           self.stamp))
 
     def remove(self, victim: int) -> Species:
         """Remove the organism in slot ``victim``; returns its species (re-estimated, or dropped if emptied)."""

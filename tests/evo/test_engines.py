@@ -77,3 +77,26 @@ def test_the_command_line_offers_the_engines_there_are():
     from ss_taichi.evo.engines import ENGINE_NAMES
 
     assert set(ENGINE_CHOICES) == set(ENGINE_NAMES)
+
+
+def test_the_compiled_removal_picks_the_reference_victim():
+    from ss_taichi.evo import population, population_compiled
+
+    rng = np.random.default_rng(8)
+    kinds = set()
+    for t in range(3000):
+        cap = int(rng.integers(2, 40))
+        alive = rng.random(cap) < 0.8
+        alive[int(rng.integers(cap))] = True
+        fitness = rng.choice([0.0, 0.5, 1.0, 2.0, np.inf, -np.inf, np.nan], cap,
+                             p=[0.2, 0.25, 0.25, 0.2, 0.04, 0.03, 0.03]) if t % 2 else rng.random(cap)
+        spid = rng.integers(0, 6, cap)
+        sp_size = rng.choice([0.0, 1.0, 2.0, 3.0], 6, p=[0.05, 0.45, 0.3, 0.2])
+        stamp = rng.permutation(cap)
+        args = (fitness, sp_size, spid, alive, stamp)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            want = population.worst_slot(*args)
+            key = fitness[want] / sp_size[spid[want]]
+        assert population_compiled.worst_slot(*args) == want, f"case {t}"
+        kinds.add("nan" if key != key else "inf" if key == np.inf else "finite")
+    assert kinds == {"nan", "inf", "finite"}
