@@ -1,7 +1,8 @@
 """``python -m ss_taichi.bench search``: the whole search loop (NEAT bookkeeping, scoring, simulation).
 
 Runs ``--runs`` independent runs of one algorithm in lockstep on the kernel for ``--generations``
-generations and reports evaluations per second, split into simulation and everything else.
+generations and reports evaluations per second, split into simulation and everything else, and the memory the
+search state took (the growth of the process's peak resident memory while the driver was built and run).
 """
 
 from __future__ import annotations
@@ -9,6 +10,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+import resource
 import time
 
 from ss_taichi.cli.common import add_arch_flag, add_engine_flag, print_json, require_positive, seed_value, start_runtime
@@ -56,6 +58,7 @@ def _run(args: argparse.Namespace) -> int:
     else:
         evaluator = domain.evaluator([maze], params, {})
         domain.new_driver(params, evaluator, root_seed=args.seed + 1, run_indices=[0, 1]).step()  # compile; untimed
+    peak_before = _peak_rss_bytes()
     driver = domain.new_driver(params, evaluator, root_seed=args.seed, run_indices=list(range(args.runs)),
                                workers=args.workers)
     driver.use_engine(args.engine)
@@ -67,12 +70,14 @@ def _run(args: argparse.Namespace) -> int:
         if args.workers > 1:
             driver.close()
     wall, cpu = time.perf_counter() - began, time.process_time() - cpu
+    state_growth = max(0, _peak_rss_bytes() - peak_before) if args.workers == 1 else None
     result = {
         "benchmark": "search", "maze": maze.name, "algorithm": args.algorithm, "arch": info.arch,
         "runs": args.runs, "generations": args.generations, "offspring_per_step": args.offspring_per_step,
         "workers": args.workers, "evaluations": evaluations, "seconds": wall, "rounds": driver.rounds,
         "evaluations_per_second": evaluations / wall,
         "simulation_seconds": driver.eval_seconds,
+        "search_state_bytes": state_growth,
         "bookkeeping_seconds": wall - driver.eval_seconds,
         "parent_process_cpu_seconds": cpu, "cpu_count": os.cpu_count(),
     }
@@ -83,5 +88,12 @@ def _run(args: argparse.Namespace) -> int:
               f"{result['evaluations_per_second']:,.0f} evaluations/s ({evaluations:,} in {wall:.1f} s, "
               f"{args.workers} bookkeeping process(es); "
               f"simulation {driver.eval_seconds:.1f} s, NEAT bookkeeping and scoring "
-              f"{result['bookkeeping_seconds']:.1f} s)")
+              f"{result['bookkeeping_seconds']:.1f} s)"
+              + (f"; search state {state_growth / 2**20:,.0f} MiB" if state_growth is not None else ""))
     return 0
+
+
+def _peak_rss_bytes() -> int:
+    """This process's peak resident memory so far (``ru_maxrss``, KiB on Linux): the search state is the growth of
+    the peak while the driver is built and run (in-process driver only; worker processes hold it otherwise)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
