@@ -81,9 +81,14 @@ class PopulationStore:
 
     # Dense per-slot gene tables (innovation-indexed) make one-vs-many compatibility a few array ops.
     # They are derived data: dropped from pickles and rebuilt on load.
+    def _dense_width(self) -> int:
+        """Innovations the dense tables hold (or will hold when :meth:`_ensure_dense` builds them)."""
+        present = getattr(self, "_present", None)
+        return present.shape[1] if present is not None else max(256, 2 * self.tracker.next_innov)
+
     def _ensure_dense(self) -> None:
         if getattr(self, "_present", None) is None:
-            width = max(256, 2 * self.tracker.next_innov)
+            width = self._dense_width()
             self._present = np.zeros((self.capacity, width), bool)
             self._mut = np.zeros((self.capacity, width))
             self._glen = np.zeros(self.capacity, np.int64)
@@ -257,15 +262,15 @@ class DenseStore:
 
     def __init__(self, runs: list[PopulationStore]) -> None:
         self.runs = list(runs)
-        for r in self.runs:
-            r._ensure_dense()
-        self.capacity = self.runs[0].capacity
-        self.compat = np.stack([r.compat for r in self.runs])
-        self.compat_flat = self.compat.reshape(-1)
+        self.capacity = cap = self.runs[0].capacity
+        # Stacked one run at a time, each run's own arrays freed as it gets its view: the peak memory is the stack
+        # plus one run's arrays, not twice the stack (1,000 runs of population 250: ~1 GB each way).
+        self.compat = np.empty((len(self.runs), cap, cap))
         for j, r in enumerate(self.runs):
+            self.compat[j] = r.compat
             r.compat = self.compat[j]
-        width = max(r._present.shape[1] for r in self.runs)
-        self._allocate(width)
+        self.compat_flat = self.compat.reshape(-1)
+        self._allocate(max(r._dense_width() for r in self.runs))
 
     def _allocate(self, width: int) -> None:
         n, cap = len(self.runs), self.capacity
@@ -273,14 +278,15 @@ class DenseStore:
         mut = np.zeros((n, cap, width))
         glen = np.zeros((n, cap), np.int64)
         for j, r in enumerate(self.runs):
+            r._ensure_dense()  # a no-op when the run already has (views of) its tables
             w = r._present.shape[1]
             present[j, :, :w] = r._present
             mut[j, :, :w] = r._mut
             glen[j] = r._glen
+            r._present, r._mut, r._glen = present[j], mut[j], glen[j]  # frees the run's own tables at once
         self.present, self.mut, self.glen = present, mut, glen
         self.present_flat, self.mut_flat, self.glen_flat = present.reshape(-1), mut.reshape(-1), glen.reshape(-1)
         for j, r in enumerate(self.runs):
-            r._present, r._mut, r._glen = present[j], mut[j], glen[j]
             r._store, r._store_index = self, j
 
     @property
