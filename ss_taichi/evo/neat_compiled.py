@@ -17,6 +17,8 @@ names the engines.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numba
 import numpy as np
 
@@ -169,14 +171,10 @@ def _genome(innov, src, dst, weight, mutnum, enabled, recurrent, hidden: tuple, 
     return g
 
 
-_OUTPUT_IDS: dict = {}
-
-
+@lru_cache(maxsize=8)
 def _output_ids(layout) -> np.ndarray:
-    ids = _OUTPUT_IDS.get(layout)
-    if ids is None:
-        ids = _OUTPUT_IDS[layout] = np.array(layout.output_ids, np.int64)
-    return ids
+    """``(n_outputs,)`` int64 output node ids of a (frozen, hashable) layout."""
+    return np.array(layout.output_ids, np.int64)
 
 
 # ----------------------------------------------------------------------------------------------- mutation
