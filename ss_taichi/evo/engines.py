@@ -12,7 +12,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from ss_taichi.evo import neat, neat_compiled, population, population_compiled, speciation_compiled
-from ss_taichi.evo.speciation import Speciation
+from ss_taichi.evo.speciation import Speciation, first_match_many
 
 __all__ = ["Engine", "ENGINES", "ENGINE_NAMES", "get_engine"]
 
@@ -21,20 +21,23 @@ __all__ = ["Engine", "ENGINES", "ENGINE_NAMES", "get_engine"]
 class Engine:
     """Implementations with the reference signatures: ``crossover(mom, dad, rng, *, average)``,
     ``mutate(genome, tracker, rng, params)`` (:mod:`ss_taichi.evo.neat`), ``respeciate(run)``
-    (:meth:`~ss_taichi.evo.speciation.Speciation.respeciate`) and ``worst_slot(fitness, sp_size, spid, alive, stamp)``
-    (:func:`~ss_taichi.evo.population.worst_slot`)."""
+    (:meth:`~ss_taichi.evo.speciation.Speciation.respeciate`), ``worst_slot(fitness, sp_size, spid, alive, stamp)``
+    (:func:`~ss_taichi.evo.population.worst_slot`) and ``first_match_many(runs, slots)``
+    (:func:`~ss_taichi.evo.speciation.first_match_many`)."""
 
     name: str
     crossover: Callable
     mutate: Callable
     respeciate: Callable
     worst_slot: Callable
+    first_match_many: Callable
 
 
 ENGINES = {
     "compiled": Engine("compiled", neat_compiled.crossover, neat_compiled.mutate, speciation_compiled.respeciate,
-                       population_compiled.worst_slot),
-    "reference": Engine("reference", neat.crossover, neat.mutate, Speciation.respeciate, population.worst_slot),
+                       population_compiled.worst_slot, speciation_compiled.first_match_many),
+    "reference": Engine("reference", neat.crossover, neat.mutate, Speciation.respeciate, population.worst_slot,
+                        first_match_many),
 }
 ENGINE_NAMES = tuple(ENGINES)
 

@@ -37,7 +37,6 @@ from ss_taichi.evo.engines import ENGINES
 from ss_taichi.evo.neat import Layout, SpecBatch
 from ss_taichi.evo.params import SteadyStateParams
 from ss_taichi.evo.population import DenseStore
-from ss_taichi.evo.speciation import first_match_many
 from ss_taichi.evo.steady_state import RunResult, SteadyStateRun
 from ss_taichi.networks import Network
 
@@ -161,9 +160,9 @@ class LockstepRuns:
     def _speciate(self, runs: list[SteadyStateRun], slots: list[int]) -> None:
         """Finish :meth:`SteadyStateRun.place` for newborn ``slots[i]`` of ``runs[i]`` (taken with
         ``invalidate=False``): clear their cache rows, join the first compatible species or a new one. The
-        compatibilities of all runs' newborns are computed in one batch (:func:`first_match_many`)."""
+        compatibilities of all runs' newborns are computed in one batch (the engine's ``first_match_many``)."""
         self._store.invalidate(runs, slots)
-        for r, s, sp in zip(runs, slots, first_match_many(runs, slots)):
+        for r, s, sp in zip(runs, slots, ENGINES[runs[0].engine].first_match_many(runs, slots)):
             r.join(s, sp or r.new_species())
 
     def _evaluate(self, networks: list[Network], owners: np.ndarray) -> Evaluation:

@@ -21,7 +21,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from ss_taichi.evo.neat import Genome
     from ss_taichi.evo.steady_state import SteadyStateRun
 
-__all__ = ["Species", "Speciation", "first_match_many"]
+__all__ = ["Species", "Speciation", "batchable_newborns", "first_match_many"]
 
 
 @dataclass(eq=False)
@@ -196,30 +196,40 @@ class Speciation:
 
 
 
+def batchable_newborns(runs: list[SteadyStateRun], slots: list[int]) -> tuple[list[Species | None], list[int]]:
+    """The common part of :func:`first_match_many` and its compiled twin: places the newborns that cannot be batched
+    (a run without species, a gene-less genome, a run outside the shared :class:`DenseStore`, unequal disjoint and
+    excess coefficients) one run at a time, and returns ``(out, tasks)``: ``out[i]`` the species found for
+    ``runs[i]`` so far (``None`` also for the runs still to place) and the indices ``i`` still to place, in order."""
+    out: list[Species | None] = [None] * len(runs)
+    store = getattr(runs[0], "_store", None) if runs else None
+    p = runs[0].neat if runs else None
+    tasks = []
+    for i, (r, slot) in enumerate(zip(runs, slots)):
+        if not r.species:
+            continue
+        if (store is None or getattr(r, "_store", None) is not store or r.neat is not p or len(r.genomes[slot]) == 0
+                or r._empty_writes or p.disjoint_coeff != p.excess_coeff):
+            out[i] = r.first_match(slot)
+        else:
+            tasks.append(i)
+    return out, tasks
+
+
 def first_match_many(runs: list[SteadyStateRun], slots: list[int]) -> list[Species | None]:
     """:meth:`SteadyStateRun.first_match` of newborn ``slots[i]`` in ``runs[i]``, for all runs in few calls.
 
     Runs sharing one :class:`DenseStore` are computed together: the (newborn gene x representative) terms of all
     runs form one flat array, ordered so that the rows of newborns with equal gene counts G are one contiguous
     ``(rows, G)`` block; each block is reduced along its rows exactly as the per-run call reduces its
-    ``(reps, G)`` array (same values, bit for bit). Anything else takes the per-run path.
+    ``(reps, G)`` array (same values, bit for bit). Anything else takes the per-run path
+    (:func:`batchable_newborns`).
     """
-    out: list[Species | None] = [None] * len(runs)
-    store = getattr(runs[0], "_store", None) if runs else None
-    p = runs[0].neat if runs else None
-    batch = []  # (gene count, i)
-    for i, (r, slot) in enumerate(zip(runs, slots)):
-        if not r.species:
-            continue
-        n_genes = len(r.genomes[slot])
-        if (store is None or getattr(r, "_store", None) is not store or r.neat is not p or n_genes == 0
-                or r._empty_writes or p.disjoint_coeff != p.excess_coeff):
-            out[i] = r.first_match(slot)
-        else:
-            batch.append((n_genes, i))
-    if not batch:
+    out, todo = batchable_newborns(runs, slots)
+    if not todo:
         return out
-    batch.sort()  # by gene count (stable in i): equal-G newborns are adjacent
+    store, p = runs[0]._store, runs[0].neat
+    batch = sorted((len(runs[i].genomes[slots[i]]), i) for i in todo)  # by gene count: equal-G newborns adjacent
     cap, width = store.capacity, store.width
     tasks = [i for _, i in batch]
     genes = np.array([g for g, _ in batch], np.int64)  # (T,) gene count of each newborn

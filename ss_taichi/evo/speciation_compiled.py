@@ -20,25 +20,40 @@ import numba
 import numpy as np
 
 from ss_taichi.evo.numpy_sums import pairwise_sum
-from ss_taichi.evo.speciation import Speciation
+from ss_taichi.evo.speciation import Speciation, batchable_newborns
 
-__all__ = ["respeciate"]
+__all__ = ["first_match_many", "respeciate"]
 
 _jit = numba.njit(cache=True, nogil=True)
 
 
 @_jit
-def _compat(pos_a, b, gene_off, gene_innov, gene_mut, present, mut, glen, disjoint, mutdiff, scratch):
-    """δ of the genome at population position ``pos_a`` (its genes in ``gene_*[gene_off[pos_a]:...]``) against the
-    genome in slot ``b`` (its dense tables), summed over ``a``'s genes as the reference does."""
-    g0, g1 = gene_off[pos_a], gene_off[pos_a + 1]
-    n_genes = g1 - g0
+def _genes(pos, slot, present, mut, glen, built, own_innov, own_mut):
+    """Fill ``own_innov[pos, :glen[slot]]`` / ``own_mut[pos, ...]`` with the genes of the genome in ``slot`` (once per
+    call of the kernel, ``built[pos]``), read from its dense row: the present innovations in increasing order are the
+    genome's genes in its own order (a genome's innovations are strictly increasing)."""
+    if built[pos]:
+        return
+    k = 0
+    row = present[slot]
+    for w in range(row.shape[0]):
+        if row[w]:
+            own_innov[pos, k] = w
+            own_mut[pos, k] = mut[slot, w]
+            k += 1
+    built[pos] = True
+
+
+@_jit
+def _compat_genes(a_innov, a_mut, n_genes, b, present, mut, glen, disjoint, mutdiff, scratch):
+    """δ of a genome with genes ``a_innov[:n_genes]`` / ``a_mut[:n_genes]`` against the genome in slot ``b`` (its
+    dense tables), summed over ``a``'s genes as the reference does."""
     n_match = 0
     for i in range(n_genes):
-        w = gene_innov[g0 + i]
+        w = a_innov[i]
         if present[b, w]:
             n_match += 1
-            scratch[i] = abs(mut[b, w] - gene_mut[g0 + i])
+            scratch[i] = abs(mut[b, w] - a_mut[i])
         else:
             scratch[i] = 0.0
     sum_diff = pairwise_sum(scratch, 0, n_genes)
@@ -47,8 +62,16 @@ def _compat(pos_a, b, gene_off, gene_innov, gene_mut, present, mut, glen, disjoi
 
 
 @_jit
-def _column(order, pos_of, col, gene_off, gene_innov, gene_mut, present, mut, glen, compat, disjoint, mutdiff,
-            scratch, out):
+def _compat(pos_a, slot_a, b, present, mut, glen, built, own_innov, own_mut, disjoint, mutdiff, scratch):
+    """δ of the genome at population position ``pos_a`` (slot ``slot_a``) against the genome in slot ``b``."""
+    _genes(pos_a, slot_a, present, mut, glen, built, own_innov, own_mut)
+    return _compat_genes(own_innov[pos_a], own_mut[pos_a], glen[slot_a], b, present, mut, glen, disjoint, mutdiff,
+                         scratch)
+
+
+@_jit
+def _column(order, pos_of, col, present, mut, glen, built, own_innov, own_mut, compat, disjoint, mutdiff, scratch,
+            out):
     """``_compat_column(order, col)``: ``out[j]`` = δ(order[j], col), computing unknown entries from ``col``'s genes
     and caching them both ways."""
     pc = pos_of[col]
@@ -56,15 +79,15 @@ def _column(order, pos_of, col, gene_off, gene_innov, gene_mut, present, mut, gl
         s = order[j]
         v = compat[s, col]
         if v != v:
-            v = _compat(pc, s, gene_off, gene_innov, gene_mut, present, mut, glen, disjoint, mutdiff, scratch)
+            v = _compat(pc, col, s, present, mut, glen, built, own_innov, own_mut, disjoint, mutdiff, scratch)
             compat[s, col] = v
             compat[col, s] = v
         out[j] = v
 
 
 @_jit
-def _respeciate_kernel(order, pos_of, gene_off, gene_innov, gene_mut, present, mut, glen, compat, disjoint, mutdiff,
-                       threshold, spid, sp_size, members, counts, live, n_live, sp_id, last_id):
+def _respeciate_kernel(order, pos_of, present, mut, glen, compat, disjoint, mutdiff, threshold, spid, sp_size, members,
+                       counts, live, n_live, sp_id, last_id):
     """The reference's re-speciation pass on array state, in place.
 
     Species are local indices ``k`` (the run's species in list order first, new ones appended): ``sp_id[k]``,
@@ -77,17 +100,22 @@ def _respeciate_kernel(order, pos_of, gene_off, gene_innov, gene_mut, present, m
     touched = np.zeros(members.shape[0], np.bool_)
     max_genes = 0
     for j in range(n):
-        max_genes = max(max_genes, gene_off[j + 1] - gene_off[j])
+        max_genes = max(max_genes, glen[order[j]])
     scratch = np.empty(max_genes + 1)
+    # each organism's genes, extracted from its dense row when a compatibility is first summed over them
+    built = np.zeros(n, np.bool_)
+    own_innov = np.empty((n, max_genes + 1), np.int64)
+    own_mut = np.empty((n, max_genes + 1))
     ok = np.zeros((n, members.shape[0]), np.bool_)  # ok[j, k]: organism j within the threshold of k's representative
     # the initial (organism x representative) block, filled column- or row-wise like _compat_block
     missing = np.zeros((n, n_live), np.bool_)
     block = np.empty((n, n_live))
     miss_rows = np.zeros(n, np.bool_)
     miss_cols = np.zeros(n_live, np.bool_)
-    for j in range(n):
-        for c in range(n_live):
-            v = compat[order[j], members[live[c], 0]]
+    for c in range(n_live):  # the cache is symmetric: read each representative's row (contiguous), not columns
+        rep_row = compat[members[live[c], 0]]
+        for j in range(n):
+            v = rep_row[order[j]]
             block[j, c] = v
             if v != v:
                 missing[j, c] = True
@@ -101,8 +129,8 @@ def _respeciate_kernel(order, pos_of, gene_off, gene_innov, gene_mut, present, m
             pr = pos_of[rep]
             for j in range(n):
                 if missing[j, c]:
-                    v = _compat(pr, order[j], gene_off, gene_innov, gene_mut, present, mut, glen, disjoint, mutdiff,
-                                scratch)
+                    v = _compat(pr, rep, order[j], present, mut, glen, built, own_innov, own_mut, disjoint,
+                                mutdiff, scratch)
                     compat[order[j], rep] = v
                     compat[rep, order[j]] = v
                     block[j, c] = v
@@ -114,7 +142,7 @@ def _respeciate_kernel(order, pos_of, gene_off, gene_innov, gene_mut, present, m
             for c in range(n_live):
                 if missing[j, c]:
                     rep = members[live[c], 0]
-                    v = _compat(j, rep, gene_off, gene_innov, gene_mut, present, mut, glen, disjoint, mutdiff,
+                    v = _compat(j, s, rep, present, mut, glen, built, own_innov, own_mut, disjoint, mutdiff,
                                 scratch)
                     compat[s, rep] = v
                     compat[rep, s] = v
@@ -147,8 +175,8 @@ def _respeciate_kernel(order, pos_of, gene_off, gene_innov, gene_mut, present, m
             counts[first] = 0
             live[n_live] = first
             n_live += 1
-            _column(order, pos_of, slot, gene_off, gene_innov, gene_mut, present, mut, glen, compat, disjoint,
-                    mutdiff, scratch, column)
+            _column(order, pos_of, slot, present, mut, glen, built, own_innov, own_mut, compat, disjoint, mutdiff,
+                    scratch, column)
             for r in range(n):
                 ok[r, first] = column[r] < threshold
         # leave the old species (keeping its members' order), join the new one at the end
@@ -174,12 +202,72 @@ def _respeciate_kernel(order, pos_of, gene_off, gene_innov, gene_mut, present, m
         else:
             touched[old] = True
             if was_rep:  # its next member represents it now
-                _column(order, pos_of, members[old, 0], gene_off, gene_innov, gene_mut, present, mut, glen, compat,
+                _column(order, pos_of, members[old, 0], present, mut, glen, built, own_innov, own_mut, compat,
                         disjoint, mutdiff, scratch, column)
                 for r in range(n):
                     ok[r, old] = column[r] < threshold
         touched[first] = True
     return n_live, n_species, last_id, touched
+
+
+@_jit
+def _first_match_kernel(store_index, newborn, rep_start, rep_slot, threshold, present, mut, glen, compat, disjoint,
+                        mutdiff):
+    """Place the newborns of many runs: task ``t`` is newborn slot ``newborn[t]`` of run ``store_index[t]`` (the
+    index into the stacked ``present`` / ``mut`` ``(R, C, W)``, ``glen`` ``(R, C)`` and ``compat`` ``(R, C, C)``),
+    to be compared with the representatives ``rep_slot[rep_start[t]:rep_start[t + 1]]`` in species-list order.
+    Every compatibility is cached both ways, as the reference caches them. Returns ``(T,)`` the position of the first
+    representative within ``threshold[t]`` (``-1``: none)."""
+    n_tasks = newborn.shape[0]
+    first = np.full(n_tasks, -1, np.int64)
+    max_genes = 0
+    for t in range(n_tasks):
+        max_genes = max(max_genes, glen[store_index[t], newborn[t]])
+    a_innov = np.empty(max_genes + 1, np.int64)
+    a_mut = np.empty(max_genes + 1)
+    scratch = np.empty(max_genes + 1)
+    for t in range(n_tasks):
+        run, slot = store_index[t], newborn[t]
+        present_r, mut_r, glen_r, compat_r = present[run], mut[run], glen[run], compat[run]
+        n_genes = 0
+        row = present_r[slot]
+        for w in range(row.shape[0]):  # the newborn's genes, in innovation order, from its dense row
+            if row[w]:
+                a_innov[n_genes] = w
+                a_mut[n_genes] = mut_r[slot, w]
+                n_genes += 1
+        for q in range(rep_start[t], rep_start[t + 1]):
+            rep = rep_slot[q]
+            v = _compat_genes(a_innov, a_mut, n_genes, rep, present_r, mut_r, glen_r, disjoint, mutdiff, scratch)
+            compat_r[slot, rep] = v
+            compat_r[rep, slot] = v
+            if first[t] < 0 and v < threshold[t]:
+                first[t] = q - rep_start[t]
+    return first
+
+
+def first_match_many(runs: list, slots: list[int]) -> list:
+    """:func:`~ss_taichi.evo.speciation.first_match_many` (the newborns of many runs placed in their first compatible
+    species, ``None`` = a new one), compiled: one call for all runs sharing a
+    :class:`~ss_taichi.evo.population.DenseStore`, with the same compatibilities, bit for bit, and the same cache."""
+    out, tasks = batchable_newborns(runs, slots)
+    if not tasks:
+        return out
+    store, p = runs[0]._store, runs[0].neat
+    reps: list[int] = []
+    starts = [0]
+    for i in tasks:
+        reps.extend([sp.members[0] for sp in runs[i].species])
+        starts.append(len(reps))
+    first = _first_match_kernel(
+        np.array([runs[i]._store_index for i in tasks], np.int64), np.array([slots[i] for i in tasks], np.int64),
+        np.array(starts, np.int64), np.array(reps, np.int64),
+        np.array([runs[i].compat_threshold for i in tasks], np.float64), store.present, store.mut, store.glen,
+        store.compat, float(p.disjoint_coeff), float(p.mutdiff_coeff))
+    for i, f in zip(tasks, first.tolist()):
+        if f >= 0:
+            out[i] = runs[i].species[f]
+    return out
 
 
 def _compiled_path_applies(run, lengths: np.ndarray) -> bool:
@@ -201,11 +289,6 @@ def respeciate(run) -> None:
     n = len(order)
     pos_of = np.full(run.capacity, -1, np.int64)
     pos_of[order] = np.arange(n)
-    genomes = [run.genomes[s] for s in run.order]
-    gene_off = np.zeros(n + 1, np.int64)
-    np.cumsum(lengths, out=gene_off[1:])
-    gene_innov = np.concatenate([g.innov for g in genomes])
-    gene_mut = np.concatenate([g.mutnum for g in genomes])
     species = run.species
     n_old = len(species)
     rows = n_old + n
@@ -223,8 +306,7 @@ def respeciate(run) -> None:
         run.sp_size = np.concatenate([run.sp_size, np.zeros(need - len(run.sp_size))])
     p = run.neat
     n_live, n_species, last_id, touched = _respeciate_kernel(
-        order, pos_of, gene_off, gene_innov, gene_mut, run._present, run._mut, run._glen, run.compat,
-        float(p.disjoint_coeff), float(p.mutdiff_coeff), float(run.compat_threshold), run.spid, run.sp_size,
+        order, pos_of, run._present, run._mut, run._glen, run.compat, float(p.disjoint_coeff), float(p.mutdiff_coeff), float(run.compat_threshold), run.spid, run.sp_size,
         members, counts, live, n_old, sp_id, int(run.last_species_id))
     # back to Species objects: the old ones keep their identity, new ones are made like new_species() makes them
     objects = list(species)

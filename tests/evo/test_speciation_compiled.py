@@ -46,3 +46,43 @@ def test_a_fresh_process_runs_the_compiled_engine_from_numbas_cache():
     for proc in outs:
         assert proc.returncode == 0, proc.stderr[-2000:]
     assert outs[0].stdout == outs[1].stdout and outs[0].stdout.split()[0] == "60"
+
+
+def _driver_with_newborns(engine_name: str, blob: bytes):
+    """The pickled driver with one mutated newborn per run taken into a slot (not yet placed)."""
+    from ss_taichi import pickles
+    from ss_taichi.evo.engines import ENGINES
+
+    driver = pickles.loads(blob)
+    slots = []
+    for r in driver.runs:
+        child = r.genomes[r.order[int(r.rng.integers(len(r.order)))]].copy()
+        ENGINES["reference"].mutate(child, r.tracker, r.rng, r.neat)
+        slots.append(r.take_slot(child, invalidate=False))
+    driver._store.invalidate(driver.runs, slots)
+    return driver, slots
+
+
+def test_compiled_newborn_placement_is_the_references_with_the_same_cache():
+    from ss_taichi import pickles
+    from ss_taichi.evo.lockstep import LockstepRuns, WeightHashEvaluator
+    from ss_taichi.evo.params import apply_overrides
+    from ss_taichi.evo.speciation import first_match_many
+    from ss_taichi.evo.speciation_compiled import first_match_many as compiled_first_match_many
+    from ss_taichi.maze.domain import MazeDomain
+
+    params = apply_overrides(MazeDomain().default_params("medium", "ns"),
+                             {"population_size": 40, "generations": 3, "neat.mutate_add_node_prob": 0.2,
+                              "neat.mutate_add_link_prob": 0.5})
+    driver = LockstepRuns(params, WeightHashEvaluator(), root_seed=3, n_runs=6)
+    driver.run(max_rounds=70)
+    blob = pickles.dumps(driver)
+    placed = {}
+    for name, fn in (("reference", first_match_many), ("compiled", compiled_first_match_many)):
+        d, slots = _driver_with_newborns(name, blob)
+        found = fn(d.runs, slots)
+        placed[name] = ([None if sp is None else sp.id for sp in found], d._store.compat.copy())
+    ids, compat = placed["reference"]
+    assert placed["compiled"][0] == ids
+    assert any(i is not None for i in ids) and len(set(map(str, ids))) > 1  # a test with real choices
+    np.testing.assert_array_equal(placed["compiled"][1], compat)  # NaN where unknown, equal bits elsewhere
