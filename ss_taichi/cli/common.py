@@ -208,3 +208,11 @@ def set_items_named(overrides: dict):
         if error.source not in given:
             raise
         raise InputError(f"--set {given[error.source]}", error.where, error.message) from None
+
+
+def progress_bar(total: int, initial: int = 0, *, disable: bool = False, desc: str = "", unit: str = "eval"):
+    """A tqdm progress bar on stderr with rate and ETA (``unit="eval"`` counts evaluations, scaled: 12.3k)."""
+    from tqdm import tqdm  # noqa: PLC0415  (import cost)
+
+    return tqdm(total=total, initial=initial, disable=disable, desc=desc, unit=unit, unit_scale=unit == "eval",
+                dynamic_ncols=True, mininterval=0.5, file=sys.stderr)

@@ -27,6 +27,7 @@ from ss_taichi.cli.common import (
     add_search_flags,
     parse_overrides,
     print_json,
+    progress_bar,
     require_positive,
     seed_value,
     set_items_named,
@@ -177,8 +178,8 @@ def _make_driver(args, params, evaluator, seed: int):
 def _drive(args, params, driver, maze, config: dict, warm_up) -> int:
     from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
 
-    bar = _progress(args.runs * params.max_evaluations, driver.evaluations, disable=args.no_progress,
-                    desc=f"{args.algorithm} {maze.name}")
+    bar = progress_bar(args.runs * params.max_evaluations, driver.evaluations, disable=args.no_progress,
+                       desc=f"{args.algorithm} {maze.name}")
     last_checkpoint = time.monotonic()
     elapsed = ElapsedTime(config, driver.evaluations)
 
@@ -258,10 +259,3 @@ def _terminate(signum, frame):  # noqa: ARG001
 
 def _jsonable(params) -> dict:
     return json.loads(json.dumps(dataclasses.asdict(params)))
-
-
-def _progress(total: int, initial: int, *, disable: bool, desc: str):
-    from tqdm import tqdm  # noqa: PLC0415
-
-    return tqdm(total=total, initial=initial, disable=disable, desc=desc, unit="eval", unit_scale=True,
-                dynamic_ncols=True, mininterval=0.5, file=sys.stderr)

@@ -31,6 +31,7 @@ from ss_taichi.cli.common import (
     add_search_flags,
     parse_overrides,
     print_json,
+    progress_bar,
     require_positive,
     seed_value,
     set_items_named,
@@ -203,7 +204,8 @@ def _recorded_params(config: dict) -> dict:
 def _drive(args, domain, search, evaluator, config: dict, warm_up) -> int:
     total = max(r.params.generations for r in search.runs)
     done = min(r.generation for r in search.runs)
-    bar = _progress(total, done, disable=args.no_progress, desc=f"soft res{args.resolution} {args.algorithms}")
+    bar = progress_bar(total, done, disable=args.no_progress, desc=f"soft res{args.resolution} {args.algorithms}",
+                       unit="gen")
 
     elapsed = ElapsedTime(config, search.evaluations)
     began, evals0 = time.perf_counter(), search.evaluations  # this process's rate, for the progress bar
@@ -261,10 +263,3 @@ def _json_summary(args, search, summary: dict) -> dict:
 
 def _terminate(signum, frame):  # noqa: ARG001
     raise KeyboardInterrupt  # SIGTERM (a scheduler's kill) saves a checkpoint like Ctrl-C
-
-
-def _progress(total: int, initial: int, *, disable: bool, desc: str):
-    from tqdm import tqdm  # noqa: PLC0415
-
-    return tqdm(total=total, initial=initial, disable=disable, desc=desc, unit="gen", dynamic_ncols=True,
-                mininterval=0.5, file=sys.stderr)

@@ -83,6 +83,21 @@ def test_bench_search_json():
     assert result["evaluations_per_second"] > 0 and result["simulation_seconds"] > 0
 
 
+def test_bench_search_grown_grows_its_checkpoint_once_and_times_the_generations_after_it(tmp_path):
+    ckpt = tmp_path / "grown.ckpt"
+    argv = ["ss_taichi.bench", "search", "--algo", "os", "--runs", "2", "--generations", "1", "--fake-evaluator",
+            "--grown", str(ckpt), "--grow-generations", "2", "--json"]
+    first = json.loads(run(*argv).stdout)
+    data = ckpt.read_bytes()
+    again = json.loads(run(*argv).stdout)
+    assert ckpt.read_bytes() == data  # reused, not grown again
+    for result in (first, again):
+        assert result["evaluations"] == 2 * 250 and result["rounds"] == 250  # only the timed generation counts
+        assert result["grown_from"]["generation"] == 2 and result["grown_from"]["mean_connections"] > 0
+    proc = run(*[a if a != "os" else "ns" for a in argv], check=False)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "'algorithm': 'os'" in proc.stderr
+
+
 @pytest.mark.parametrize("argv,flag", [
     (["maze", "--seed", "-1"], "--seed"),
     (["maze", "--threads", "0"], "--threads"),
