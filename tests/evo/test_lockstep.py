@@ -38,7 +38,7 @@ def summary(res):
 
 @pytest.mark.parametrize("algo", ALGORITHMS)
 def test_every_algorithm_runs_and_keeps_invariants(algo):
-    p = params(algo)
+    p = params(algo, stop_at_solution=False)  # the goal is reachable (os reaches it in run 0): run the budget
     d = LockstepRuns(p, hard_evaluator(), root_seed=3, n_runs=2)
     d.run()
     for run in d.runs:
@@ -378,7 +378,8 @@ def test_species_refresh_reestimates_averages_after_bulk_rescore():
 
     seen = {}
     for refresh in (False, True):
-        p = params("ss", species_refresh=refresh, generations=5)
+        # several species from the start, so that the roulette can tell stale averages from fresh ones
+        p = params("ss", neat={"compat_threshold": 2.0}, species_refresh=refresh, generations=5)
         driver = LockstepRuns(p, hard_evaluator(), root_seed=4, n_runs=2)
         checks = []
         original = driver._rescore
