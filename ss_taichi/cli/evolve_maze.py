@@ -102,11 +102,15 @@ def add_parser(subparsers) -> None:
     p.set_defaults(func=_run)
 
 
-def _params(args: argparse.Namespace, maze):
-    from ss_taichi.evo.params import apply_overrides  # noqa: PLC0415  (SciPy, NumPy import cost)
+def _params(args: argparse.Namespace, maze, recorded: dict | None = None):
+    """The run's parameters from the flags; ``recorded``: the parameters in the ``config.json`` of the run that
+    ``--resume`` continues (fields it lacks take their value from before they existed, as its checkpoint does)."""
+    from ss_taichi.evo.params import apply_overrides, as_recorded_before  # noqa: PLC0415  (SciPy, NumPy import cost)
     from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
 
     params = MazeDomain().default_params(maze, args.algorithm, chapter=args.chapter)
+    if recorded is not None:
+        params = as_recorded_before(params, recorded)
     params = apply_overrides(params, args)
     overrides = parse_overrides(args.overrides)
     with set_items_named(overrides):
@@ -126,7 +130,7 @@ def _run(args: argparse.Namespace) -> int:
     stored = start_run_flags(args, "maze", CHECKPOINT, lambda c: c.get("params") or {})
     require_positive(args, "runs", "workers", "checkpoint_every")
     maze = resolve_maze(args.maze)
-    params = _params(args, maze)
+    params = _params(args, maze, None if stored is None else stored.get("params") or {})
     _refuse_beyond_memory(args.runs, params)
     config = {"command": "maze", "ss_taichi_version": __version__, "runs": args.runs,
               "maze": maze.name, "maze_source": str(maze.source), "sensor_layout": args.sensor_layout,
@@ -134,7 +138,8 @@ def _run(args: argparse.Namespace) -> int:
               "flags": recorded_flags(args, params), "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
     seed, config = open_run_dir(
         args, CHECKPOINT, lambda s: Path("runs") / f"{maze.name}-{args.algorithm}-seed{s}",
-        lambda c: (c.get("params"), c.get("runs"), c.get("maze")) == (_jsonable(params), args.runs, maze.name),
+        lambda c: (_recorded_params(params, c), c.get("runs"), c.get("maze")) == (_jsonable(params), args.runs,
+                                                                                 maze.name),
         config, stored)
     start_runtime(args)
     evaluator = MazeDomain().evaluator([maze], params, {"sensor_layout": args.sensor_layout,
@@ -258,6 +263,15 @@ def _terminate(signum, frame):  # noqa: ARG001
 
 def _jsonable(params) -> dict:
     return json.loads(json.dumps(dataclasses.asdict(params)))
+
+
+def _recorded_params(params, config: dict) -> dict | None:
+    """The parameters of a run's ``config.json``, with the fields added since at their old behaviour
+    (:func:`~ss_taichi.evo.params.completed_record`), to compare with ``params``; None if none were recorded."""
+    from ss_taichi.evo.params import completed_record  # noqa: PLC0415  (SciPy, NumPy import cost)
+
+    recorded = config.get("params")
+    return completed_record(params, recorded) if isinstance(recorded, dict) else None
 
 
 def _progress(total: int, initial: int, *, disable: bool, desc: str):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -23,7 +24,8 @@ from ss_taichi.evo.novelty import METRICS, ArchiveParams
 from ss_taichi.evo.replacement import SURVIVALS, TIE_BREAKS
 from ss_taichi.evo.scorers import CLUSTER_SETS, EMPTY_PREDICTIONS, PREDICT_FROM, RESCORE_AGAINST
 
-__all__ = ["SteadyStateParams", "validate_steady_state", "validate_neat", "apply_overrides", "NORMALISATIONS"]
+__all__ = ["SteadyStateParams", "validate_steady_state", "validate_neat", "apply_overrides", "as_recorded_before",
+           "completed_record", "NORMALISATIONS"]
 
 NORMALISATIONS = ("none", "running_max")
 
@@ -263,4 +265,27 @@ def apply_overrides(params, overrides: Mapping[str, Any] | argparse.Namespace | 
         top["neat"] = dataclasses.replace(params.neat, **neat)
     return validator(dataclasses.replace(params, **top))
 
+def as_recorded_before(params, recorded: Mapping[str, Any]):
+    """``params`` with each field of ``BEFORE_IT_EXISTED`` that ``recorded`` lacks set to its value from before it
+    existed; ``recorded``: the JSON of parameters of the same class that an earlier version wrote (a run directory's
+    ``config.json``). Resuming such a run, its checkpoint's parameters read these values (:meth:`__setstate__`)."""
+    missing = {k: v for k, v in getattr(type(params), "BEFORE_IT_EXISTED", {}).items() if k not in recorded}
+    return dataclasses.replace(params, **missing) if missing else params
 
+
+def completed_record(params, recorded: Mapping[str, Any]) -> dict:
+    """``recorded`` (as in :func:`as_recorded_before`) with the fields added since at the values that reproduce the
+    behaviour from before they existed (``BEFORE_IT_EXISTED``, else the default; NEAT fields likewise), to compare
+    with the JSON of ``params``. A field that was removed since stays in, so that it compares unequal."""
+    params_type = type(params)
+    before = json.loads(json.dumps({**dataclasses.asdict(params_type()),
+                                    **getattr(params_type, "BEFORE_IT_EXISTED", {})}))
+    return _completed(dict(recorded), before)
+
+
+def _completed(recorded: dict, before: dict) -> dict:
+    out = {**before, **recorded}
+    for k, v in recorded.items():
+        if isinstance(v, dict) and isinstance(before.get(k), dict):
+            out[k] = _completed(v, before[k])
+    return out

@@ -90,6 +90,25 @@ def test_a_flag_with_the_recorded_value_is_accepted(taichi_cpu, stopped_runs, tm
                  "--set", "k_ss=10", "--no-progress", "--max-rounds", "1"]) == 0
 
 
+def test_a_run_recorded_before_a_parameter_existed_resumes_with_its_old_behaviour(taichi_cpu, stopped_runs, tmp_path,
+                                                                                   capsys):
+    """A config.json written before a parameter existed (here surprise_predict_from): ``--resume`` alone continues
+    (its checkpoint's parameters read the value from before, SearchParams.BEFORE_IT_EXISTED); asking for the new
+    behaviour is refused."""
+    out = copy_of(stopped_runs, tmp_path, "maze")
+    config = json.loads((out / "config.json").read_text())
+    del config["params"]["surprise_predict_from"]
+    (out / "config.json").write_text(json.dumps(config, indent=1) + "\n")
+    before = snapshot(out)
+    capsys.readouterr()
+    assert main(["maze", "--resume", "--out", str(out), "--set", "surprise_predict_from=previous"]) == 2
+    assert "started with other parameters" in one_error_line(capsys)
+    assert snapshot(out) == before
+    assert main(["maze", "--resume", "--out", str(out), "--set", "surprise_predict_from=newest", "--no-progress",
+                 "--max-rounds", "1"]) == 0
+    assert main(["maze", "--resume", "--out", str(out), "--no-progress"]) == 0
+
+
 def test_a_soft_flag_that_contradicts_the_record_is_refused(taichi_cpu, stopped_runs, tmp_path, capsys):
     out = copy_of(stopped_runs, tmp_path, "soft")
     before = snapshot(out)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import pickle
 
 import numpy as np
@@ -341,6 +342,25 @@ def test_search_params_pickled_before_a_field_existed_get_its_old_behaviour():
     old.__setstate__(state)
     assert old.surprise_predict_from == "newest"  # BEFORE_IT_EXISTED, not the new default
     assert p.surprise_predict_from == "previous" and old.species_refresh is False
+
+
+def test_a_record_from_before_a_field_existed_is_completed_with_its_old_behaviour():
+    """A run directory's recorded parameters (JSON) without a later field compare equal to parameters at the field's
+    value from before (BEFORE_IT_EXISTED, else its default; NEAT fields too), and to nothing else."""
+    import json
+
+    from ss_taichi.evo.params import as_recorded_before, completed_record
+
+    p = params("ss")
+    record = json.loads(json.dumps(dataclasses.asdict(p)))
+    del record["surprise_predict_from"], record["neat"]["innovation_reset_births"]
+    old = as_recorded_before(p, record)
+    assert old.surprise_predict_from == "newest" and p.surprise_predict_from == "previous"
+    assert old.neat.innovation_reset_births == p.neat.innovation_reset_births == 0  # its default was the old way
+    as_json = json.loads(json.dumps(dataclasses.asdict(old)))
+    assert completed_record(old, record) == as_json != json.loads(json.dumps(dataclasses.asdict(p)))
+    assert completed_record(old, {**record, "retired_parameter": 1}) != as_json
+    assert as_recorded_before(p, as_json) is p
 
 
 def test_surprise_rescore_is_validated():
