@@ -52,12 +52,17 @@ def test_an_old_run_directory_resumes_to_the_old_results(taichi_cpu, tmp_path, n
 
 
 def test_an_old_experiment_store_resumes_to_the_old_results(taichi_cpu, tmp_path):
+    """The store's cells were recorded before ``surprise_initial_update`` existed (they clustered the initial
+    population twice): the experiment file without it is refused, and resumes once it pins the old value."""
     out = tmp_path / "experiment"
     shutil.copytree(FIXTURES / "experiment", out)
     with Store(out) as store:
         assert store.checkpoints("maze/medium/ss/default")  # the interrupted batch is there to continue
-    assert main(["experiment", str(FIXTURES / "experiment.toml"), "--out", str(out), "--no-progress",
-                 "--threads", "1"]) == 0
+    args = ["--out", str(out), "--no-progress", "--threads", "1"]
+    assert main(["experiment", str(FIXTURES / "experiment.toml"), *args]) == 2  # other parameters than stored
+    pinned = tmp_path / "experiment.toml"  # its last table is [params]
+    pinned.write_text((FIXTURES / "experiment.toml").read_text() + '    surprise_initial_update = "twice"\n')
+    assert main(["experiment", str(pinned), *args]) == 0
     expected = pickle.loads((FIXTURES / "experiment_expected.pkl").read_bytes())
     with Store(out) as store:
         assert snapshots_equal(expected, result_snapshot(store))

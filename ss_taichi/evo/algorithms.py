@@ -67,7 +67,7 @@ def _surprise(p: SteadyStateParams, mode: str = "predict") -> SurpriseScorer:
     return SurpriseScorer(k=p.k_ss, n=p.n_ss, h=p.history, mode=mode, metric=p.metric, bounds=p.behaviour_bounds,
                           max_iter=p.kmeans_max_iter, cluster_on=p.surprise_clusters,
                           rescore_against=p.surprise_rescore, empty_predictions=p.empty_cluster_prediction,
-                          predict_from=p.surprise_predict_from)
+                          predict_from=p.surprise_predict_from, initial_update=p.surprise_initial_update)
 
 
 def _objective(p: SteadyStateParams) -> ObjectiveScorer:

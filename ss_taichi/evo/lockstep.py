@@ -186,18 +186,24 @@ class LockstepRuns:
                     r.refresh_species_averages()
 
     def _events(self, runs: list[SteadyStateRun]) -> None:
-        """Birth events for each run's next birth ``n`` (maze-domain.md §7.3 steps 1–2), batched over runs."""
+        """Birth events for each run's next birth ``n`` (maze-domain.md §7.3 steps 1–2), batched over runs.
+
+        At a generation boundary the runs whose model changed are re-scored when the scorer asks for it (thesis
+        Fig. 3.2); at ``n = 0`` a surprise model built from the same initial population by ``begin`` is not
+        updated again (docs/algorithms.md decision 29), and a run whose models all stayed as they were is not
+        re-scored for it. The periodic re-score every ``compat_period`` births (``n = 0`` included) is separate."""
         up = [r for r in runs if r.needs_model_update(r.births)]
         if up:
             for r in up:
                 if r.births > 0:
                     r.log_generation()
-            self.scorer.update_model([r.scorer_state for r in up], [r.population_behaviour() for r in up],
-                                     [r.rng for r in up], initial=False,
-                                     qualities=[r.population_quality() for r in up],
-                                     births=[r.recent_births() for r in up])
+            changed = self.scorer.update_model([r.scorer_state for r in up], [r.population_behaviour() for r in up],
+                                               [r.rng for r in up], initial=False,
+                                               qualities=[r.population_quality() for r in up],
+                                               births=[r.recent_births() for r in up],
+                                               birth_counts=[r.births for r in up])
             if self.scorer.rescore_after_update:
-                self._rescore(up)
+                self._rescore(up if changed is None else [r for r, c in zip(up, changed) if c])
         rs = [r for r in runs if r.needs_rescore(r.births)]
         if rs:
             self._rescore([r for r in rs if r.params.periodic_rescore])

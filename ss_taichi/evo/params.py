@@ -22,7 +22,7 @@ from ss_taichi.evo.local_competition import LC_COUNTS
 from ss_taichi.evo.neat import NeatParams
 from ss_taichi.evo.novelty import METRICS, ArchiveParams
 from ss_taichi.evo.replacement import SURVIVALS, TIE_BREAKS
-from ss_taichi.evo.scorers import CLUSTER_SETS, EMPTY_PREDICTIONS, PREDICT_FROM, RESCORE_AGAINST
+from ss_taichi.evo.scorers import CLUSTER_SETS, EMPTY_PREDICTIONS, INITIAL_UPDATES, PREDICT_FROM, RESCORE_AGAINST
 
 __all__ = ["SteadyStateParams", "validate_steady_state", "validate_neat", "apply_overrides", "as_recorded_before",
            "completed_record", "NORMALISATIONS"]
@@ -81,6 +81,12 @@ class SteadyStateParams:
     #: clusters are stored for later, not used to predict it); "newest" = it and the one before (the default
     #: until 2026-12-15; stores and checkpoints written before the field existed used it).
     surprise_predict_from: str = "previous"
+    #: How many generations of the surprise model the initial population is (docs/algorithms.md decision 29):
+    #: "once" = one ("in the first two generations the algorithm performs mere random search", §4.1.2; Algorithm 2
+    #: lines 2-4): the boundary at births 0, before any offspring, updates the novelty archive but not the surprise
+    #: model; "twice" = that boundary clusters the initial population again (the default until 2026-12-20; stores
+    #: and checkpoints written before the field existed used it).
+    surprise_initial_update: str = "once"
     n_lc: int = 5                       # local competition n_LC, Tables A.4 / 6.2 (10 for SS-LC)
     #: Neighbours of local competition from population ∪ archive (None = algorithm default: all but SS-LC).
     lc_archive: bool | None = None
@@ -111,7 +117,8 @@ class SteadyStateParams:
     #: Fields added after results were first stored, with the value that reproduces the behaviour from before
     #: each existed where that differs from its default. Checkpoints and experiment stores written without the
     #: field are read with these values (:meth:`__setstate__`, ``Cell.matches_stored``).
-    BEFORE_IT_EXISTED: ClassVar[dict[str, Any]] = {"surprise_predict_from": "newest"}
+    BEFORE_IT_EXISTED: ClassVar[dict[str, Any]] = {"surprise_predict_from": "newest",
+                                                   "surprise_initial_update": "twice"}
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update({**self.BEFORE_IT_EXISTED, **state})  # frozen: bypass __setattr__, as pickle does
@@ -169,7 +176,7 @@ def validate_steady_state(p: SteadyStateParams) -> SteadyStateParams:
          f"must be an integer >= 1, got {p.kmeans_max_iter!r}")
     for name, choices in (("surprise_clusters", CLUSTER_SETS), ("surprise_rescore", RESCORE_AGAINST),
                           ("empty_cluster_prediction", EMPTY_PREDICTIONS), ("surprise_predict_from", PREDICT_FROM),
-                          ("lc_count", LC_COUNTS)):
+                          ("surprise_initial_update", INITIAL_UPDATES), ("lc_count", LC_COUNTS)):
         value = getattr(p, name)
         need(value in choices, name, f"expected one of {', '.join(choices)}, got {value!r}")
     try:
@@ -264,6 +271,7 @@ def apply_overrides(params, overrides: Mapping[str, Any] | argparse.Namespace | 
     if neat:
         top["neat"] = dataclasses.replace(params.neat, **neat)
     return validator(dataclasses.replace(params, **top))
+
 
 def as_recorded_before(params, recorded: Mapping[str, Any]):
     """``params`` with each field of ``BEFORE_IT_EXISTED`` that ``recorded`` lacks set to its value from before it

@@ -7,10 +7,13 @@ offspring of many lock-stepped runs together. Per-run state (an archive, a surpr
 
 Call protocol used by :class:`ss_taichi.evo.steady_state.SteadyStateRun` (maze-domain.md §7.2–§7.3, thesis Fig. 3.2):
 
-1. ``begin`` once on the evaluated initial population (surprise: initial model update).
+1. ``begin`` once on the evaluated initial population (surprise: initial model update, generation 0).
 2. ``score`` on the initial population, then ``update_model(initial=True)`` (novelty: first admission pass).
-3. At each birth ``n`` with ``n % P == 0``: ``update_model(initial=False)``; if ``rescore_after_update`` the
-   population is re-scored at once (thesis Fig. 3.2 re-evaluates after each surprise-model update).
+3. At each birth ``n`` with ``n % P == 0``: ``update_model(initial=False, birth_counts=[n, ...])``; if
+   ``rescore_after_update`` the runs whose model changed are re-scored at once (thesis Fig. 3.2 re-evaluates after
+   each model update). At ``n = 0`` the population is still the initial one: novelty updates its threshold and
+   archive (the original's ``end_of_gen_steady`` at offspring 0), while the surprise model, which ``begin`` already
+   built from it, is left alone (``initial_update="once"``; docs/algorithms.md decision 29).
 4. Every ``compat_period`` births the population is re-scored (``score(..., rescore=True)``).
 5. Each offspring is scored once at birth (``rescore=False``), with itself in the population.
 
@@ -47,6 +50,7 @@ __all__ = [
     "RESCORE_AGAINST",
     "EMPTY_PREDICTIONS",
     "PREDICT_FROM",
+    "INITIAL_UPDATES",
     "SCORERS",
     "make_scorer",
 ]
@@ -98,14 +102,20 @@ class Scorer(ABC):
 
     def update_model(self, states: list, populations: list[np.ndarray], rngs: list[np.random.Generator],
                      *, initial: bool, qualities: list[np.ndarray] | None = None,
-                     births: list[np.ndarray] | None = None) -> None:
+                     births: list[np.ndarray] | None = None,
+                     birth_counts: list[int] | None = None) -> list[bool] | None:
         """Generation boundary (every ``P`` births; ``initial`` = right after the initial scoring).
 
         ``qualities`` (optional, aligned with ``populations``): ``(P,)`` qualities (stored with
         archived behaviours for local competition). ``births`` (optional, steady-state drivers): ``(<= P, 2)``
         behaviours of the individuals evaluated since the previous boundary, oldest first; a generational driver
-        omits it (its population *is* the generation).
+        omits it (its population *is* the generation). ``birth_counts`` (optional, steady-state drivers): each
+        run's number of births before this boundary (0 = its population is still the initial one).
+
+        Returns, per run, whether its model changed (the driver re-scores only those runs when
+        :attr:`rescore_after_update`), or ``None``: every run's did.
         """
+        return None
 
     @abstractmethod
     def score(self, states: list, batches: list[ScoreBatch], rngs: list[np.random.Generator], *,
@@ -174,11 +184,13 @@ class NoveltyScorer(Scorer):
     def new_state(self, capacity):
         return _NoveltyState(NoveltyArchive(self.archive_params))
 
-    def update_model(self, states, populations, rngs, *, initial, qualities=None, births=None):
+    def update_model(self, states, populations, rngs, *, initial, qualities=None, births=None, birth_counts=None):
+        # every boundary, births 0 included: the original calls end_of_gen_steady at offspring_count % P == 0
         for j, (st, pop) in enumerate(zip(states, populations)):
             if not initial:
                 st.archive.update_threshold()
             st.archive.admission_pass(pop, None if qualities is None else qualities[j])
+        return None
 
     def score(self, states, batches, rngs, *, rescore):
         metric = self.archive_params.metric
@@ -232,6 +244,10 @@ RESCORE_AGAINST = ("latest", "birth")
 EMPTY_PREDICTIONS = ("centroid", "hold")
 #: Which clusterings the surprise prediction extrapolates (docs/algorithms.md decision 27).
 PREDICT_FROM = ("newest", "previous")
+#: How many generations of the surprise model the initial population is (docs/algorithms.md decision 29): "once" =
+#: one (the steady-state boundary at births 0, before any offspring, leaves the model as ``begin`` built it);
+#: "twice" = the boundary at births 0 clusters the initial population again (the behaviour until 2026-12-20).
+INITIAL_UPDATES = ("once", "twice")
 
 
 class SurpriseScorer(Scorer):
@@ -244,6 +260,11 @@ class SurpriseScorer(Scorer):
     the whole population is compared with the predictions made for the next generation (thesis Fig. 3.2).
     ``"birth"``: an individual is compared only with the predictions of the generation it was born in -- its score
     at birth (random in the random phase) is kept for life and re-scoring returns it (decision 25).
+
+    ``initial_update="once"`` (default): the initial population is one generation of the model -- ``begin`` clusters
+    it, and a steady-state boundary that comes before any birth (``birth_counts`` 0) leaves the model unchanged, so
+    the random phase lasts as long as ``h`` (and ``predict_from``) require (thesis §4.1.2, Algorithm 2 lines 2-4).
+    ``"twice"``: that boundary clusters the initial population a second time (decision 29).
     """
 
     name = "surprise"
@@ -252,11 +273,12 @@ class SurpriseScorer(Scorer):
     def __init__(self, k: int = 200, n: int = 1, h: int = 2, mode: str = "predict", metric: str = "euclidean",
                  bounds=None, max_iter: int = 100, cluster_on: str = "population",
                  rescore_against: str = "latest", empty_predictions: str = "centroid",
-                 predict_from: str = "newest") -> None:
+                 predict_from: str = "newest", initial_update: str = "once") -> None:
         for name, value, choices in (("cluster_on", cluster_on, CLUSTER_SETS),
                                      ("rescore_against", rescore_against, RESCORE_AGAINST),
                                      ("empty_predictions", empty_predictions, EMPTY_PREDICTIONS),
-                                     ("predict_from", predict_from, PREDICT_FROM)):
+                                     ("predict_from", predict_from, PREDICT_FROM),
+                                     ("initial_update", initial_update, INITIAL_UPDATES)):
             if value not in choices:
                 raise ValueError(f"{name} must be one of {choices}, got {value!r}")
         self.k, self.n, self.h, self.mode, self.metric = k, n, h, mode, metric
@@ -266,6 +288,7 @@ class SurpriseScorer(Scorer):
         self.rescore_against = rescore_against
         self.empty_predictions = empty_predictions
         self.predict_from = predict_from
+        self.initial_update = initial_update
 
     def new_state(self, capacity):
         model = SurpriseModel(self.k, self.h, self.mode, self.bounds, self.max_iter, self.empty_predictions,
@@ -278,14 +301,21 @@ class SurpriseScorer(Scorer):
         for model, pop, rng in zip(states, populations, rngs):
             model.update(pop, rng)
 
-    def update_model(self, states, populations, rngs, *, initial, qualities=None, births=None):
+    def update_model(self, states, populations, rngs, *, initial, qualities=None, births=None, birth_counts=None):
         if initial:
-            return  # the initial update happened in begin(), before the first scoring
+            return [False] * len(states)  # the initial update happened in begin(), before the first scoring
         # The generation to cluster: the population at the boundary, or (cluster_on="births", steady-state
         # drivers) the offspring born since the previous boundary.
         generation = births if (self.cluster_on == "births" and births is not None) else populations
-        for model, pop, rng in zip(states, generation, rngs):
+        counts = [None] * len(states) if birth_counts is None else birth_counts
+        changed = []
+        for model, pop, rng, born in zip(states, generation, rngs, counts):
+            if self.initial_update == "once" and born == 0 and model.generations > 0:
+                changed.append(False)  # still the initial population, which begin() clustered (decision 29)
+                continue
             model.update(pop, rng)
+            changed.append(True)
+        return changed
 
     def score(self, states, batches, rngs, *, rescore):
         if self.rescore_against == "birth" and rescore:
@@ -326,7 +356,8 @@ class SurpriseScorer(Scorer):
         self.__dict__.update(state)
         # checkpoints from before these parameters existed: the behaviour they had then
         for name, before in (("cluster_on", "population"), ("rescore_against", "latest"),
-                             ("empty_predictions", "centroid"), ("predict_from", "newest")):
+                             ("empty_predictions", "centroid"), ("predict_from", "newest"),
+                             ("initial_update", "twice")):
             self.__dict__.setdefault(name, before)
 
     def _score_singles(self, states, batches):
@@ -353,6 +384,14 @@ class SurpriseScorer(Scorer):
         return {"surprise_generations": float(state.generations)}
 
 
+def _any_changed(n_runs: int, parts: list[list[bool] | None]) -> list[bool] | None:
+    """Per run, whether any part's model changed (the parts' :meth:`Scorer.update_model` answers, ``None`` = every
+    run's did): a composite re-scores a run after an update of any of its parts."""
+    if any(part is None for part in parts):
+        return None
+    return [any(part[j] for part in parts) for j in range(n_runs)]
+
+
 class NoveltySurpriseScorer(Scorer):
     """Novelty-surprise search (NSS), Eq. 3.3: ``lambda * n(i) + (1 - lambda) * s(i)``.
 
@@ -377,9 +416,12 @@ class NoveltySurpriseScorer(Scorer):
     def begin(self, states, populations, rngs, *, qualities=None):
         self.surprise.begin([s[1] for s in states], populations, rngs)
 
-    def update_model(self, states, populations, rngs, *, initial, qualities=None, births=None):
-        self.novelty.update_model([s[0] for s in states], populations, rngs, initial=initial, qualities=qualities)
-        self.surprise.update_model([s[1] for s in states], populations, rngs, initial=initial, births=births)
+    def update_model(self, states, populations, rngs, *, initial, qualities=None, births=None, birth_counts=None):
+        novelty = self.novelty.update_model([s[0] for s in states], populations, rngs, initial=initial,
+                                            qualities=qualities, birth_counts=birth_counts)
+        surprise = self.surprise.update_model([s[1] for s in states], populations, rngs, initial=initial,
+                                              births=births, birth_counts=birth_counts)
+        return _any_changed(len(states), [novelty, surprise])
 
     def score(self, states, batches, rngs, *, rescore):
         n = self.novelty.score([s[0] for s in states], batches, rngs, rescore=rescore)
@@ -464,13 +506,15 @@ class MultiObjectiveScorer(Scorer):
         if self.surprise is not None:
             self.surprise.begin([s.surprise for s in states], populations, rngs)
 
-    def update_model(self, states, populations, rngs, *, initial, qualities=None, births=None):
+    def update_model(self, states, populations, rngs, *, initial, qualities=None, births=None, birth_counts=None):
+        parts = []
         if self.novelty is not None:
-            self.novelty.update_model([s.novelty for s in states], populations, rngs, initial=initial,
-                                      qualities=qualities)
+            parts.append(self.novelty.update_model([s.novelty for s in states], populations, rngs, initial=initial,
+                                                   qualities=qualities, birth_counts=birth_counts))
         if self.surprise is not None:
-            self.surprise.update_model([s.surprise for s in states], populations, rngs, initial=initial,
-                                       births=births)
+            parts.append(self.surprise.update_model([s.surprise for s in states], populations, rngs,
+                                                    initial=initial, births=births, birth_counts=birth_counts))
+        return _any_changed(len(states), parts) if parts else None
 
     def _surprise_archive(self, states, batches, rngs) -> list[np.ndarray]:
         out = []

@@ -184,6 +184,8 @@ CASES = [
     ("maze-set-unknown-name", [*MAZE, "--set", "speed=5"], {}, "--set"),
     ("maze-set-text-for-a-number", [*MAZE, "--set", "k_ss=many"], {}, "k_ss"),
     ("maze-set-nan", [*MAZE, "--set", "mutate_add_node_prob=NaN"], {}, "mutate_add_node_prob"),
+    ("maze-set-unknown-initial-update", [*MAZE, "--set", "surprise_initial_update=thrice"], {},
+     "surprise_initial_update"),
     ("soft-res-zero", [*SOFT, "--res", "0"], {}, "--res"),
     ("soft-res-beyond-memory", [*SOFT, "--res", "1000"], {}, "--res"),
     ("soft-empty-algorithm", [*SOFT, "--algo", ""], {}, "--algo"),

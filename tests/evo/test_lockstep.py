@@ -331,17 +331,159 @@ def test_surprise_rescore_birth_keeps_each_score_from_its_generation(algo, colum
     assert sum(changed_latest) > 100  # the default's re-scores move the survivors' scores
 
 
+@pytest.mark.parametrize("algo", ["ss", "nss", "ss-lc", "ns-ss"])
+@pytest.mark.parametrize("initial_update, generations", [("once", 1), ("twice", 2)])
+def test_the_initial_population_is_one_generation_of_the_surprise_model(algo, initial_update, generations):
+    """After the initial population and the events at births 0 the model holds one clustering ("once", decision
+    29), or the initial population clustered twice ("twice", the behaviour until 2026-12-20)."""
+    p = params(algo, surprise_initial_update=initial_update)
+    d = LockstepRuns(p, hard_evaluator(), root_seed=4, n_runs=2)
+    d.step()  # the initial population
+    assert all(_surprise_model(r.scorer_state).generations == 1 for r in d.runs)
+    d.step()  # births 0: the boundary events, then the first offspring
+    for r in d.runs:
+        model = _surprise_model(r.scorer_state)
+        assert r.births == 1 and model.generations == generations and len(model.history) == generations
+
+
+def _after_every_step(driver, fn) -> None:
+    """Step ``driver`` to the end, calling ``fn(driver)`` after every step (the last one included)."""
+    while True:
+        active = driver.step()
+        fn(driver)
+        if not active:
+            return
+
+
+@pytest.mark.parametrize("predict_from, random_births", [("newest", 1), ("previous", 2)])
+def test_the_random_phase_lasts_as_long_as_h_requires(predict_from, random_births):
+    """h = 2: Algorithm 2 scores randomly while fewer than h clusterings precede the generation. "newest": the
+    offspring of births [0, P) are scored with the random draws and predictions exist from the boundary at P on;
+    "previous" (one more clustering): from the boundary at 2 P on. "twice" made both one generation shorter."""
+    for initial_update, shorter in (("once", 0), ("twice", 1)):
+        p = params("ss", history=2, surprise_predict_from=predict_from, surprise_initial_update=initial_update)
+        pop = p.population_size
+        seen = {}
+
+        def record(d):
+            for r in d.runs:  # the offspring of birth n = births - 1 was scored with these predictions
+                seen.setdefault(r.run_index, []).append(
+                    (r.births - 1, _surprise_model(r.scorer_state).predictions is None))
+
+        _after_every_step(LockstepRuns(p, hard_evaluator(), root_seed=8, n_runs=2), record)
+        for rows in seen.values():
+            births = [n for n, _ in rows[1:]]
+            assert births == list(range(p.max_evaluations - pop))
+            first = (random_births - shorter) * pop
+            assert [n for n, none in rows[1:] if none] == list(range(first))
+            assert rows[0] == (-1, True)  # after the initial population: one clustering, h = 2 need two
+
+
+@pytest.mark.parametrize("algo, predict_from", [("ss", "newest"), ("ss-np", "previous"), ("ss-r", "previous")])
+def test_models_that_need_one_clustering_predict_from_the_start(algo, predict_from):
+    """h = 1 ("newest"), SS_np and SS_r have predictions from the initial population on: no random phase."""
+    p = params(algo, history=1, surprise_predict_from=predict_from)
+    nones = []
+    _after_every_step(LockstepRuns(p, hard_evaluator(), root_seed=8, n_runs=2),
+                      lambda d: nones.extend(r.scorer_state.predictions is None for r in d.runs))
+    assert len(nones) == 2 * (1 + p.max_evaluations - p.population_size) and not any(nones)
+
+
+def _rescores_at_births_0(algo, **kw):
+    """The bulk re-scores that the events at births 0 make: the number of runs of each."""
+    d = LockstepRuns(params(algo, **kw), hard_evaluator(), root_seed=4, n_runs=2)
+    d.step()
+    calls = []
+    rescore = d._rescore
+
+    def counted(runs):
+        if runs:
+            calls.append(len(runs))
+        rescore(runs)
+
+    d._rescore = counted
+    d.step()
+    return calls
+
+
+@pytest.mark.parametrize("algo", ["ss", "ss-np", "ss-lc"])
+def test_no_rescore_after_an_update_that_did_not_happen(algo):
+    """Fig. 3.2 re-scores after a model update: with no model updated at births 0 there is none; the periodic
+    re-score every compat_period births, which also falls on births 0, stays."""
+    assert _rescores_at_births_0(algo, periodic_rescore=False) == []
+    assert _rescores_at_births_0(algo, periodic_rescore=False, surprise_initial_update="twice") == [2]
+    assert _rescores_at_births_0(algo) == [2]  # the periodic one
+    assert _rescores_at_births_0(algo, surprise_initial_update="twice") == [2, 2]
+
+
+@pytest.mark.parametrize("algo", ["nss", "ns-ss", "ns-lc", "ssa-lc"])
+def test_an_archive_update_at_births_0_still_rescores(algo):
+    """The novelty archive is updated at births 0 (the original's end_of_gen_steady at offspring 0), so the
+    composites with an archive re-score after it as before."""
+    assert _rescores_at_births_0(algo, periodic_rescore=False) == [2]
+    assert _rescores_at_births_0(algo) == [2, 2]
+
+
+@pytest.mark.parametrize("algo", ["nss", "ns-ss", "ssa-lc"])
+def test_the_composites_novelty_archive_gets_its_births_0_update(algo):
+    """The archive of a composite after births 0 is novelty search's: the initial admission pass, the threshold
+    update and a second pass, in the C++ order (noveltyexp.cpp: end_of_gen_steady at offspring_count % P == 0)."""
+    from ss_taichi.evo.novelty import NoveltyArchive
+
+    def archives(algo):
+        d = LockstepRuns(params(algo), hard_evaluator(), root_seed=4, n_runs=2)
+        d.step()
+        initial = [(r.population_behaviour(), r.population_quality()) for r in d.runs]
+        d.step()
+        novelty = [r.scorer_state.novelty if hasattr(r.scorer_state, "novelty") else
+                   r.scorer_state[0] if isinstance(r.scorer_state, tuple) else r.scorer_state for r in d.runs]
+        return initial, [st.archive for st in novelty]
+
+    initial, got = archives(algo)
+    _, alone = archives("ns")
+    for (pop, quality), archive, ns in zip(initial, got, alone):
+        want = NoveltyArchive(params(algo).archive)
+        want.admission_pass(pop, quality)
+        want.update_threshold()
+        want.admission_pass(pop, quality)
+        assert want.threshold != params(algo).archive_threshold  # the update did something to compare
+        for a in (archive, ns):
+            assert (a.threshold, a.timeout, a.added_since_update, a.size) == (
+                want.threshold, want.timeout, want.added_since_update, want.size)
+            np.testing.assert_array_equal(a.points, want.points)
+            np.testing.assert_array_equal(a.values, want.values)
+
+
 def test_search_params_pickled_before_a_field_existed_get_its_old_behaviour():
     import pickle
 
     p = params("ss")
     state = dict(p.__dict__)
-    del state["surprise_predict_from"], state["species_refresh"]
+    del state["surprise_predict_from"], state["species_refresh"], state["surprise_initial_update"]
     old = pickle.loads(pickle.dumps(p))
     old.__dict__.clear()
     old.__setstate__(state)
     assert old.surprise_predict_from == "newest"  # BEFORE_IT_EXISTED, not the new default
     assert p.surprise_predict_from == "previous" and old.species_refresh is False
+    assert old.surprise_initial_update == "twice" and p.surprise_initial_update == "once"
+
+
+def test_a_checkpoint_from_before_surprise_initial_update_resumes_at_births_0_as_it_ran():
+    """A driver pickled right after its initial population by a version without the parameter (its params and
+    scorer lack the field) clusters the initial population twice when it resumes, as that version did."""
+    p = params("nss")
+    old_code = LockstepRuns(dataclasses.replace(p, surprise_initial_update="twice"), hard_evaluator(),
+                            root_seed=6, n_runs=2)
+    old_code.run()
+    d = LockstepRuns(p, hard_evaluator(), root_seed=6, n_runs=2)
+    d.step()
+    d.params.__dict__.pop("surprise_initial_update")  # as that version pickled them
+    d.scorer.surprise.__dict__.pop("initial_update")
+    for r in d.runs:
+        r.params.__dict__.pop("surprise_initial_update", None)
+    resumed = LockstepRuns.from_state_dict(pickle.loads(pickle.dumps(d.state_dict())), hard_evaluator())
+    assert resumed.params.surprise_initial_update == "twice" and resumed.scorer.surprise.initial_update == "twice"
+    assert summary(resumed.run()) == summary(old_code.results())
 
 
 def test_a_record_from_before_a_field_existed_is_completed_with_its_old_behaviour():
@@ -370,6 +512,8 @@ def test_surprise_rescore_is_validated():
         params("ss", empty_cluster_prediction="drop")
     with pytest.raises(InputError, match="surprise-predict-from"):
         params("ss", surprise_predict_from="future")
+    with pytest.raises(InputError, match="surprise-initial-update"):
+        params("ss", surprise_initial_update="never")
 
 
 def test_surprise_clusters_is_validated():

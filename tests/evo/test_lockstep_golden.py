@@ -61,9 +61,9 @@ def run_digest(run) -> tuple:
     return (res.evaluations, res.evaluations_to_solve, len(run.species), m.hexdigest()[:20])
 
 
-def digests(case: str, algo: str) -> list[tuple]:
+def digests(case: str, algo: str, **extra) -> list[tuple]:
     over, ev, seed, n = CASES[case]
-    p = apply_overrides(defaults_for("medium", algo), over)
+    p = apply_overrides(defaults_for("medium", algo), {**over, **extra})
     d = LockstepRuns(p, WeightHashEvaluator(**ev), root_seed=seed, n_runs=n)
     d.run()
     return [run_digest(r) for r in d.runs]
@@ -71,53 +71,70 @@ def digests(case: str, algo: str) -> list[tuple]:
 
 # Rows of the surprise-based algorithms regenerated 2026-12-15 when the default of surprise_predict_from became
 # "previous" (decision 27); with surprise_predict_from="newest" every earlier digest was reproduced bit for bit.
+# Regenerated again 2026-12-20 when surprise_initial_update="once" became the default (decision 29): every row of
+# ss, ss-r, ss-np, nss, ns-ss, ss-lc, nss-lc, ns-ss-lc and ssa-lc changed, os, rs, ns and ns-lc did not; with
+# surprise_initial_update="twice" all 39 earlier digests were reproduced bit for bit (GOLDEN_TWICE keeps a few).
 GOLDEN: dict[tuple[str, str], list[tuple]] = {
     ('small', 'os'): [(360, 86, 17, 'e84b64c52905351ce195'), (360, 98, 17, 'ce5e85733069f6200043'), (360, 88, 17, '56730141f2d8c27aee49')],
     ('small', 'rs'): [(360, None, 14, 'd95f169b21522a61ebc2'), (360, None, 16, 'f6cd1b60b0c8b28a2e20'), (360, None, 18, '050ba9c75f8c22193740')],
     ('small', 'ns'): [(80, 80, 3, 'e41f06d3e9479f4a8c9a'), (52, 52, 1, 'a4bf1cfed5d776d810db'), (360, None, 16, '58f45bd319a24195fd19')],
-    ('small', 'ss'): [(140, 140, 6, 'bab662c14c4c61ea89ea'), (360, None, 16, '05f63981df491bc6ffca'), (360, None, 17, '0a61a38508648ae65b15')],
-    ('small', 'ss-r'): [(360, None, 16, '57fafc654d6f11514451'), (360, None, 16, '80d223716ad6b559bbc2'), (360, None, 20, '22af5801be93cc02796d')],
-    ('small', 'ss-np'): [(360, None, 17, '4023b5a7d77d6dc43e31'), (360, None, 17, 'c63bedd08de529fcc6d4'), (360, None, 16, 'dc0748880a5826c9bed1')],
-    ('small', 'nss'): [(360, None, 16, '326d82c0a1129a35c8d1'), (360, None, 17, '38b647ac7283ff0de37f'), (311, 311, 17, 'a43051e0a0397b1d09e8')],
+    ('small', 'ss'): [(35, 35, 1, 'b44cf7911efdc7de05ae'), (360, None, 16, '412a94d3f49a2fbb6b3b'), (360, None, 16, '394adc29be4f04f5fc93')],
+    ('small', 'ss-r'): [(360, None, 19, '3e351d26818255270c51'), (360, None, 22, 'af36b9ff8cef3ecc1ddc'), (360, None, 15, '9ccf190f47520bce90cc')],
+    ('small', 'ss-np'): [(360, None, 17, '36af2b558379216f7c0f'), (360, None, 17, 'd7c45c9b008129a497b7'), (360, None, 16, '1d8cfbd5995073e5d79c')],
+    ('small', 'nss'): [(360, None, 15, '070329248d0a445c83aa'), (344, 344, 18, '23d961cad857a7807364'), (360, None, 16, 'b8a099e05b1044cf1509')],
     ('full', 'os'): [(750, None, 19, 'ecea9b3d866d4d722f1b'), (750, None, 14, '8a77c8d7cd43b55250be')],
     ('full', 'rs'): [(750, None, 17, '682410f2132c383455f6'), (750, None, 18, '13b7113501ef70d89c14')],
     ('full', 'ns'): [(750, None, 15, '2f54152df8d0a1253835'), (750, None, 18, '33a7ffb0cf6d47aa3ac1')],
-    ('full', 'ss'): [(689, 689, 18, 'fba44769dc0d9a10b2c9'), (750, None, 17, 'b6f1c48fd9c79fccb760')],
-    ('full', 'ss-r'): [(750, None, 19, '5f0cbee1b8fe3967621f'), (750, None, 19, '4fd66d806620de8346fe')],
-    ('full', 'ss-np'): [(750, None, 16, 'b6cc27b9006ce3d7c3f1'), (750, None, 20, '5676d4a710a5dc5ffcfe')],
-    ('full', 'nss'): [(750, None, 19, '9fd69b414d4329840992'), (750, None, 17, '474cb080c0deaf20b939')],
+    ('full', 'ss'): [(750, None, 15, '9e96ab43cef17bae0756'), (750, None, 17, '9c59247d79f705d29027')],
+    ('full', 'ss-r'): [(750, None, 16, '49059a586d1ef12b725f'), (750, None, 16, '2e6beae461b3560a924c')],
+    ('full', 'ss-np'): [(750, None, 16, '516402ad63fecde53812'), (750, None, 20, '2019295a1be47eed068c')],
+    ('full', 'nss'): [(750, None, 20, '7d970dbb49ffd572a1e8'), (750, None, 15, '9c060a992f82226af993')],
     ('batch', 'os'): [(240, 156, 5, '0ab5e9e0c5b1411fcf22'), (240, 206, 6, '299fa8bbe3b18979b072')],
     ('batch', 'rs'): [(240, None, 6, '0ee0a7dd7d73af8f1466'), (240, None, 6, 'e80e8314d278e0b078c9')],
     ('batch', 'ns'): [(240, None, 10, '46f100775619ed0f3081'), (240, None, 9, '9424ddea1f7aacdbd597')],
-    ('batch', 'ss'): [(240, None, 9, '55fe635407814cf831ba'), (240, None, 7, '4123eb3912fc141e1055')],
-    ('batch', 'ss-r'): [(240, None, 6, 'cdf254f88a66449d9ee4'), (240, None, 7, '99cb404ef38259b0af02')],
-    ('batch', 'ss-np'): [(240, None, 11, '3f011b840d80b9be82c5'), (240, None, 7, 'c2cc9a9a8c634e260817')],
-    ('batch', 'nss'): [(240, None, 11, '0f7b8d65d638a40e858e'), (240, None, 9, '79b3a120cfba944edd0c')],
+    ('batch', 'ss'): [(240, None, 7, '664c353cc7d0f5f4fab0'), (240, None, 8, '2d8874d5afabb797d37b')],
+    ('batch', 'ss-r'): [(240, None, 10, 'f2c3fd7266d630083413'), (240, None, 11, '3420de9ad6c05aa5f3d2')],
+    ('batch', 'ss-np'): [(240, None, 11, 'f9cf44af30fc9591203a'), (240, None, 7, '2a818b044ddaf6814599')],
+    ('batch', 'nss'): [(151, 151, 4, '0a66cba63df14fc81478'), (240, None, 11, '1292d3aad1d9caa71e1b')],
     # multi-objective algorithms (issue 4): recorded when they were added
-    ('small', 'ns-ss'): [(360, None, 13, '83d8808aa4cf32b258aa'), (360, None, 14, '12b373448c2ce67f559a'), (190, 190, 11, 'ae9448176467c29e362c')],
+    ('small', 'ns-ss'): [(102, 102, 7, '16049d707770a39021cf'), (360, None, 16, 'd28a115222cb8fe064f5'), (196, 196, 9, '836d427d19d251c06f4c')],
     ('small', 'ns-lc'): [(277, 277, 17, 'cf503f5c621dc41da3c3'), (133, 133, 3, '2a75bec4a08210751290'), (360, None, 15, '205d79015b16f3e7dc42')],
-    ('small', 'ss-lc'): [(360, None, 13, '39306956c28333beb203'), (360, None, 3, '85652b48221d4ed20031'), (360, None, 14, '0f001d97dc14b1534e32')],
-    ('small', 'nss-lc'): [(360, None, 16, '12afc66e6030bd48fba1'), (360, None, 14, 'e12a2ab83bea057d2c01'), (66, 66, 4, 'af63b055f4f2bb2baed0')],
-    ('small', 'ns-ss-lc'): [(360, None, 17, 'e10a1b96c8d242906a36'), (118, 118, 5, 'bff276c14af1a10e4a24'), (360, None, 18, 'b57650772e65182b2a2a')],
-    ('small', 'ssa-lc'): [(360, None, 10, '093c89ba627fa28f8f30'), (360, None, 10, 'b3f9d80cb1bac692e0f4'), (360, None, 15, 'b0b450abd076145727dd')],
-    ('full', 'ns-ss'): [(750, None, 22, 'f81013d0082281477660'), (750, None, 17, 'f596c1641b5541eae329')],
+    ('small', 'ss-lc'): [(360, None, 13, 'bfbc3ee474fceccddd31'), (70, 70, 1, '5427b34ad76c909048bb'), (55, 55, 1, '51258da4a8e62404258b')],
+    ('small', 'nss-lc'): [(360, None, 14, 'ca4c9d63e72d3383814e'), (360, None, 15, 'a3a376386be07a61cb8d'), (360, None, 14, '342abda5d3e2f5ab28ae')],
+    ('small', 'ns-ss-lc'): [(89, 89, 3, '012268fc0190cd40c514'), (318, 318, 17, 'd59fe636c933974c5a88'), (360, None, 19, '820c08a96cc7edcdd596')],
+    ('small', 'ssa-lc'): [(109, 109, 1, '8fd57bac63286c0be076'), (360, None, 4, 'd2d2048d05376e5f9fce'), (80, 80, 4, '8aaffb1cff5552dfcc3c')],
+    ('full', 'ns-ss'): [(750, None, 15, '3f05d4dd1f072a9f7908'), (750, None, 12, '6b20921b267c45a7ade1')],
     ('full', 'ns-lc'): [(750, None, 16, '6ad38a2a88e2a1dd7381'), (750, None, 14, '2e76d924fffd13cbb2f6')],
-    ('full', 'ss-lc'): [(750, None, 22, 'f2a659fcc17263903dbf'), (750, None, 16, '47e7c3edbcf63dd91bef')],
-    ('full', 'nss-lc'): [(750, None, 14, 'f25704d2c8886a889f2e'), (750, None, 17, '0791fc87d876c4342fd6')],
-    ('full', 'ns-ss-lc'): [(750, None, 16, '92c921635ce4bc6c1e3f'), (750, None, 16, '917bf5e808a259adba23')],
-    ('full', 'ssa-lc'): [(750, None, 16, '76a67517272c602b2351'), (750, None, 17, '591f45164d48495796f6')],
-    ('batch', 'ns-ss'): [(240, None, 5, '62059e005f852531507b'), (240, None, 12, '201922d640db4268c3ba')],
+    ('full', 'ss-lc'): [(750, None, 11, 'f3ceacc86a470799c1e6'), (750, None, 15, '08ea0800e258430a477b')],
+    ('full', 'nss-lc'): [(750, None, 16, '089c2bdbeb5ca556c7d1'), (750, None, 19, '61d7dfcf7b5b32886267')],
+    ('full', 'ns-ss-lc'): [(750, None, 17, 'a286ed24f2ecd9781bbd'), (750, None, 19, 'bb27c80fbdfe984e1410')],
+    ('full', 'ssa-lc'): [(750, None, 16, 'c39dbae779c4896ef8ba'), (750, None, 17, '5c167f0e59d1c2366a19')],
+    ('batch', 'ns-ss'): [(240, None, 6, 'e00e15bd552ff6e15c18'), (240, None, 9, 'c4dc753eb0231b517284')],
     ('batch', 'ns-lc'): [(240, None, 5, '530e2536e533bef3eda4'), (240, None, 7, 'a82096a5da9b3652f2c7')],
-    ('batch', 'ss-lc'): [(240, None, 2, '612d588d9fc55a9f5ddd'), (240, None, 6, 'c4bfaa26873eb92b6c75')],
-    ('batch', 'nss-lc'): [(240, None, 5, 'ec8e00289e02ac8a6ac2'), (240, None, 5, 'c4e8e2168024833377ee')],
-    ('batch', 'ns-ss-lc'): [(240, None, 8, '3bd1952782ac484cfa90'), (240, None, 5, '16c4d593760706d5d7b9')],
-    ('batch', 'ssa-lc'): [(240, None, 9, '4786ce6b7c7ccec8aee7'), (240, None, 5, 'ec3fa62f3b2650743010')],
+    ('batch', 'ss-lc'): [(240, None, 7, '3b3db60bb79c8edea1a0'), (240, None, 10, '193bd95abedb3467b6e7')],
+    ('batch', 'nss-lc'): [(240, None, 10, '8d8670da699252ffb892'), (240, None, 9, 'b64d81681a1d67d223f2')],
+    ('batch', 'ns-ss-lc'): [(240, None, 10, '05682abfde899670ba4e'), (240, None, 10, 'd738bf8141bfd1910254')],
+    ('batch', 'ssa-lc'): [(240, None, 5, 'c654c1e6d2aa114cf1aa'), (240, None, 3, 'db755f42054f91e4a6ad')],
+}
+
+
+#: Digests of the table before 2026-12-20, which surprise_initial_update="twice" (the behaviour until then) keeps.
+GOLDEN_TWICE: dict[tuple[str, str], list[tuple]] = {
+    ('small', 'ss'): [(140, 140, 6, 'bab662c14c4c61ea89ea'), (360, None, 16, '05f63981df491bc6ffca'), (360, None, 17, '0a61a38508648ae65b15')],
+    ('small', 'nss'): [(360, None, 16, '326d82c0a1129a35c8d1'), (360, None, 17, '38b647ac7283ff0de37f'), (311, 311, 17, 'a43051e0a0397b1d09e8')],
+    ('small', 'ss-lc'): [(360, None, 13, '39306956c28333beb203'), (360, None, 3, '85652b48221d4ed20031'), (360, None, 14, '0f001d97dc14b1534e32')],
+    ('batch', 'ns-ss'): [(240, None, 5, '62059e005f852531507b'), (240, None, 12, '201922d640db4268c3ba')],
 }
 
 
 @pytest.mark.parametrize("case,algo", sorted(GOLDEN))
 def test_golden(case, algo):
     assert digests(case, algo) == GOLDEN[(case, algo)]
+
+
+@pytest.mark.parametrize("case,algo", sorted(GOLDEN_TWICE))
+def test_golden_with_the_initial_population_clustered_twice(case, algo):
+    assert digests(case, algo, surprise_initial_update="twice") == GOLDEN_TWICE[(case, algo)]
 
 
 def test_golden_table_complete():

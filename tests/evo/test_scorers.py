@@ -207,6 +207,98 @@ def test_surprise_model_checkpoint_from_before_the_empty_history(rng):
     np.testing.assert_allclose(restored.predictions, 2 * restored.history[-1] - restored.history[-2])
 
 
+@pytest.mark.parametrize("mode", ["predict", "random", "current"])
+def test_the_boundary_before_any_birth_leaves_the_surprise_model_alone(rng, mode):
+    """initial_update="once": a steady-state boundary with birth count 0 (the population is still the initial one,
+    which begin() clustered) changes no model and says so; the next boundary (birth count P) updates as before.
+    "twice" clusters the initial population again at birth count 0 (decision 29)."""
+    gen0 = np.array([[0.0, 0.0], [0.0, 1.0], [10.0, 0.0], [10.0, 1.0]])
+    gen1 = gen0 + [2.0, 0.0]
+    bounds = ((0.0, 300.0), (0.0, 150.0))
+    for initial_update, generations in (("once", 1), ("twice", 2)):
+        sc = SurpriseScorer(k=2, n=1, h=2, mode=mode, bounds=bounds, initial_update=initial_update)
+        a, b = sc.new_state(4), sc.new_state(4)
+        sc.begin([a, b], [gen0, gen0], [rng, rng])
+        before = [m.predictions for m in (a, b)]
+        changed = sc.update_model([a, b], [gen0, gen1], [rng, rng], initial=False, birth_counts=[0, 4])
+        assert changed == [initial_update == "twice", True]
+        assert a.generations == generations and b.generations == 2
+        if initial_update == "once":
+            assert a.predictions is before[0] and len(a.history) == (0 if mode == "random" else 1)
+        assert b.predictions is not before[1] and b.predictions is not None
+        assert sc.update_model([a], [gen1], [rng], initial=False, birth_counts=[4]) == [True]
+        assert a.generations == generations + 1
+        assert sc.update_model([a], [gen1], [rng], initial=True) == [False]  # after begin(): no update
+        assert a.generations == generations + 1
+
+
+def test_generational_drivers_give_no_birth_counts_and_update_every_generation(rng):
+    """The soft-robot loop calls update_model(initial=False) after scoring generation 1, without birth counts: that
+    is a new generation, and the model takes it whatever initial_update says."""
+    gen0 = np.array([[0.0, 0.0], [0.0, 1.0], [10.0, 0.0], [10.0, 1.0]])
+    sc = SurpriseScorer(k=2, n=1, h=2, initial_update="once")
+    st = sc.new_state(4)
+    sc.begin([st], [gen0], [rng])
+    sc.update_model([st], [gen0], [rng], initial=True)
+    assert sc.update_model([st], [gen0 + [2.0, 0.0]], [rng], initial=False) == [True]
+    assert st.generations == 2 and st.predictions is not None
+    with pytest.raises(ValueError, match="initial_update"):
+        SurpriseScorer(initial_update="thrice")
+
+
+def test_composites_keep_the_archive_update_before_any_birth(rng):
+    """NSS and the multi-objective scorers update their novelty part at birth count 0 (the original's
+    end_of_gen_steady at offspring 0) and report a change; a composite without an archive (SS-LC) reports none."""
+    from ss_taichi.evo.local_competition import LocalCompetition
+    from ss_taichi.evo.scorers import MultiObjectiveScorer
+
+    pop = np.array([[0.0, 0.0], [30.0, 0.0], [60.0, 0.0], [90.0, 0.0], [120.0, 0.0], [150.0, 0.0]])
+    quality = -np.arange(6.0)
+    alone = NoveltyScorer(k=2, archive=ArchiveParams(threshold=6.0))
+    want = alone.new_state(6)
+    alone.update_model([want], [pop], [rng], initial=True, qualities=[quality])
+    assert alone.update_model([want], [pop], [rng], initial=False, qualities=[quality], birth_counts=[0]) is None
+    assert want.archive.threshold == pytest.approx(6.0 * 1.2)  # six admitted > 4: raised, as the C++ does
+    nss = NoveltySurpriseScorer(NoveltyScorer(k=2, archive=ArchiveParams(threshold=6.0)), SurpriseScorer(k=2))
+    moo = MultiObjectiveScorer(("novelty", "surprise"), novelty=NoveltyScorer(k=2, archive=ArchiveParams(6.0)),
+                               surprise=SurpriseScorer(k=2))
+    for sc, novelty_of, surprise_of in ((nss, lambda s: s[0], lambda s: s[1]),
+                                        (moo, lambda s: s.novelty, lambda s: s.surprise)):
+        st = sc.new_state(6)
+        sc.begin([st], [pop], [rng], qualities=[quality])
+        sc.update_model([st], [pop], [rng], initial=True, qualities=[quality])
+        assert sc.update_model([st], [pop], [rng], initial=False, qualities=[quality], birth_counts=[0]) is None
+        archive = novelty_of(st).archive
+        assert (archive.threshold, archive.timeout, archive.added_since_update) == (
+            want.archive.threshold, want.archive.timeout, want.archive.added_since_update)
+        np.testing.assert_array_equal(archive.points, want.archive.points)
+        assert surprise_of(st).generations == 1
+    ss_lc = MultiObjectiveScorer(("surprise", "local_competition"), surprise=SurpriseScorer(k=2),
+                                 lc=LocalCompetition(2, use_archive=False))
+    st = ss_lc.new_state(6)
+    ss_lc.begin([st], [pop], [rng])
+    assert ss_lc.update_model([st], [pop], [rng], initial=False, birth_counts=[0]) == [False]
+    assert ss_lc.update_model([st], [pop], [rng], initial=False, birth_counts=[6]) == [True]
+
+
+def test_surprise_scorer_pickled_before_initial_update_clusters_twice(rng):
+    """A checkpoint's scorer from before the parameter existed keeps the old behaviour at birth count 0."""
+    import pickle
+
+    sc = SurpriseScorer(k=2, n=1, h=2)
+    old = sc.__dict__.copy()
+    del old["initial_update"]
+    restored = pickle.loads(pickle.dumps(sc))
+    restored.__dict__.clear()
+    restored.__setstate__(old)
+    assert restored.initial_update == "twice" and sc.initial_update == "once"
+    st = restored.new_state(4)
+    pop = np.array([[0.0, 0.0], [0.0, 1.0], [50.0, 0.0], [50.0, 1.0]])
+    restored.begin([st], [pop], [rng])
+    assert restored.update_model([st], [pop], [rng], initial=False, birth_counts=[0]) == [True]
+    assert st.generations == 2
+
+
 def test_surprise_variants(rng):
     pop = rng.uniform(0, 50, (40, 2))
     ssr = SurpriseScorer(k=7, n=2, mode="random", bounds=((0.0, 300.0), (0.0, 150.0)))

@@ -237,6 +237,15 @@ def test_a_store_from_before_a_new_parameter_stays_resumable(tmp_path):
         assert store.register_cells(exp.cells, exp.name) == [cell.key]  # stored runs predicted from "newest"
         pinned = dataclasses.replace(cell, params=dataclasses.replace(cell.params, surprise_predict_from="newest"))
         assert store.register_cells([pinned], exp.name) == []
+    with Store(tmp_path / "c") as store:  # stored before surprise_initial_update: the initial population clustered twice
+        older = json.loads(cell.params_json())
+        del older["params"]["surprise_initial_update"]
+        store.register_cells(exp.cells, exp.name)
+        store.db.execute("UPDATE cells SET params = ? WHERE cell = ?", (json.dumps(older, sort_keys=True), cell.key))
+        assert cell.params.surprise_initial_update == "once"
+        assert store.register_cells(exp.cells, exp.name) == [cell.key]
+        pinned = dataclasses.replace(cell, params=dataclasses.replace(cell.params, surprise_initial_update="twice"))
+        assert store.register_cells([pinned], exp.name) == []
 
 
 def test_a_run_equals_run_maze_with_the_cell_seed(taichi_cpu, tmp_path):
