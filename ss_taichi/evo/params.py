@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -21,9 +22,10 @@ from ss_taichi.evo.local_competition import LC_COUNTS
 from ss_taichi.evo.neat import NeatParams
 from ss_taichi.evo.novelty import METRICS, ArchiveParams
 from ss_taichi.evo.replacement import SURVIVALS, TIE_BREAKS
-from ss_taichi.evo.scorers import CLUSTER_SETS, EMPTY_PREDICTIONS, PREDICT_FROM, RESCORE_AGAINST
+from ss_taichi.evo.scorers import CLUSTER_SETS, EMPTY_PREDICTIONS, INITIAL_UPDATES, PREDICT_FROM, RESCORE_AGAINST
 
-__all__ = ["SteadyStateParams", "validate_steady_state", "validate_neat", "apply_overrides", "NORMALISATIONS"]
+__all__ = ["SteadyStateParams", "validate_steady_state", "validate_neat", "apply_overrides", "as_recorded_before",
+           "completed_record", "NORMALISATIONS"]
 
 NORMALISATIONS = ("none", "running_max")
 
@@ -79,6 +81,12 @@ class SteadyStateParams:
     #: clusters are stored for later, not used to predict it); "newest" = it and the one before (the default
     #: until 2026-12-15; stores and checkpoints written before the field existed used it).
     surprise_predict_from: str = "previous"
+    #: How many generations of the surprise model the initial population is (docs/algorithms.md decision 29):
+    #: "once" = one ("in the first two generations the algorithm performs mere random search", §4.1.2; Algorithm 2
+    #: lines 2-4): the boundary at births 0, before any offspring, updates the novelty archive but not the surprise
+    #: model; "twice" = that boundary clusters the initial population again (the default until 2026-12-20; stores
+    #: and checkpoints written before the field existed used it).
+    surprise_initial_update: str = "once"
     n_lc: int = 5                       # local competition n_LC, Tables A.4 / 6.2 (10 for SS-LC)
     #: Neighbours of local competition from population ∪ archive (None = algorithm default: all but SS-LC).
     lc_archive: bool | None = None
@@ -109,7 +117,8 @@ class SteadyStateParams:
     #: Fields added after results were first stored, with the value that reproduces the behaviour from before
     #: each existed where that differs from its default. Checkpoints and experiment stores written without the
     #: field are read with these values (:meth:`__setstate__`, ``Cell.matches_stored``).
-    BEFORE_IT_EXISTED: ClassVar[dict[str, Any]] = {"surprise_predict_from": "newest"}
+    BEFORE_IT_EXISTED: ClassVar[dict[str, Any]] = {"surprise_predict_from": "newest",
+                                                   "surprise_initial_update": "twice"}
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update({**self.BEFORE_IT_EXISTED, **state})  # frozen: bypass __setattr__, as pickle does
@@ -167,7 +176,7 @@ def validate_steady_state(p: SteadyStateParams) -> SteadyStateParams:
          f"must be an integer >= 1, got {p.kmeans_max_iter!r}")
     for name, choices in (("surprise_clusters", CLUSTER_SETS), ("surprise_rescore", RESCORE_AGAINST),
                           ("empty_cluster_prediction", EMPTY_PREDICTIONS), ("surprise_predict_from", PREDICT_FROM),
-                          ("lc_count", LC_COUNTS)):
+                          ("surprise_initial_update", INITIAL_UPDATES), ("lc_count", LC_COUNTS)):
         value = getattr(p, name)
         need(value in choices, name, f"expected one of {', '.join(choices)}, got {value!r}")
     try:
@@ -264,3 +273,27 @@ def apply_overrides(params, overrides: Mapping[str, Any] | argparse.Namespace | 
     return validator(dataclasses.replace(params, **top))
 
 
+def as_recorded_before(params, recorded: Mapping[str, Any]):
+    """``params`` with each field of ``BEFORE_IT_EXISTED`` that ``recorded`` lacks set to its value from before it
+    existed; ``recorded``: the JSON of parameters of the same class that an earlier version wrote (a run directory's
+    ``config.json``). Resuming such a run, its checkpoint's parameters read these values (:meth:`__setstate__`)."""
+    missing = {k: v for k, v in getattr(type(params), "BEFORE_IT_EXISTED", {}).items() if k not in recorded}
+    return dataclasses.replace(params, **missing) if missing else params
+
+
+def completed_record(params, recorded: Mapping[str, Any]) -> dict:
+    """``recorded`` (as in :func:`as_recorded_before`) with the fields added since at the values that reproduce the
+    behaviour from before they existed (``BEFORE_IT_EXISTED``, else the default; NEAT fields likewise), to compare
+    with the JSON of ``params``. A field that was removed since stays in, so that it compares unequal."""
+    params_type = type(params)
+    before = json.loads(json.dumps({**dataclasses.asdict(params_type()),
+                                    **getattr(params_type, "BEFORE_IT_EXISTED", {})}))
+    return _completed(dict(recorded), before)
+
+
+def _completed(recorded: dict, before: dict) -> dict:
+    out = {**before, **recorded}
+    for k, v in recorded.items():
+        if isinstance(v, dict) and isinstance(before.get(k), dict):
+            out[k] = _completed(v, before[k])
+    return out
