@@ -43,7 +43,7 @@ from ss_taichi.cli.run_dir import (
 )
 from ss_taichi.errors import InputError
 from ss_taichi.files import atomic_write
-from ss_taichi.physics.softbody_cost import available_memory
+from ss_taichi.machine import available_memory
 
 __all__ = ["add_parser"]
 

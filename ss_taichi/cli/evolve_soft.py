@@ -24,7 +24,7 @@ import sys
 import time
 from pathlib import Path
 
-from ss_taichi import __version__
+from ss_taichi import __version__, machine
 from ss_taichi.cli.common import (
     add_arch_flag,
     add_engine_flag,
@@ -169,7 +169,7 @@ def refuse_beyond_memory(resolution: int, robots: int) -> None:
     """Refuse (``--res``) a run whose ``robots`` robots of ``resolution³`` voxels, simulated in one launch, need
     more memory than is available (:func:`ss_taichi.physics.softbody_cost.estimate_bytes`; no check where the
     available memory is unknown)."""
-    available = softbody_cost.available_memory()
+    available = machine.available_memory()
     needed = softbody_cost.estimate_bytes(resolution, robots)
     if available is not None and needed > available:
         raise InputError("--res", "", f"a launch of {robots} robot{'s' if robots > 1 else ''} of {resolution}³ "
@@ -187,7 +187,7 @@ def announce_duration(args: argparse.Namespace, runs, threads: int | None) -> No
     (:func:`ss_taichi.physics.softbody_cost.estimate_seconds`, every robot a full lattice: an upper bound)."""
     episodes = sum(max(0, r.params.generations - r.generation) * r.params.population_size for r in runs)
     seconds = softbody_cost.estimate_seconds(episodes, args.resolution, softbody_cost.episode_steps(args.model),
-                                             softbody_cost.cpu_cores(threads))
+                                             machine.cpu_cores(threads))
     line = (f"estimated run time: at most about {softbody_cost.describe_duration(seconds)} on this machine "
             f"({episodes:,} robot-episodes of up to {args.resolution}³ voxels)")
     if seconds > LONG_RUN_SECONDS:

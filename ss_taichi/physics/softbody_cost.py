@@ -9,12 +9,10 @@ so they are upper bounds (an evolved robot fills part of its lattice).
 
 from __future__ import annotations
 
-import os
-
 from ss_taichi.physics.softbody_params import SoftBodyParams
 
 __all__ = ["SECONDS_PER_VOXEL_STEP_CORE", "BYTES_PER_VOXEL", "BASELINE_BYTES", "episode_steps", "estimate_seconds",
-           "estimate_bytes", "available_memory", "cpu_cores", "describe_duration"]
+           "estimate_bytes", "describe_duration"]
 
 #: CPU seconds of one voxel-step on one core (mass-spring model). Measured with ``python -m ss_taichi.bench physics
 #: --robots full --batch 4 --res R --json`` at R = 3, 5, 7 (2.22, 1.69 and 2.44 million voxel-steps/s on 2 cores,
@@ -52,32 +50,6 @@ def estimate_bytes(resolution: int, robots: int) -> int:
     bytes = :data:`BASELINE_BYTES` + robots · resolution³ · :data:`BYTES_PER_VOXEL`.
     """
     return BASELINE_BYTES + robots * resolution**3 * BYTES_PER_VOXEL
-
-
-def available_memory() -> int | None:
-    """Bytes of memory available to a new process: ``MemAvailable`` of ``/proc/meminfo``, else the free physical
-    pages (``os.sysconf``), else None (unknown: no check)."""
-    try:
-        with open("/proc/meminfo") as handle:
-            for line in handle:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (AttributeError, ValueError, OSError):
-        return None
-
-
-def cpu_cores(threads: int | None) -> int:
-    """The cores a run uses: ``threads`` (``--threads``) if given, else the cores this process may run on."""
-    if threads:
-        return threads
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
 
 
 def describe_duration(seconds: float) -> str:

@@ -10,6 +10,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from ss_taichi import machine
 from ss_taichi.cli import evolve_soft
 from ss_taichi.errors import InputError
 from ss_taichi.physics import softbody_cost
@@ -51,7 +52,7 @@ def test_durations_read_in_two_units(seconds, text):
 
 
 def test_the_available_memory_is_read_from_the_system():
-    available = softbody_cost.available_memory()
+    available = machine.available_memory()
     assert available is None or available > 2**20
 
 
@@ -74,7 +75,7 @@ def test_the_estimate_is_one_stderr_line_with_a_warning_above_an_hour(monkeypatc
 
 def test_a_run_beyond_the_available_memory_is_refused_in_one_line_before_anything_is_written(monkeypatch, capsys,
                                                                                               tmp_path):
-    monkeypatch.setattr(softbody_cost, "available_memory", lambda: 2**30)
+    monkeypatch.setattr(machine, "available_memory", lambda: 2**30)
     out = tmp_path / "run"
     assert main(["soft", "--res", "40", "--population", "30", "--runs", "2", "--out", str(out)]) == 2
     err = capsys.readouterr().err
@@ -83,8 +84,8 @@ def test_a_run_beyond_the_available_memory_is_refused_in_one_line_before_anythin
 
 
 def test_no_memory_check_where_the_available_memory_is_unknown(monkeypatch):
-    monkeypatch.setattr(softbody_cost, "available_memory", lambda: None)
+    monkeypatch.setattr(machine, "available_memory", lambda: None)
     evolve_soft.refuse_beyond_memory(1000, 30)  # nothing to compare with: the run goes ahead
-    monkeypatch.setattr(softbody_cost, "available_memory", lambda: 10**9)
+    monkeypatch.setattr(machine, "available_memory", lambda: 10**9)
     with pytest.raises(InputError, match="^--res: "):
         evolve_soft.refuse_beyond_memory(1000, 1)
