@@ -20,7 +20,8 @@ name       scorer                                                    thesis
 
 Multi-objective algorithms: a :class:`~ss_taichi.evo.scorers.MultiObjectiveScorer` (one objective vector per
 individual) ranked by steady-state NSGA-II (:class:`~ss_taichi.evo.replacement.ParetoReplacement`; ``moea="nsga3"`` for
-pymoo's NSGA-III survival):
+pymoo's NSGA-III survival; parents by rtNEAT's species roulette on the crowded-comparison fitness, or
+``moea_breeding="tournament"`` by binary tournaments):
 
 ============  ==================================================  =====================
 name          objectives                                          thesis
@@ -102,7 +103,7 @@ def _species_policy(p: SteadyStateParams) -> ReplacementPolicy:
 
 
 def _pareto_policy(p: SteadyStateParams) -> ReplacementPolicy:
-    return ParetoReplacement(p.moea, p.moea_tie_break, p.nsga3_partitions)
+    return ParetoReplacement(p.moea, p.moea_tie_break, p.nsga3_partitions, p.moea_breeding)
 
 
 @dataclass(frozen=True)
@@ -168,5 +169,5 @@ def build_scorer(p: SteadyStateParams) -> Scorer:
 
 def build_policy(p: SteadyStateParams) -> ReplacementPolicy:
     """Who breeds and who is removed: rtNEAT species replacement for single scores, steady-state NSGA-II (or
-    NSGA-III with ``moea="nsga3"``) for the multi-objective algorithms."""
+    NSGA-III with ``moea="nsga3"``) for the multi-objective algorithms, breeding as ``moea_breeding`` says."""
     return lookup(p.algorithm).policy(p)

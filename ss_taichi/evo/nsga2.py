@@ -1,5 +1,6 @@
 """NSGA-II pieces (Deb et al. 2002), the package's pymoo boundary: non-dominated ranks, crowding distances,
-rank-and-crowding survival and binary tournaments on (rank, crowding).
+rank-and-crowding survival, binary tournaments on (rank, crowding), and the scalar NEAT fitness that orders
+individuals as the crowded comparison does (:func:`crowded_fitness`).
 
 Used by the steady-state Pareto replacement (:mod:`ss_taichi.evo.replacement`; thesis §3.3, Fig. 3.2) and by the
 generational NS-SS of the soft robots (thesis §5.2.1). Objectives are **maximised** everywhere in this package;
@@ -13,7 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["pareto_ranks", "crowding_distances", "rank_and_crowding", "binary_tournament", "survival", "tournament"]
+__all__ = ["pareto_ranks", "crowding_distances", "crowding_by_front", "crowded_fitness", "rank_and_crowding",
+           "binary_tournament", "survival", "tournament"]
 
 
 def pareto_ranks(F: np.ndarray) -> np.ndarray:
@@ -55,6 +57,53 @@ def crowding_distances(F: np.ndarray) -> np.ndarray:
     if len(F) == 0:
         return np.zeros(0)
     return np.asarray(get_crowding_function("cd").do(-F), np.float64)
+
+
+def crowding_by_front(F: np.ndarray, rank: np.ndarray) -> np.ndarray:
+    """Crowding distance of each row of the ``(n, m)`` maximised objectives ``F`` within its front (``rank``:
+    ``(n,)`` front numbers 0 .. R - 1, every front non-empty, e.g. :func:`pareto_ranks`), all fronts in one
+    compiled pass (:func:`ss_taichi.evo.nsga2_compiled.front_crowding`). Returns ``(n,)``.
+
+    Equal, bit for bit, to :func:`crowding_distances` of each front's rows taken in row order (tested): pymoo's
+    ``calc_crowding_distance`` on ``-F`` written out as loops over the fronts (pymoo's conventions, listed there).
+    """
+    from ss_taichi.evo.nsga2_compiled import front_crowding  # noqa: PLC0415  (Numba's import is slow)
+
+    rank = np.ascontiguousarray(rank, np.int64)
+    if len(rank) == 0:
+        return np.zeros(0)
+    return front_crowding(-np.ascontiguousarray(F, np.float64), rank, int(rank.max()) + 1)
+
+
+def crowded_fitness(rank: np.ndarray, crowding: np.ndarray | None = None) -> np.ndarray:
+    """A positive scalar per individual that orders individuals exactly as NSGA-II's crowded comparison does: a
+    lower front first, then, within a front, a larger crowding distance; equal (front, crowding) pairs get equal
+    values (docs/algorithms.md decision 30).
+
+    With ``R = rank.max() + 1`` fronts, individual ``i`` of front ``r_i`` (``n_r`` members) gets::
+
+        fitness_i = (R - r_i) + q_i,   q_i = #{j in front r_i : crowding_j < crowding_i} / n_r  in [0, 1)
+
+    so the last front lies in [1, 2) and the first in [R, R + 1); ``inf`` crowding distances (a front's extremes,
+    every member of a front of one or two) are equal to each other and larger than any finite one.
+    ``crowding=None`` ranks by front only (``q = 0``: NSGA-III's selection, which has no crowding).
+
+    Args:
+        rank: ``(n,)`` front numbers 0 .. R - 1, every front non-empty (as :func:`pareto_ranks` gives).
+        crowding: ``(n,)`` crowding distances within the fronts (:func:`crowding_by_front`; not NaN, which finite
+            objectives never give), or None.
+
+    Returns ``(n,)`` float64 (compiled, :func:`ss_taichi.evo.nsga2_compiled.front_fitness`).
+    """
+    rank = np.ascontiguousarray(rank, np.int64)
+    if len(rank) == 0:
+        return np.zeros(0)
+    fronts = int(rank.max()) + 1
+    if crowding is None:
+        return (fronts - rank).astype(np.float64)
+    from ss_taichi.evo.nsga2_compiled import front_fitness  # noqa: PLC0415  (Numba's import is slow)
+
+    return front_fitness(rank, np.ascontiguousarray(crowding, np.float64), fronts)
 
 
 def rank_and_crowding(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -21,7 +21,7 @@ from ss_taichi.evo.algorithms import ALGORITHMS, MULTI_OBJECTIVE
 from ss_taichi.evo.local_competition import LC_COUNTS
 from ss_taichi.evo.neat import NeatParams
 from ss_taichi.evo.novelty import METRICS, ArchiveParams
-from ss_taichi.evo.replacement import SURVIVALS, TIE_BREAKS
+from ss_taichi.evo.replacement import BREEDINGS, SURVIVALS, TIE_BREAKS
 from ss_taichi.evo.scorers import CLUSTER_SETS, EMPTY_PREDICTIONS, INITIAL_UPDATES, PREDICT_FROM, RESCORE_AGAINST
 
 __all__ = ["SteadyStateParams", "validate_steady_state", "validate_neat", "apply_overrides", "as_recorded_before",
@@ -98,6 +98,12 @@ class SteadyStateParams:
     moea: str = "nsga2"                 # steady-state NSGA-II (§3.3); "nsga3" = pymoo NSGA-III survival (§7.1.3)
     moea_tie_break: str = "newborn"     # equally worst: remove the offspring if it is one of them, else the oldest
     nsga3_partitions: int = 12          # Das-Dennis partitions of the NSGA-III reference directions
+    #: Who breeds in the multi-objective algorithms (docs/algorithms.md decisions 19 and 30): "species" = rtNEAT's
+    #: species roulette and in-species reproduction, on a NEAT fitness from the Pareto rank and crowding distance
+    #: (the thesis' steady-state NEAT loop with NSGA-II's ranking: §5.1.1, §6.1.1, Appendix A.1); "tournament" =
+    #: two binary tournaments over the whole population, crossed whatever their species (the default until
+    #: 2026-12-20; stores and checkpoints written before the field existed used it). Removal is NSGA-II's in both.
+    moea_breeding: str = "species"
     #: Re-score the population every ``compat_period`` births, as the original rtNEAT novelty loop does (which the
     #: thesis' software extends, Appendix A); False = only at generation boundaries (the minimum of Fig. 3.2).
     periodic_rescore: bool = True
@@ -118,7 +124,8 @@ class SteadyStateParams:
     #: each existed where that differs from its default. Checkpoints and experiment stores written without the
     #: field are read with these values (:meth:`__setstate__`, ``Cell.matches_stored``).
     BEFORE_IT_EXISTED: ClassVar[dict[str, Any]] = {"surprise_predict_from": "newest",
-                                                   "surprise_initial_update": "twice"}
+                                                   "surprise_initial_update": "twice",
+                                                   "moea_breeding": "tournament"}
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update({**self.BEFORE_IT_EXISTED, **state})  # frozen: bypass __setattr__, as pickle does
@@ -202,6 +209,8 @@ def validate_steady_state(p: SteadyStateParams) -> SteadyStateParams:
          f"expected one of {', '.join(TIE_BREAKS)}, got {p.moea_tie_break!r}")
     need(isinstance(p.nsga3_partitions, int) and p.nsga3_partitions >= 1, "nsga3_partitions",
          f"must be an integer >= 1, got {p.nsga3_partitions!r}")
+    need(p.moea_breeding in BREEDINGS, "moea_breeding",
+         f"expected one of {', '.join(BREEDINGS)}, got {p.moea_breeding!r}")
     validate_neat(p.neat)
     return p
 

@@ -109,7 +109,10 @@ class SteadyStateRun(PopulationStore, Speciation):
         species: species in creation order; ``spid``: ``(C,)`` species id of each slot.
         compat: ``(C, C)`` cached compatibilities (NaN = not computed yet).
         objectives: ``(C, m)`` objective vectors of multi-objective scorers (``m = scorer.n_objectives``; unused,
-            ``(C, 1)``, for single scores); ``fitness`` then holds the first objective (logs only).
+            ``(C, 1)``, for single scores); ``fitness`` then holds the policy's NEAT fitness (species breeding:
+            the crowded-comparison scalar, refreshed before each breeding and log row,
+            :meth:`~ss_taichi.evo.replacement.ParetoReplacement.refresh_fitness`; tournament breeding: the first
+            objective, logs only).
         policy: who breeds and who is removed (:mod:`ss_taichi.evo.replacement`; default from the algorithm,
             :func:`~ss_taichi.evo.algorithms.build_policy`); ``policy_state`` its per-run cache.
         engine: the birth operators' implementation, a name of :data:`~ss_taichi.evo.engines.ENGINES`
@@ -207,7 +210,9 @@ class SteadyStateRun(PopulationStore, Speciation):
         return self.take_slot(spawn_genome(self.seed, self.rng, self.neat.spawn_weight_range), invalidate)
 
     def finish_initial(self) -> None:
-        """§7.2 step 5: rank each species' members by fitness and compute the averages; first log row."""
+        """§7.2 step 5: rank each species' members by fitness and compute the averages; first log row (a policy
+        that derives the fitness from the scores refreshes it first, :meth:`ReplacementPolicy.refresh_fitness`)."""
+        self.policy.refresh_fitness(self)
         for sp in self.species:
             self.rank_species(sp)
             self.estimate(sp)
@@ -349,6 +354,7 @@ class SteadyStateRun(PopulationStore, Speciation):
 
     # -------------------------------------------------------------------------------------- logging
     def log_generation(self) -> None:
+        self.policy.refresh_fitness(self)  # mean_score: the fitness selection uses (a no-op unless derived)
         order = self.order
         conns = [self.genomes[s].n_connections for s in order]
         hid = [self.genomes[s].n_hidden for s in order]

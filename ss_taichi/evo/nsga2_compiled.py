@@ -1,0 +1,116 @@
+"""The NEAT fitness of species breeding under NSGA-II, compiled with Numba: every front's crowding distances and the
+crowded-comparison fitness in one pass each (:func:`ss_taichi.evo.nsga2.crowding_by_front`,
+:func:`ss_taichi.evo.nsga2.crowded_fitness` call these; NumPy calls on fronts of a few points cost more in overhead
+than in arithmetic, so the per-front loops are compiled). Imported on first use only (Numba's import is slow).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+__all__ = ["front_crowding", "front_fitness"]
+
+_jit = numba.njit(cache=True, nogil=True, error_model="numpy")  # NumPy's division: x / nan, inf / inf give nan
+
+
+@_jit
+def _fronts(rank, n_fronts):
+    """``(rows, start)``: the rows of front ``f`` are ``rows[start[f]:start[f + 1]]``, in row order."""
+    n = rank.shape[0]
+    start = np.zeros(n_fronts + 1, np.int64)
+    for i in range(n):
+        start[rank[i] + 1] += 1
+    for f in range(n_fronts):
+        start[f + 1] += start[f]
+    fill = start[:-1].copy()
+    rows = np.empty(n, np.int64)
+    for i in range(n):
+        rows[fill[rank[i]]] = i
+        fill[rank[i]] += 1
+    return rows, start
+
+
+@_jit
+def _before(a, b):
+    """NumPy's sort order of floats: ``a`` before ``b`` (NaN last)."""
+    return a < b or (b != b and a == a)
+
+
+@_jit
+def _stable_order(values):
+    """``np.argsort(values, kind="stable")`` (equal values keep their order, NaN last): insertion sort for the
+    small fronts that are the rule, NumPy's merge sort above 32 values."""
+    size = values.shape[0]
+    if size > 32:
+        return np.argsort(values, kind="mergesort")
+    order = np.empty(size, np.int64)
+    for j in range(size):
+        key = values[j]
+        i = j
+        while i > 0 and _before(key, values[order[i - 1]]):
+            order[i] = order[i - 1]
+            i -= 1
+        order[i] = j
+    return order
+
+
+@_jit
+def front_crowding(G, rank, n_fronts):
+    """Crowding distance of each row of the ``(n, m)`` *minimised* objectives ``G`` within its front, as pymoo's
+    ``calc_crowding_distance`` computes it for the front's rows in row order (stable sort per objective, gaps to the
+    neighbours with ``-inf`` / ``inf`` past the ends, divided by the front's range, NaN counts 0, the two gaps added,
+    summed over the objectives in order, divided by ``m``); fronts of one or two rows are ``inf``. ``(n,)``."""
+    n, m = G.shape
+    out = np.full(n, np.inf)
+    rows, start = _fronts(rank, n_fronts)
+    for f in range(n_fronts):
+        size = start[f + 1] - start[f]
+        if size <= 2:
+            continue
+        members = rows[start[f]: start[f + 1]]
+        total = np.zeros(size)
+        column = np.empty(size)
+        for k in range(m):
+            for j in range(size):
+                column[j] = G[members[j], k]
+            order = _stable_order(column)
+            low, high = column[order[0]], column[order[size - 1]]
+            norm = high - low  # = max - min (a NaN sorts last and propagates, as in np.max)
+            if norm == 0:
+                norm = np.nan
+            for j in range(size):
+                v = column[order[j]]
+                previous = column[order[j - 1]] if j > 0 else -np.inf
+                following = column[order[j + 1]] if j < size - 1 else np.inf
+                to_last = (v - previous) / norm
+                to_next = (following - v) / norm
+                if to_last != to_last:
+                    to_last = 0.0
+                if to_next != to_next:
+                    to_next = 0.0
+                total[order[j]] += to_last + to_next  # 0.0 + t0 = t0, then in objective order, as np.sum
+        for j in range(size):
+            out[members[j]] = total[j] / m
+    return out
+
+
+@_jit
+def front_fitness(rank, crowding, n_fronts):
+    """``(n_fronts - rank_i) + #{j in i's front : crowding_j < crowding_i} / |front|`` for every row. ``(n,)``."""
+    n = rank.shape[0]
+    out = np.empty(n)
+    rows, start = _fronts(rank, n_fronts)
+    for f in range(n_fronts):
+        size = start[f + 1] - start[f]
+        members = rows[start[f]: start[f + 1]]
+        values = np.empty(size)
+        for j in range(size):
+            values[j] = crowding[members[j]]
+        order = _stable_order(values)
+        below = 0
+        for j in range(size):
+            if j > 0 and values[order[j]] != values[order[j - 1]]:
+                below = j  # the members before this one all have smaller crowding distances
+            out[members[order[j]]] = float(n_fronts - f) + below / size
+    return out
