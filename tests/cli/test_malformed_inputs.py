@@ -186,6 +186,8 @@ CASES = [
     ("maze-set-nan", [*MAZE, "--set", "mutate_add_node_prob=NaN"], {}, "mutate_add_node_prob"),
     ("maze-set-unknown-initial-update", [*MAZE, "--set", "surprise_initial_update=thrice"], {},
      "surprise_initial_update"),
+    ("maze-set-unknown-moea-breeding", [*MAZE, "--algo", "ns-lc", "--set", "moea_breeding=roulette"], {},
+     "moea_breeding"),
     ("soft-res-zero", [*SOFT, "--res", "0"], {}, "--res"),
     ("soft-res-beyond-memory", [*SOFT, "--res", "1000"], {}, "--res"),
     ("soft-empty-algorithm", [*SOFT, "--algo", ""], {}, "--algo"),

@@ -1,5 +1,6 @@
 """Multi-objective / quality-diversity search: Pareto ranks and crowding (pymoo) against brute force, local
-competition on hand-built neighbourhoods, the steady-state NSGA-II replacement, and seeded QD runs."""
+competition on hand-built neighbourhoods, the steady-state NSGA-II replacement, its two breedings (rtNEAT's species
+roulette on the crowded-comparison fitness, binary tournaments), and seeded QD runs."""
 
 from __future__ import annotations
 
@@ -11,7 +12,14 @@ import pytest
 from ss_taichi.evo.algorithms import MULTI_OBJECTIVE, build_policy, build_scorer
 from ss_taichi.evo.local_competition import LocalCompetition, local_competition
 from ss_taichi.evo.lockstep import LockstepRuns, WeightHashEvaluator
-from ss_taichi.evo.nsga2 import binary_tournament, crowding_distances, pareto_ranks, rank_and_crowding
+from ss_taichi.evo.nsga2 import (
+    binary_tournament,
+    crowded_fitness,
+    crowding_by_front,
+    crowding_distances,
+    pareto_ranks,
+    rank_and_crowding,
+)
 from ss_taichi.evo.params import apply_overrides
 from ss_taichi.evo.replacement import ParetoReplacement, SpeciesReplacement
 from ss_taichi.evo.scorers import MultiObjectiveScorer, NoveltyScorer, ScoreBatch
@@ -382,3 +390,225 @@ def test_parallel_driver_equals_serial_for_qd():
     serial = key(LockstepRuns(p, ev, root_seed=4, n_runs=3).run())
     with ParallelLockstepRuns(p, ev, root_seed=4, n_runs=3, workers=2) as par:
         assert key(par.run()) == serial
+
+
+# ------------------------------------------------------------- species breeding (moea_breeding, decision 30)
+
+
+def test_crowded_fitness_hand_computed():
+    # Maximised objectives, rows shuffled so that the fronts interleave:
+    #   front 0: A (4, 0), B (3, 2), C (1, 3), D (0, 4); front 1: E (2, 1), M (1.5, 1.5), G (1, 2); front 2: H (0, 0)
+    # (B dominates E, M and G; every member of front 1 dominates H).
+    # Crowding, front 0 (range 4 in both objectives): A and D are extremes (inf); B: (4 - 1)/4 + (3 - 0)/4 = 1.5,
+    # halved (m = 2) 0.75; C: (3 - 0)/4 + (4 - 2)/4 = 1.25 -> 0.625. Front 1 (range 1): E, G extremes (inf);
+    # M: (2 - 1)/1 + (2 - 1)/1 = 2 -> 1.0. Front 2: a single point, inf.
+    # Fitness with R = 3 fronts: (R - rank) + #(smaller crowding in the front) / front size:
+    #   A, D: 3 + 2/4; B: 3 + 1/4; C: 3 + 0; E, G: 2 + 1/3 (M is below them); M: 2 + 0; H: 1 + 0.
+    rows = {"E": (2, 1), "A": (4, 0), "H": (0, 0), "C": (1, 3), "M": (1.5, 1.5), "B": (3, 2), "G": (1, 2),
+            "D": (0, 4)}
+    F = np.array(list(rows.values()), float)
+    rank = pareto_ranks(F)
+    assert rank.tolist() == [1, 0, 2, 0, 1, 0, 1, 0]
+    crowding = crowding_by_front(F, rank)
+    np.testing.assert_array_equal(crowding, [np.inf, np.inf, np.inf, 0.625, 1.0, 0.75, np.inf, np.inf])
+    expect = {"E": 2 + 1 / 3, "A": 3.5, "H": 1.0, "C": 3.0, "M": 2.0, "B": 3.25, "G": 2 + 1 / 3, "D": 3.5}
+    np.testing.assert_array_equal(crowded_fitness(rank, crowding), list(expect.values()))
+    # NSGA-III selection has no crowding: the front alone
+    np.testing.assert_array_equal(crowded_fitness(rank), [2.0, 3.0, 1.0, 3.0, 2.0, 3.0, 2.0, 3.0])
+    assert crowded_fitness(np.zeros(0, np.int64), np.zeros(0)).shape == (0,)
+
+
+def _crowded_comparison(a, b, rank, crowding):
+    """NSGA-II's crowded comparison: +1 if ``a`` wins, -1 if ``b`` wins, 0 if neither (a coin flip)."""
+    if rank[a] != rank[b]:
+        return 1 if rank[a] < rank[b] else -1
+    return int(np.sign(crowding[a] - crowding[b])) if crowding[a] != crowding[b] else 0
+
+
+@pytest.mark.parametrize("F", list(random_front_cases()))
+def test_crowded_fitness_orders_as_the_crowded_comparison(F):
+    rank = pareto_ranks(F)
+    crowding = crowding_by_front(F, rank)
+    expect = np.zeros(len(F))
+    for r in np.unique(rank):  # bit for bit pymoo's crowding, front by front
+        idx = np.flatnonzero(rank == r)
+        expect[idx] = crowding_distances(F[idx])
+    assert crowding.tobytes() == expect.tobytes()
+    fitness = crowded_fitness(rank, crowding)
+    assert np.all(fitness >= 1.0) and np.all(fitness < rank.max() + 2)
+    for a, b in itertools.product(range(len(F)), repeat=2):
+        assert int(np.sign(fitness[a] - fitness[b])) == _crowded_comparison(a, b, rank, crowding)
+    front_only = crowded_fitness(rank)
+    for a, b in itertools.product(range(len(F)), repeat=2):
+        assert (front_only[a] > front_only[b]) == (rank[a] < rank[b])
+
+
+def test_crowding_by_front_equals_pymoo_with_ties_extremes_and_flat_objectives():
+    rng = np.random.default_rng(19)
+    for trial in range(300):
+        n, m = int(rng.integers(1, 80)), int(rng.integers(1, 5))
+        F = rng.integers(0, int(rng.choice([2, 3, 50])), (n, m)).astype(float)
+        if trial % 2:
+            F += rng.random((n, m)) * rng.choice([1e-9, 1.0, 300.0])
+        if trial % 5 == 0:
+            F[:, int(rng.integers(m))] = 7.0  # an objective with zero range
+        rank = np.unique(rng.integers(0, 5, n), return_inverse=True)[1]  # any partition into fronts
+        got = crowding_by_front(F, rank)
+        for r in np.unique(rank):
+            idx = np.flatnonzero(rank == r)
+            assert got[idx].tobytes() == crowding_distances(F[idx]).tobytes()
+
+
+def _scalar_from_scratch(run, survival="nsga2"):
+    """The crowded-comparison fitness of ``run``'s population in population order, computed from scratch."""
+    order = list(run.order)
+    rank, crowding = rank_and_crowding(run.objectives[order])
+    return crowded_fitness(rank, crowding if survival == "nsga2" else None)
+
+
+def test_species_breeding_is_the_default_and_tournament_is_settable():
+    from ss_taichi.errors import InputError
+
+    for algo in MULTI_OBJECTIVE:
+        p = defaults_for("medium", algo)
+        assert p.moea_breeding == "species" and build_policy(p).breeding == "species"
+        assert build_policy(apply_overrides(p, {"moea_breeding": "tournament"})).breeding == "tournament"
+    with pytest.raises(InputError, match="moea-breeding"):
+        apply_overrides(defaults_for("medium", "ns-lc"), {"moea_breeding": "roulette"})
+    with pytest.raises(ValueError, match="breeding"):
+        ParetoReplacement(breeding="roulette")
+
+
+@pytest.mark.parametrize("survival", ["nsga2", "nsga3"])
+def test_species_breeding_takes_parents_from_the_species_roulette_on_the_scalar(survival):
+    """Parents come from ``choose_species`` / ``reproduce_one`` (never the tournaments), and at the roulette every
+    fitness is the crowded-comparison scalar of the current population and every species average its members'
+    mean; the offspring is the one SpeciesReplacement.breed makes from the same state."""
+    import pickle
+
+    run = _run("ns-ss-lc", pop=24, seed=5, moea=survival, compat_threshold=1.0)
+    rng = np.random.default_rng(7)
+    run.set_scores(list(run.order), rng.integers(0, 4, (len(run.order), 3)).astype(float))  # ties, many fronts
+    run.finish_initial()
+    assert len(run.species) > 3  # a roulette with a choice
+    run.set_scores(list(run.order), rng.integers(0, 4, (len(run.order), 3)).astype(float))  # a re-score
+    assert not np.array_equal(run.fitness[run.order], _scalar_from_scratch(run, survival))  # stale until bred
+    twin = pickle.loads(pickle.dumps(run))
+    calls = []
+    choose, reproduce = run.choose_species, run.reproduce_one
+
+    def spy_choose():
+        order = list(run.order)
+        np.testing.assert_array_equal(run.fitness[order], _scalar_from_scratch(run, survival))
+        for sp in run.species:
+            assert sp.average == pytest.approx(float(np.mean(run.fitness[sp.members])), rel=1e-15)
+        sp = choose()
+        calls.append(("choose", sp.id))
+        return sp
+
+    def spy_reproduce(sp):
+        calls.append(("reproduce", sp.id))
+        return reproduce(sp)
+
+    def no_tournament(*args):
+        raise AssertionError("species breeding must not run tournaments")
+
+    run.choose_species, run.reproduce_one, run.breed = spy_choose, spy_reproduce, no_tournament
+    run.policy.parents = no_tournament
+    child = run.propose(1)[0].genome
+    assert [c[0] for c in calls] == ["choose", "reproduce"] and calls[0][1] == calls[1][1]
+    # the same offspring and random stream as rtNEAT's breeding from the refreshed state
+    twin.policy.refresh_fitness(twin)
+    want = SpeciesReplacement().breed(twin)
+    assert child.innov.tolist() == want.innov.tolist() and child.weight.tobytes() == want.weight.tobytes()
+    assert run.rng.bit_generator.state == twin.rng.bit_generator.state
+
+
+@pytest.mark.parametrize("breeding", ["species", "tournament"])
+def test_removal_is_the_nsga2_worst_under_both_breedings(breeding):
+    rng = np.random.default_rng(3)
+    for trial in range(15):
+        run = _run(pop=14, seed=trial, moea_breeding=breeding, moea_tie_break=("newborn", "oldest")[trial % 2])
+        run.set_scores(list(run.order), rng.integers(0, 3, (len(run.order), 2)).astype(float))
+        run.finish_initial()
+        kid = run.place(run.propose(1)[0])
+        run.set_scores([kid], rng.integers(0, 3, (1, 2)).astype(float))
+        order = np.asarray(run.order)
+        rank, crowding = rank_and_crowding(run.objectives[order])
+        last = rank == rank.max()
+        ties = order[last & (crowding == crowding[last].min())]
+        if run.policy.tie_break == "newborn" and kid in ties:
+            expect = kid
+        else:
+            expect = int(ties[np.argmin(run.stamp[ties])])
+        run.policy.refresh_fitness(run)  # the scalar of the P + 1 (a no-op for tournaments) ...
+        run.insert(kid)
+        assert expect not in run.order and len(run.order) == len(order) - 1
+        if breeding == "species":  # ... is stale once one of them is removed
+            run.policy.refresh_fitness(run)
+            np.testing.assert_array_equal(run.fitness[run.order], _scalar_from_scratch(run))
+
+
+def test_species_averages_follow_the_scalar_through_a_run():
+    """Over whole runs (periodic and model-update re-scores, newborns, removals, re-speciation): at every roulette
+    and every log row the fitness is the scalar of the current population, and every species average (the
+    roulette's input) is the mean of its members' scalars; runs are deterministic."""
+    p = apply_overrides(defaults_for("medium", "nss-lc"), {"population_size": 20, "generations": 6, "k_ss": 5,
+                                                         "n_ns": 5})
+    ev = dict(goal=(299.0, 1.0), radius=0.5)
+    d = LockstepRuns(p, WeightHashEvaluator(**ev), root_seed=3, n_runs=2)
+    d.initialise()
+    checks = {"roulette": 0, "log": 0}
+
+    def checked(run, original, what):
+        def call(*args):
+            np.testing.assert_array_equal(run.fitness[run.order], _scalar_from_scratch(run))
+            for sp in run.species:
+                assert sp.average == pytest.approx(float(np.mean(run.fitness[sp.members])), rel=1e-15)
+            checks[what] += 1
+            return original(*args)
+        return call
+
+    for r in d.runs:
+        r.choose_species = checked(r, r.choose_species, "roulette")
+        log = r.log_generation
+
+        def log_and_check(r=r, log=log):
+            log()
+            np.testing.assert_array_equal(r.fitness[r.order], _scalar_from_scratch(r))  # mean_score: the scalar's
+            checks["log"] += 1
+
+        r.log_generation = log_and_check
+    d.run()
+    assert checks["roulette"] == sum(r.births for r in d.runs) > 0 and checks["log"] >= len(d.runs)
+    again = LockstepRuns(p, WeightHashEvaluator(**ev), root_seed=3, n_runs=2)
+    again.run()
+    assert _digest(again) == _digest(d)
+    assert all(r.stats[-1].mean_score >= 1.0 for r in again.runs)  # the scalar, not a score
+
+
+def test_a_policy_pickled_before_species_breeding_breeds_by_tournament():
+    """A driver checkpointed by a version without moea_breeding (its parameters, policies and policy states lack
+    the fields) resumes with tournaments, to the results of that version's uninterrupted run."""
+    import dataclasses
+    import pickle
+
+    p = apply_overrides(defaults_for("medium", "ns-lc"), {"population_size": 20, "generations": 4, "k_ss": 5})
+    ev = dict(goal=(299.0, 1.0), radius=0.5)
+    old_code = LockstepRuns(dataclasses.replace(p, moea_breeding="tournament"), WeightHashEvaluator(**ev),
+                            root_seed=5, n_runs=2)
+    old_code.run()
+    d = LockstepRuns(dataclasses.replace(p, moea_breeding="tournament"), WeightHashEvaluator(**ev), root_seed=5,
+                     n_runs=2)
+    d.run(max_rounds=17)
+    d.params.__dict__.pop("moea_breeding")  # as that version pickled them
+    for r in d.runs:
+        r.params.__dict__.pop("moea_breeding", None)
+        r.policy.__dict__.pop("breeding")
+        r.policy_state.__dict__.pop("fitness_valid")
+    resumed = LockstepRuns.from_state_dict(pickle.loads(pickle.dumps(d.state_dict())), WeightHashEvaluator(**ev))
+    assert resumed.params.moea_breeding == "tournament"
+    assert all(r.policy.breeding == "tournament" for r in resumed.runs)
+    resumed.run()
+    assert _digest(resumed) == _digest(old_code)
+    assert [r.fitness[r.order].tolist() for r in resumed.runs] == [r.fitness[r.order].tolist() for r in old_code.runs]
