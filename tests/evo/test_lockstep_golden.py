@@ -74,6 +74,9 @@ def digests(case: str, algo: str, **extra) -> list[tuple]:
 # Regenerated again 2026-12-20 when surprise_initial_update="once" became the default (decision 29): every row of
 # ss, ss-r, ss-np, nss, ns-ss, ss-lc, nss-lc, ns-ss-lc and ssa-lc changed, os, rs, ns and ns-lc did not; with
 # surprise_initial_update="twice" all 39 earlier digests were reproduced bit for bit (GOLDEN_TWICE keeps a few).
+# Regenerated again 2026-12-20 when moea_breeding="species" became the default (decision 30): every row of the six
+# multi-objective algorithms changed, the 21 rows of os, rs, ns, ss, ss-r, ss-np and nss did not; with
+# moea_breeding="tournament" all 18 earlier multi-objective digests were reproduced bit for bit (GOLDEN_TOURNAMENT).
 GOLDEN: dict[tuple[str, str], list[tuple]] = {
     ('small', 'os'): [(360, 86, 17, 'e84b64c52905351ce195'), (360, 98, 17, 'ce5e85733069f6200043'), (360, 88, 17, '56730141f2d8c27aee49')],
     ('small', 'rs'): [(360, None, 14, 'd95f169b21522a61ebc2'), (360, None, 16, 'f6cd1b60b0c8b28a2e20'), (360, None, 18, '050ba9c75f8c22193740')],
@@ -96,7 +99,41 @@ GOLDEN: dict[tuple[str, str], list[tuple]] = {
     ('batch', 'ss-r'): [(240, None, 10, 'f2c3fd7266d630083413'), (240, None, 11, '3420de9ad6c05aa5f3d2')],
     ('batch', 'ss-np'): [(240, None, 11, 'f9cf44af30fc9591203a'), (240, None, 7, '2a818b044ddaf6814599')],
     ('batch', 'nss'): [(151, 151, 4, '0a66cba63df14fc81478'), (240, None, 11, '1292d3aad1d9caa71e1b')],
-    # multi-objective algorithms (issue 4): recorded when they were added
+    # multi-objective algorithms (issue 4), regenerated 2026-12-20 for moea_breeding="species" (decision 30)
+    ('small', 'ns-ss'): [(360, None, 16, 'fe5a9dd5fd231d2ee6e5'), (221, 221, 8, 'dddf2130f8784c0eb806'), (161, 161, 3, 'dc02f406395a2ba6a7a7')],
+    ('small', 'ns-lc'): [(360, None, 14, 'fc7db2c3d9d4637b025d'), (251, 251, 10, '149dda985d717ce887a3'), (360, None, 13, '4a562394d3fa3a85550d')],
+    ('small', 'ss-lc'): [(68, 68, 2, 'a3804ddcdb63f3c76cc0'), (204, 204, 8, 'f8cca7e95194f02c058c'), (44, 44, 1, 'd9cac125e0a81977fb3f')],
+    ('small', 'nss-lc'): [(36, 36, 1, '3b2dc8a77fc6bdc2da6d'), (174, 174, 7, '53c829934a47481d264b'), (33, 33, 1, '2e6d28a79bd8973779d0')],
+    ('small', 'ns-ss-lc'): [(73, 73, 3, 'edee22835e3b168b938d'), (360, None, 15, 'b42c3345fc148227e752'), (360, None, 14, '1ba6a2477906a6389a2d')],
+    ('small', 'ssa-lc'): [(68, 68, 3, 'cadd40281547a192d186'), (360, None, 8, '97515fb797732619c294'), (360, None, 7, 'a865b61df5512da3d764')],
+    ('full', 'ns-ss'): [(750, None, 18, '2fdba694986ab00cf372'), (750, None, 17, '06bb974bbc99facc4aeb')],
+    ('full', 'ns-lc'): [(750, None, 16, 'fe31639ce0c474a07660'), (750, None, 17, '4b1d8097b3041c02a6c8')],
+    ('full', 'ss-lc'): [(750, None, 15, '2dd742427d58647a6c2b'), (750, None, 17, '524a437726e42be89ac7')],
+    ('full', 'nss-lc'): [(750, None, 10, 'b129b3a394f68e33e3c8'), (750, None, 16, '42b9290b8bcee7dd0fe7')],
+    ('full', 'ns-ss-lc'): [(750, None, 15, '22691231bb8d0879b406'), (750, None, 17, '5efc1c7f1e1fceda6661')],
+    ('full', 'ssa-lc'): [(750, None, 19, 'f88179a7319c2d6be69a'), (750, None, 16, 'e65225372e44666ef2af')],
+    ('batch', 'ns-ss'): [(240, None, 9, '02b04ab85f0d0f2865be'), (240, None, 8, 'b5da992d0a28ffb53a49')],
+    ('batch', 'ns-lc'): [(240, None, 11, 'f075ba1973b322863069'), (240, None, 6, 'f3fc1be97f4dd82004bf')],
+    ('batch', 'ss-lc'): [(240, None, 5, '1f6c26dc5b97dd09cbb9'), (240, None, 5, 'ce1eaf86ed81d496e9cf')],
+    ('batch', 'nss-lc'): [(240, None, 10, 'a0837177d850646be698'), (240, None, 8, 'c6df8f3feaa86ccf5909')],
+    ('batch', 'ns-ss-lc'): [(228, 228, 8, '3e5ab44b1f965f9f32d2'), (240, None, 5, '10fe1c9f2b140ac3761b')],
+    ('batch', 'ssa-lc'): [(240, None, 5, 'd4329d430420646f1523'), (240, None, 7, 'dc01b7719894492f3802')],
+}
+
+
+#: Digests of the table before 2026-12-20, which surprise_initial_update="twice" (the behaviour until then) keeps;
+#: recorded with tournament breeding, which the multi-objective rows pin (moea_breeding="tournament", decision 30).
+GOLDEN_TWICE: dict[tuple[str, str], list[tuple]] = {
+    ('small', 'ss'): [(140, 140, 6, 'bab662c14c4c61ea89ea'), (360, None, 16, '05f63981df491bc6ffca'), (360, None, 17, '0a61a38508648ae65b15')],
+    ('small', 'nss'): [(360, None, 16, '326d82c0a1129a35c8d1'), (360, None, 17, '38b647ac7283ff0de37f'), (311, 311, 17, 'a43051e0a0397b1d09e8')],
+    ('small', 'ss-lc'): [(360, None, 13, '39306956c28333beb203'), (360, None, 3, '85652b48221d4ed20031'), (360, None, 14, '0f001d97dc14b1534e32')],
+    ('batch', 'ns-ss'): [(240, None, 5, '62059e005f852531507b'), (240, None, 12, '201922d640db4268c3ba')],
+}
+
+
+#: Digests of the multi-objective rows before 2026-12-20 (decision 30), which moea_breeding="tournament" (the
+#: behaviour until then) keeps.
+GOLDEN_TOURNAMENT: dict[tuple[str, str], list[tuple]] = {
     ('small', 'ns-ss'): [(102, 102, 7, '16049d707770a39021cf'), (360, None, 16, 'd28a115222cb8fe064f5'), (196, 196, 9, '836d427d19d251c06f4c')],
     ('small', 'ns-lc'): [(277, 277, 17, 'cf503f5c621dc41da3c3'), (133, 133, 3, '2a75bec4a08210751290'), (360, None, 15, '205d79015b16f3e7dc42')],
     ('small', 'ss-lc'): [(360, None, 13, 'bfbc3ee474fceccddd31'), (70, 70, 1, '5427b34ad76c909048bb'), (55, 55, 1, '51258da4a8e62404258b')],
@@ -118,15 +155,6 @@ GOLDEN: dict[tuple[str, str], list[tuple]] = {
 }
 
 
-#: Digests of the table before 2026-12-20, which surprise_initial_update="twice" (the behaviour until then) keeps.
-GOLDEN_TWICE: dict[tuple[str, str], list[tuple]] = {
-    ('small', 'ss'): [(140, 140, 6, 'bab662c14c4c61ea89ea'), (360, None, 16, '05f63981df491bc6ffca'), (360, None, 17, '0a61a38508648ae65b15')],
-    ('small', 'nss'): [(360, None, 16, '326d82c0a1129a35c8d1'), (360, None, 17, '38b647ac7283ff0de37f'), (311, 311, 17, 'a43051e0a0397b1d09e8')],
-    ('small', 'ss-lc'): [(360, None, 13, '39306956c28333beb203'), (360, None, 3, '85652b48221d4ed20031'), (360, None, 14, '0f001d97dc14b1534e32')],
-    ('batch', 'ns-ss'): [(240, None, 5, '62059e005f852531507b'), (240, None, 12, '201922d640db4268c3ba')],
-}
-
-
 @pytest.mark.parametrize("case,algo", sorted(GOLDEN))
 def test_golden(case, algo):
     assert digests(case, algo) == GOLDEN[(case, algo)]
@@ -134,7 +162,12 @@ def test_golden(case, algo):
 
 @pytest.mark.parametrize("case,algo", sorted(GOLDEN_TWICE))
 def test_golden_with_the_initial_population_clustered_twice(case, algo):
-    assert digests(case, algo, surprise_initial_update="twice") == GOLDEN_TWICE[(case, algo)]
+    assert digests(case, algo, surprise_initial_update="twice", moea_breeding="tournament") == GOLDEN_TWICE[(case, algo)]
+
+
+@pytest.mark.parametrize("case,algo", sorted(GOLDEN_TOURNAMENT))
+def test_golden_with_tournament_breeding(case, algo):
+    assert digests(case, algo, moea_breeding="tournament") == GOLDEN_TOURNAMENT[(case, algo)]
 
 
 def test_golden_table_complete():
