@@ -52,8 +52,9 @@ def test_an_old_run_directory_resumes_to_the_old_results(taichi_cpu, tmp_path, n
 
 
 def test_an_old_experiment_store_resumes_to_the_old_results(taichi_cpu, tmp_path):
-    """The store's cells were recorded before ``surprise_initial_update`` existed (they clustered the initial
-    population twice): the experiment file without it is refused, and resumes once it pins the old value."""
+    """The store's cells were recorded before ``surprise_initial_update`` and ``moea_breeding`` existed (they
+    clustered the initial population twice, and nss-lc bred by tournament): the experiment file without them is
+    refused, and resumes once it pins the old values."""
     out = tmp_path / "experiment"
     shutil.copytree(FIXTURES / "experiment", out)
     with Store(out) as store:
@@ -61,7 +62,8 @@ def test_an_old_experiment_store_resumes_to_the_old_results(taichi_cpu, tmp_path
     args = ["--out", str(out), "--no-progress", "--threads", "1"]
     assert main(["experiment", str(FIXTURES / "experiment.toml"), *args]) == 2  # other parameters than stored
     pinned = tmp_path / "experiment.toml"  # its last table is [params]
-    pinned.write_text((FIXTURES / "experiment.toml").read_text() + '    surprise_initial_update = "twice"\n')
+    pinned.write_text((FIXTURES / "experiment.toml").read_text()
+                      + '    surprise_initial_update = "twice"\n    moea_breeding = "tournament"\n')
     assert main(["experiment", str(pinned), *args]) == 0
     expected = pickle.loads((FIXTURES / "experiment_expected.pkl").read_bytes())
     with Store(out) as store:
