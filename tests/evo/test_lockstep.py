@@ -460,12 +460,14 @@ def test_search_params_pickled_before_a_field_existed_get_its_old_behaviour():
     p = params("ss")
     state = dict(p.__dict__)
     del state["surprise_predict_from"], state["species_refresh"], state["surprise_initial_update"]
+    del state["moea_breeding"]
     old = pickle.loads(pickle.dumps(p))
     old.__dict__.clear()
     old.__setstate__(state)
     assert old.surprise_predict_from == "newest"  # BEFORE_IT_EXISTED, not the new default
     assert p.surprise_predict_from == "previous" and old.species_refresh is False
     assert old.surprise_initial_update == "twice" and p.surprise_initial_update == "once"
+    assert old.moea_breeding == "tournament" and p.moea_breeding == "species"
 
 
 def test_a_checkpoint_from_before_surprise_initial_update_resumes_at_births_0_as_it_ran():
