@@ -246,6 +246,15 @@ def test_a_store_from_before_a_new_parameter_stays_resumable(tmp_path):
         assert store.register_cells(exp.cells, exp.name) == [cell.key]
         pinned = dataclasses.replace(cell, params=dataclasses.replace(cell.params, surprise_initial_update="twice"))
         assert store.register_cells([pinned], exp.name) == []
+    with Store(tmp_path / "d") as store:  # stored before moea_breeding: the Pareto algorithms bred by tournament
+        older = json.loads(cell.params_json())
+        del older["params"]["moea_breeding"]
+        store.register_cells(exp.cells, exp.name)
+        store.db.execute("UPDATE cells SET params = ? WHERE cell = ?", (json.dumps(older, sort_keys=True), cell.key))
+        assert cell.params.moea_breeding == "species"
+        assert store.register_cells(exp.cells, exp.name) == [cell.key]
+        pinned = dataclasses.replace(cell, params=dataclasses.replace(cell.params, moea_breeding="tournament"))
+        assert store.register_cells([pinned], exp.name) == []
 
 
 def test_a_run_equals_run_maze_with_the_cell_seed(taichi_cpu, tmp_path):
