@@ -1,7 +1,8 @@
 """Compile the compiled engine in a child process while a run starts with the reference engine (the same decisions).
 
-``python -m ss_taichi.evo.engine_warm_up`` is the child: it runs a small steady-state run with the compiled engine,
-which compiles every compiled function with the argument types runs use and writes Numba's on-disk cache.
+``python -m ss_taichi.evo.engine_warm_up`` is the child: it runs small steady-state runs with the compiled engine (a
+single-score one and a multi-objective one, whose species breeding uses the compiled NSGA-II fitness), which
+compiles every compiled function with the argument types runs use and writes Numba's on-disk cache.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from pathlib import Path
 
 import numba
 
-from ss_taichi.evo import neat_compiled, numpy_sums, pcg64, population_compiled, speciation_compiled
+from ss_taichi.evo import neat_compiled, nsga2_compiled, numpy_sums, pcg64, population_compiled, speciation_compiled
 from ss_taichi.evo.engines import get_engine
 from ss_taichi.evo.lockstep import LockstepRuns, WeightHashEvaluator
 from ss_taichi.evo.params import SteadyStateParams
@@ -22,7 +23,7 @@ __all__ = ["COMPILED_MODULES", "EngineWarmUp", "cache_is_warm", "compile_engine"
 
 
 #: The modules whose Numba functions the compiled engine uses (their on-disk cache is what a warm-up fills).
-COMPILED_MODULES = (neat_compiled, pcg64, numpy_sums, speciation_compiled, population_compiled)
+COMPILED_MODULES = (neat_compiled, pcg64, numpy_sums, speciation_compiled, population_compiled, nsga2_compiled)
 
 
 def _compiled_functions() -> list:
@@ -94,9 +95,12 @@ class EngineWarmUp:
 
 
 def compile_engine() -> None:
-    """Compile (or load) every compiled function with the argument types runs use: a small steady-state run."""
-    params = dataclasses.replace(SteadyStateParams(population_size=30, generations=4), record_positions=False)
-    LockstepRuns(params, WeightHashEvaluator(), root_seed=0, run_indices=[0], engine="compiled").run()
+    """Compile (or load) every compiled function with the argument types runs use: small steady-state runs (``ss``,
+    and ``ns-lc`` for the NSGA-II fitness of species breeding)."""
+    for algorithm, generations in (("ss", 4), ("ns-lc", 2)):
+        params = dataclasses.replace(SteadyStateParams(algorithm=algorithm, population_size=30,
+                                                       generations=generations), record_positions=False)
+        LockstepRuns(params, WeightHashEvaluator(), root_seed=0, run_indices=[0], engine="compiled").run()
 
 
 if __name__ == "__main__":

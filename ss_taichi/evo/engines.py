@@ -1,4 +1,4 @@
-"""The engines: which implementation makes a steady-state run's births and re-speciations.
+"""The engines: which implementation makes a steady-state run's births, re-speciations and NSGA-II fitness.
 
 ``compiled`` (the default: :mod:`ss_taichi.evo.neat_compiled`, :mod:`ss_taichi.evo.speciation_compiled`, Numba) and
 ``reference`` (:mod:`ss_taichi.evo.neat` and :class:`~ss_taichi.evo.speciation.Speciation`, NumPy: the oracle)
@@ -11,7 +11,15 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from ss_taichi.evo import neat, neat_compiled, population, population_compiled, speciation_compiled
+from ss_taichi.evo import (
+    neat,
+    neat_compiled,
+    nsga2,
+    nsga2_compiled,
+    population,
+    population_compiled,
+    speciation_compiled,
+)
 from ss_taichi.evo.speciation import Speciation, first_match_many
 
 __all__ = ["Engine", "ENGINES", "ENGINE_NAMES", "get_engine"]
@@ -22,8 +30,9 @@ class Engine:
     """Implementations with the reference signatures: ``crossover(mom, dad, rng, *, average)``,
     ``mutate(genome, tracker, rng, params)`` (:mod:`ss_taichi.evo.neat`), ``respeciate(run)``
     (:meth:`~ss_taichi.evo.speciation.Speciation.respeciate`), ``worst_slot(fitness, sp_size, spid, alive, stamp)``
-    (:func:`~ss_taichi.evo.population.worst_slot`) and ``first_match_many(runs, slots)``
-    (:func:`~ss_taichi.evo.speciation.first_match_many`)."""
+    (:func:`~ss_taichi.evo.population.worst_slot`), ``first_match_many(runs, slots)``
+    (:func:`~ss_taichi.evo.speciation.first_match_many`), ``crowding_by_front(F, rank)`` and
+    ``crowded_fitness(rank, crowding)`` (:mod:`ss_taichi.evo.nsga2`; species breeding under NSGA-II)."""
 
     name: str
     crossover: Callable
@@ -31,13 +40,16 @@ class Engine:
     respeciate: Callable
     worst_slot: Callable
     first_match_many: Callable
+    crowding_by_front: Callable
+    crowded_fitness: Callable
 
 
 ENGINES = {
     "compiled": Engine("compiled", neat_compiled.crossover, neat_compiled.mutate, speciation_compiled.respeciate,
-                       population_compiled.worst_slot, speciation_compiled.first_match_many),
+                       population_compiled.worst_slot, speciation_compiled.first_match_many,
+                       nsga2_compiled.crowding_by_front, nsga2_compiled.crowded_fitness),
     "reference": Engine("reference", neat.crossover, neat.mutate, Speciation.respeciate, population.worst_slot,
-                        first_match_many),
+                        first_match_many, nsga2.crowding_by_front, nsga2.crowded_fitness),
 }
 ENGINE_NAMES = tuple(ENGINES)
 

@@ -61,18 +61,53 @@ def crowding_distances(F: np.ndarray) -> np.ndarray:
 
 def crowding_by_front(F: np.ndarray, rank: np.ndarray) -> np.ndarray:
     """Crowding distance of each row of the ``(n, m)`` maximised objectives ``F`` within its front (``rank``:
-    ``(n,)`` front numbers 0 .. R - 1, every front non-empty, e.g. :func:`pareto_ranks`), all fronts in one
-    compiled pass (:func:`ss_taichi.evo.nsga2_compiled.front_crowding`). Returns ``(n,)``.
+    ``(n,)`` front numbers 0 .. R - 1, every front non-empty, e.g. :func:`pareto_ranks`), for all fronts in one
+    pass. Returns ``(n,)``.
 
-    Equal, bit for bit, to :func:`crowding_distances` of each front's rows taken in row order (tested): pymoo's
-    ``calc_crowding_distance`` on ``-F`` written out as loops over the fronts (pymoo's conventions, listed there).
+    Equal, bit for bit, to :func:`crowding_distances` of each front's rows taken in row order (tested): it is
+    pymoo's ``calc_crowding_distance`` on ``-F`` written out over all fronts at once -- per objective a stable sort
+    (pymoo's ``mergesort``) within each front, the gaps to the previous and next value (``-inf`` / ``inf`` past
+    the ends), each divided by the front's range of that objective (a NaN quotient, i.e. a zero range or
+    ``inf / inf``, counts 0), the two gaps added, the objectives summed in order (as ``np.sum`` over an ``(n, m)``
+    array does) and divided by ``m``; fronts of one or two rows are all ``inf``. The readable NumPy version (the
+    reference engine's); :func:`ss_taichi.evo.nsga2_compiled.crowding_by_front` is its compiled twin.
     """
-    from ss_taichi.evo.nsga2_compiled import front_crowding  # noqa: PLC0415  (Numba's import is slow)
-
-    rank = np.ascontiguousarray(rank, np.int64)
-    if len(rank) == 0:
-        return np.zeros(0)
-    return front_crowding(-np.ascontiguousarray(F, np.float64), rank, int(rank.max()) + 1)
+    G = -np.asarray(F, np.float64)  # pymoo minimises
+    rank = np.asarray(rank, np.int64)
+    n, m = G.shape
+    out = np.full(n, np.inf)
+    if n == 0:
+        return out
+    rows = np.flatnonzero(np.bincount(rank)[rank] > 2)
+    if not rows.size:
+        return out
+    G, front = G[rows], rank[rows]
+    # Sorted by front, every objective's order has the same front labels: the segment bounds are computed once.
+    labels = np.sort(front)
+    first = np.ones(len(rows), bool)
+    first[1:] = labels[1:] != labels[:-1]
+    last = np.ones(len(rows), bool)
+    last[:-1] = first[1:]
+    segment = np.cumsum(first) - 1  # (rows,) front segment of each sorted position
+    seg_first, seg_last = np.flatnonzero(first)[segment], np.flatnonzero(last)[segment]
+    terms = np.empty((len(rows), m))
+    for k in range(m):
+        order = np.lexsort((G[:, k], front))  # by front, then value; stable: ties in row order (pymoo's mergesort)
+        v = G[order, k]
+        previous = np.concatenate(([-np.inf], v[:-1]))
+        previous[first] = -np.inf
+        following = np.concatenate((v[1:], [np.inf]))
+        following[last] = np.inf
+        norm = v[seg_last] - v[seg_first]  # = max - min of the front (a NaN sorts last and propagates, as in np.max)
+        norm[norm == 0] = np.nan
+        with np.errstate(invalid="ignore"):
+            to_last = (v - previous) / norm
+            to_next = (following - v) / norm
+        to_last[np.isnan(to_last)] = 0.0
+        to_next[np.isnan(to_next)] = 0.0
+        terms[order, k] = to_last + to_next
+    out[rows] = np.sum(terms, axis=1) / m
+    return out
 
 
 def crowded_fitness(rank: np.ndarray, crowding: np.ndarray | None = None) -> np.ndarray:
@@ -93,17 +128,29 @@ def crowded_fitness(rank: np.ndarray, crowding: np.ndarray | None = None) -> np.
         crowding: ``(n,)`` crowding distances within the fronts (:func:`crowding_by_front`; not NaN, which finite
             objectives never give), or None.
 
-    Returns ``(n,)`` float64 (compiled, :func:`ss_taichi.evo.nsga2_compiled.front_fitness`).
+    Returns ``(n,)`` float64. The readable NumPy version (the reference engine's);
+    :func:`ss_taichi.evo.nsga2_compiled.crowded_fitness` is its compiled twin.
     """
-    rank = np.ascontiguousarray(rank, np.int64)
-    if len(rank) == 0:
+    rank = np.asarray(rank, np.int64)
+    n = len(rank)
+    if n == 0:
         return np.zeros(0)
-    fronts = int(rank.max()) + 1
+    fitness = (int(rank.max()) + 1 - rank).astype(np.float64)
     if crowding is None:
-        return (fronts - rank).astype(np.float64)
-    from ss_taichi.evo.nsga2_compiled import front_fitness  # noqa: PLC0415  (Numba's import is slow)
-
-    return front_fitness(rank, np.ascontiguousarray(crowding, np.float64), fronts)
+        return fitness
+    crowding = np.asarray(crowding, np.float64)
+    order = np.lexsort((crowding, rank))  # by front, then crowding distance (stable)
+    r, c = rank[order], crowding[order]
+    position = np.arange(n)
+    new_front = np.ones(n, bool)
+    new_front[1:] = r[1:] != r[:-1]
+    new_value = new_front.copy()
+    new_value[1:] |= c[1:] != c[:-1]
+    front_start = np.maximum.accumulate(np.where(new_front, position, 0))
+    value_start = np.maximum.accumulate(np.where(new_value, position, 0))  # the first of equal crowding values
+    below = np.empty(n, np.int64)
+    below[order] = value_start - front_start  # members of the front with a smaller crowding distance
+    return fitness + below / np.bincount(rank)[rank]
 
 
 def rank_and_crowding(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

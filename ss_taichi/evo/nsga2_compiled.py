@@ -1,7 +1,8 @@
-"""The NEAT fitness of species breeding under NSGA-II, compiled with Numba: every front's crowding distances and the
-crowded-comparison fitness in one pass each (:func:`ss_taichi.evo.nsga2.crowding_by_front`,
-:func:`ss_taichi.evo.nsga2.crowded_fitness` call these; NumPy calls on fronts of a few points cost more in overhead
-than in arithmetic, so the per-front loops are compiled). Imported on first use only (Numba's import is slow).
+"""The NEAT fitness of species breeding under NSGA-II compiled with Numba: bit for bit
+:func:`ss_taichi.evo.nsga2.crowding_by_front` and :func:`ss_taichi.evo.nsga2.crowded_fitness` (the reference
+engine's NumPy versions, the oracle; the compiled engine's, :mod:`ss_taichi.evo.engines`). A population of 250 has
+some 10-30 fronts of a few points each, where NumPy's per-call overhead is most of the work: compiled loops over
+the fronts cost a fraction of it (docs/algorithms.md decision 30).
 """
 
 from __future__ import annotations
@@ -9,7 +10,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["front_crowding", "front_fitness"]
+__all__ = ["crowding_by_front", "crowded_fitness"]
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")  # NumPy's division: x / nan, inf / inf give nan
 
@@ -114,3 +115,24 @@ def front_fitness(rank, crowding, n_fronts):
                 below = j  # the members before this one all have smaller crowding distances
             out[members[order[j]]] = float(n_fronts - f) + below / size
     return out
+
+
+def crowding_by_front(F: np.ndarray, rank: np.ndarray) -> np.ndarray:
+    """:func:`ss_taichi.evo.nsga2.crowding_by_front`, compiled: ``(n,)`` crowding distances of the ``(n, m)``
+    maximised objectives ``F`` within their fronts ``rank`` ``(n,)``."""
+    rank = np.ascontiguousarray(rank, np.int64)
+    if len(rank) == 0:
+        return np.zeros(0)
+    return front_crowding(-np.ascontiguousarray(F, np.float64), rank, int(rank.max()) + 1)
+
+
+def crowded_fitness(rank: np.ndarray, crowding: np.ndarray | None = None) -> np.ndarray:
+    """:func:`ss_taichi.evo.nsga2.crowded_fitness`, compiled: ``(n,)`` ``(R - rank) + q`` (``q = 0`` without
+    ``crowding``)."""
+    rank = np.ascontiguousarray(rank, np.int64)
+    if len(rank) == 0:
+        return np.zeros(0)
+    fronts = int(rank.max()) + 1
+    if crowding is None:
+        return (fronts - rank).astype(np.float64)
+    return front_fitness(rank, np.ascontiguousarray(crowding, np.float64), fronts)

@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ss_taichi.evo.nsga2 import binary_tournament, crowded_fitness, crowding_by_front, crowding_distances, pareto_ranks
+from ss_taichi.evo.nsga2 import binary_tournament, crowding_distances, pareto_ranks
 
 if TYPE_CHECKING:  # pragma: no cover
     from ss_taichi.evo.neat import Genome
@@ -220,10 +220,13 @@ class ParetoReplacement(ReplacementPolicy):
         st = run.policy_state
         if self.breeding != "species" or st.fitness_valid:
             return
+        from ss_taichi.evo.engines import ENGINES  # noqa: PLC0415  (imports Numba, slow; params imports this module)
+
+        ops = ENGINES[run.engine]  # the reference engine's NumPy or the compiled engine's twins (the same values)
         order, st = self._ranks(run)
         rank = st.rank[order]
-        crowding = crowding_by_front(run.objectives[order], rank) if self.survival == "nsga2" else None
-        run.fitness[order] = crowded_fitness(rank, crowding)
+        crowding = ops.crowding_by_front(run.objectives[order], rank) if self.survival == "nsga2" else None
+        run.fitness[order] = ops.crowded_fitness(rank, crowding)
         run.refresh_species_averages()
         st.fitness_valid = True
 

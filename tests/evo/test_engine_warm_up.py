@@ -64,9 +64,11 @@ def test_a_failed_child_keeps_the_reference_engine_and_says_so_once(monkeypatch,
     assert driver.engines == ["compiled"]
 
 
+@pytest.mark.parametrize("algorithm", ["ss", "ns-lc"])
 @pytest.mark.parametrize("switch_after", [1, 7])
-def test_switching_engines_mid_run_changes_nothing(switch_after):
-    params = dataclasses.replace(SteadyStateParams(population_size=30, generations=4), record_positions=False)
+def test_switching_engines_mid_run_changes_nothing(switch_after, algorithm):
+    params = dataclasses.replace(SteadyStateParams(algorithm=algorithm, population_size=30, generations=4),
+                                 record_positions=False)
 
     def run(first: str, then: str):
         driver = LockstepRuns(params, WeightHashEvaluator(), root_seed=2, run_indices=[0, 1], engine=first)

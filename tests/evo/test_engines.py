@@ -1,7 +1,8 @@
 """Whole runs with the compiled engine make the reference engine's decisions: the same genomes, species and scores.
 
 Every maze algorithm runs a few generations of a small population on a cheap stand-in evaluator with both engines
-from the same seeds; the soft robots' generational CPPN-NEAT loop reproduces a few generations with both.
+from the same seeds; the soft robots' generational CPPN-NEAT loop reproduces a few generations with both; the
+NSGA-II fitness of species breeding is compared on random fronts.
 """
 
 from __future__ import annotations
@@ -100,3 +101,25 @@ def test_the_compiled_removal_picks_the_reference_victim():
         assert population_compiled.worst_slot(*args) == want, f"case {t}"
         kinds.add("nan" if key != key else "inf" if key == np.inf else "finite")
     assert kinds == {"nan", "inf", "finite"}
+
+
+def test_the_compiled_nsga2_fitness_is_the_reference_bit_for_bit():
+    from ss_taichi.evo import nsga2, nsga2_compiled
+
+    rng = np.random.default_rng(30)
+    for trial in range(400):
+        n, m = int(rng.integers(1, 120)), int(rng.integers(1, 5))
+        F = rng.integers(0, int(rng.choice([2, 3, 50])), (n, m)).astype(float)
+        if trial % 2:
+            F += rng.random((n, m)) * rng.choice([1e-9, 1.0, 300.0])
+        if trial % 5 == 0:
+            F[:, int(rng.integers(m))] = 7.0  # an objective with zero range
+        if trial % 7 == 0:
+            F[rng.random((n, m)) < 0.05] = np.inf
+        rank = np.unique(rng.integers(0, 6, n), return_inverse=True)[1]  # any partition into fronts
+        crowding = nsga2.crowding_by_front(F, rank)
+        assert nsga2_compiled.crowding_by_front(F, rank).tobytes() == crowding.tobytes()
+        assert (nsga2_compiled.crowded_fitness(rank, crowding).tobytes()
+                == nsga2.crowded_fitness(rank, crowding).tobytes())
+        assert nsga2_compiled.crowded_fitness(rank).tobytes() == nsga2.crowded_fitness(rank).tobytes()
+    assert nsga2_compiled.crowding_by_front(np.zeros((0, 2)), np.zeros(0, np.int64)).shape == (0,)
