@@ -32,7 +32,9 @@ class Engine:
     (:meth:`~ss_taichi.evo.speciation.Speciation.respeciate`), ``worst_slot(fitness, sp_size, spid, alive, stamp)``
     (:func:`~ss_taichi.evo.population.worst_slot`), ``first_match_many(runs, slots)``
     (:func:`~ss_taichi.evo.speciation.first_match_many`), ``crowding_by_front(F, rank)`` and
-    ``crowded_fitness(rank, crowding)`` (:mod:`ss_taichi.evo.nsga2`; species breeding under NSGA-II)."""
+    ``crowded_fitness(rank, crowding)`` (:mod:`ss_taichi.evo.nsga2`) and ``refresh_species_averages(run)``
+    (:meth:`~ss_taichi.evo.speciation.Speciation.refresh_species_averages`), the last three for species breeding
+    under NSGA-II."""
 
     name: str
     crossover: Callable
@@ -42,14 +44,17 @@ class Engine:
     first_match_many: Callable
     crowding_by_front: Callable
     crowded_fitness: Callable
+    refresh_species_averages: Callable
 
 
 ENGINES = {
     "compiled": Engine("compiled", neat_compiled.crossover, neat_compiled.mutate, speciation_compiled.respeciate,
                        population_compiled.worst_slot, speciation_compiled.first_match_many,
-                       nsga2_compiled.crowding_by_front, nsga2_compiled.crowded_fitness),
+                       nsga2_compiled.crowding_by_front, nsga2_compiled.crowded_fitness,
+                       speciation_compiled.refresh_species_averages),
     "reference": Engine("reference", neat.crossover, neat.mutate, Speciation.respeciate, population.worst_slot,
-                        first_match_many, nsga2.crowding_by_front, nsga2.crowded_fitness),
+                        first_match_many, nsga2.crowding_by_front, nsga2.crowded_fitness,
+                        Speciation.refresh_species_averages),
 }
 ENGINE_NAMES = tuple(ENGINES)
 

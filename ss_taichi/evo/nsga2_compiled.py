@@ -39,13 +39,12 @@ def _before(a, b):
 
 
 @_jit
-def _stable_order(values):
-    """``np.argsort(values, kind="stable")`` (equal values keep their order, NaN last): insertion sort for the
-    small fronts that are the rule, NumPy's merge sort above 32 values."""
-    size = values.shape[0]
+def _stable_order(values, size, order):
+    """``order[:size]`` := ``np.argsort(values[:size], kind="stable")`` (equal values keep their order, NaN last):
+    insertion sort for the small fronts that are the rule, NumPy's merge sort above 32 values."""
     if size > 32:
-        return np.argsort(values, kind="mergesort")
-    order = np.empty(size, np.int64)
+        order[:size] = np.argsort(values[:size], kind="mergesort")
+        return
     for j in range(size):
         key = values[j]
         i = j
@@ -53,7 +52,6 @@ def _stable_order(values):
             order[i] = order[i - 1]
             i -= 1
         order[i] = j
-    return order
 
 
 @_jit
@@ -65,17 +63,19 @@ def front_crowding(G, rank, n_fronts):
     n, m = G.shape
     out = np.full(n, np.inf)
     rows, start = _fronts(rank, n_fronts)
+    total = np.empty(n)  # work buffers, used front by front
+    column = np.empty(n)
+    order = np.empty(n, np.int64)
     for f in range(n_fronts):
         size = start[f + 1] - start[f]
         if size <= 2:
             continue
         members = rows[start[f]: start[f + 1]]
-        total = np.zeros(size)
-        column = np.empty(size)
+        total[:size] = 0.0
         for k in range(m):
             for j in range(size):
                 column[j] = G[members[j], k]
-            order = _stable_order(column)
+            _stable_order(column, size, order)
             low, high = column[order[0]], column[order[size - 1]]
             norm = high - low  # = max - min (a NaN sorts last and propagates, as in np.max)
             if norm == 0:
@@ -102,13 +102,14 @@ def front_fitness(rank, crowding, n_fronts):
     n = rank.shape[0]
     out = np.empty(n)
     rows, start = _fronts(rank, n_fronts)
+    values = np.empty(n)
+    order = np.empty(n, np.int64)
     for f in range(n_fronts):
         size = start[f + 1] - start[f]
         members = rows[start[f]: start[f + 1]]
-        values = np.empty(size)
         for j in range(size):
             values[j] = crowding[members[j]]
-        order = _stable_order(values)
+        _stable_order(values, size, order)
         below = 0
         for j in range(size):
             if j > 0 and values[order[j]] != values[order[j - 1]]:

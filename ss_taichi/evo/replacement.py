@@ -227,7 +227,7 @@ class ParetoReplacement(ReplacementPolicy):
         rank = st.rank[order]
         crowding = ops.crowding_by_front(run.objectives[order], rank) if self.survival == "nsga2" else None
         run.fitness[order] = ops.crowded_fitness(rank, crowding)
-        run.refresh_species_averages()
+        ops.refresh_species_averages(run)
         st.fitness_valid = True
 
     # -------------------------------------------------------------------------------------- removal

@@ -1,4 +1,5 @@
-"""Re-speciation of a steady-state run compiled with Numba: bit for bit :meth:`Speciation.respeciate`.
+"""Re-speciation of a steady-state run compiled with Numba: bit for bit :meth:`Speciation.respeciate` (and every
+species' average at once, bit for bit :meth:`Speciation.refresh_species_averages`).
 
 The reference (:meth:`ss_taichi.evo.speciation.Speciation.respeciate`) reassigns every organism in population order
 to the first species whose representative is within the threshold (the original's ``reassign_species``), with a
@@ -16,13 +17,15 @@ cases take the reference.
 
 from __future__ import annotations
 
+import itertools
+
 import numba
 import numpy as np
 
 from ss_taichi.evo.numpy_sums import pairwise_sum
 from ss_taichi.evo.speciation import Speciation, batchable_newborns
 
-__all__ = ["first_match_many", "respeciate"]
+__all__ = ["first_match_many", "respeciate", "refresh_species_averages"]
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -324,3 +327,31 @@ def respeciate(run) -> None:
     for k in np.flatnonzero(touched):
         if counts[k]:
             run.estimate(objects[k])
+
+
+@_jit
+def _averages(fitness, members, counts, out):
+    """``out[k]`` = the mean fitness of species ``k``, whose members are the next ``counts[k]`` entries of
+    ``members``: NumPy's pairwise sum of the members' fitness in member order over their number, as
+    :meth:`Speciation.estimate` computes it (0 for an empty species)."""
+    values = np.empty(members.shape[0])
+    start = 0
+    for k in range(counts.shape[0]):
+        n = counts[k]
+        for j in range(n):
+            values[start + j] = fitness[members[start + j]]
+        out[k] = pairwise_sum(values, start, n) / n if n else 0.0
+        start += n
+
+
+def refresh_species_averages(run) -> None:
+    """:meth:`Speciation.refresh_species_averages`, compiled: every species of ``run`` re-estimated in one call."""
+    species = run.species
+    if not species:
+        return
+    counts = np.array([len(sp.members) for sp in species], np.int64)
+    members = np.fromiter(itertools.chain.from_iterable(sp.members for sp in species), np.int64, int(counts.sum()))
+    out = np.empty(len(species))
+    _averages(run.fitness, members, counts, out)
+    for sp, average in zip(species, out.tolist()):
+        sp.average = average

@@ -123,3 +123,22 @@ def test_the_compiled_nsga2_fitness_is_the_reference_bit_for_bit():
                 == nsga2.crowded_fitness(rank, crowding).tobytes())
         assert nsga2_compiled.crowded_fitness(rank).tobytes() == nsga2.crowded_fitness(rank).tobytes()
     assert nsga2_compiled.crowding_by_front(np.zeros((0, 2)), np.zeros(0, np.int64)).shape == (0,)
+
+
+def test_the_compiled_species_averages_are_the_reference_bit_for_bit():
+    from ss_taichi.evo import speciation_compiled
+    from ss_taichi.evo.speciation import Speciation
+
+    for run in _lockstep("ns-lc", "compiled").runs:
+        rng = np.random.default_rng(run.run_index)
+        for trial in range(6):
+            if trial == 3:  # one species of everyone: NumPy's pairwise blocks of 8 and more
+                run.species[0].members = rng.permutation(run.order).tolist()
+            run.fitness[run.order] = rng.random(len(run.order)) * (1.0, 1e-3, 1e6)[trial % 3]
+            Speciation.refresh_species_averages(run)
+            want = [sp.average for sp in run.species]
+            for sp in run.species:
+                sp.average = -1.0
+            speciation_compiled.refresh_species_averages(run)
+            assert [sp.average for sp in run.species] == want
+        assert len(run.species) > 1
