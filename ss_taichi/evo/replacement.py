@@ -24,8 +24,9 @@ Fronts after an insertion: the removed individual is in the last front, so it do
 the others do not change; the ranks of ``P + 1`` individuals are therefore recomputed once per birth (a full sort,
 ≈ 0.1 ms at P = 250, the same fronts Li et al.'s ENLU update produces) and crowding distances are computed per front
 only when needed (a tournament between equal ranks, or the removal); with species breeding the NEAT fitness of the
-whole population is recomputed (all fronts' crowding distances in one pass, :func:`~ss_taichi.evo.nsga2.crowding_by_front`)
-once before each breeding that follows a change of scores or population.
+whole population is recomputed (all fronts' crowding distances in one pass,
+:func:`~ss_taichi.evo.nsga2.crowding_by_front`) once before each breeding that follows a change of scores or
+population.
 """
 
 from __future__ import annotations

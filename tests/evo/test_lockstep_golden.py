@@ -162,7 +162,8 @@ def test_golden(case, algo):
 
 @pytest.mark.parametrize("case,algo", sorted(GOLDEN_TWICE))
 def test_golden_with_the_initial_population_clustered_twice(case, algo):
-    assert digests(case, algo, surprise_initial_update="twice", moea_breeding="tournament") == GOLDEN_TWICE[(case, algo)]
+    got = digests(case, algo, surprise_initial_update="twice", moea_breeding="tournament")
+    assert got == GOLDEN_TWICE[(case, algo)]
 
 
 @pytest.mark.parametrize("case,algo", sorted(GOLDEN_TOURNAMENT))
