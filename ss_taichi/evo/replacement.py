@@ -221,7 +221,8 @@ class ParetoReplacement(ReplacementPolicy):
         st = run.policy_state
         if self.breeding != "species" or st.fitness_valid:
             return
-        from ss_taichi.evo.engines import ENGINES  # noqa: PLC0415  (imports Numba, slow; params imports this module)
+        # deferred: params imports this module, and the engines bring in Numba and SciPy
+        from ss_taichi.evo.engines import ENGINES  # noqa: PLC0415  (Numba, SciPy import cost)
 
         ops = ENGINES[run.engine]  # the reference engine's NumPy or the compiled engine's twins (the same values)
         order, st = self._ranks(run)
