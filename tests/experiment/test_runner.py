@@ -227,34 +227,21 @@ def test_a_store_from_before_a_new_parameter_stays_resumable(tmp_path):
         store.db.commit()
         assert store.register_cells(exp.cells, exp.name) == [cell.key]
         assert store.register_cells([dataclasses.replace(cell, seed=cell.seed + 1)], exp.name) == [cell.key]
-    # a field whose default is not the behaviour from before it existed (SearchParams.BEFORE_IT_EXISTED)
-    with Store(tmp_path / "b") as store:
-        older = json.loads(cell.params_json())
-        del older["params"]["surprise_predict_from"]
-        store.register_cells(exp.cells, exp.name)
-        store.db.execute("UPDATE cells SET params = ? WHERE cell = ?", (json.dumps(older, sort_keys=True), cell.key))
-        assert cell.params.surprise_predict_from == "previous"
-        assert store.register_cells(exp.cells, exp.name) == [cell.key]  # stored runs predicted from "newest"
-        pinned = dataclasses.replace(cell, params=dataclasses.replace(cell.params, surprise_predict_from="newest"))
-        assert store.register_cells([pinned], exp.name) == []
-    with Store(tmp_path / "c") as store:  # stored before surprise_initial_update: the initial population clustered twice
-        older = json.loads(cell.params_json())
-        del older["params"]["surprise_initial_update"]
-        store.register_cells(exp.cells, exp.name)
-        store.db.execute("UPDATE cells SET params = ? WHERE cell = ?", (json.dumps(older, sort_keys=True), cell.key))
-        assert cell.params.surprise_initial_update == "once"
-        assert store.register_cells(exp.cells, exp.name) == [cell.key]
-        pinned = dataclasses.replace(cell, params=dataclasses.replace(cell.params, surprise_initial_update="twice"))
-        assert store.register_cells([pinned], exp.name) == []
-    with Store(tmp_path / "d") as store:  # stored before moea_breeding: the Pareto algorithms bred by tournament
-        older = json.loads(cell.params_json())
-        del older["params"]["moea_breeding"]
-        store.register_cells(exp.cells, exp.name)
-        store.db.execute("UPDATE cells SET params = ? WHERE cell = ?", (json.dumps(older, sort_keys=True), cell.key))
-        assert cell.params.moea_breeding == "species"
-        assert store.register_cells(exp.cells, exp.name) == [cell.key]
-        pinned = dataclasses.replace(cell, params=dataclasses.replace(cell.params, moea_breeding="tournament"))
-        assert store.register_cells([pinned], exp.name) == []
+    # fields whose default is not the behaviour from before they existed (SearchParams.BEFORE_IT_EXISTED): stored runs
+    # predicted from "newest", clustered the initial population twice, bred the Pareto algorithms by tournament
+    for folder, field, default, before in (("b", "surprise_predict_from", "previous", "newest"),
+                                           ("c", "surprise_initial_update", "once", "twice"),
+                                           ("d", "moea_breeding", "species", "tournament")):
+        with Store(tmp_path / folder) as store:
+            older = json.loads(cell.params_json())
+            del older["params"][field]
+            store.register_cells(exp.cells, exp.name)
+            store.db.execute("UPDATE cells SET params = ? WHERE cell = ?",
+                             (json.dumps(older, sort_keys=True), cell.key))
+            assert getattr(cell.params, field) == default
+            assert store.register_cells(exp.cells, exp.name) == [cell.key]
+            pinned = dataclasses.replace(cell, params=dataclasses.replace(cell.params, **{field: before}))
+            assert store.register_cells([pinned], exp.name) == []
 
 
 def test_a_run_equals_run_maze_with_the_cell_seed(taichi_cpu, tmp_path):
