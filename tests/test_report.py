@@ -81,6 +81,11 @@ def test_efficiency_table_quotes_the_thesis_for_its_experiments(taichi_cpu, tmp_
     assert report_main([str(tmp_path / "d"), "--out", str(tmp_path / "rep"), "--no-heatmaps"]) == 0
     table = (tmp_path / "rep" / "efficiency.md").read_text().splitlines()
     assert "| thesis (Fig. 4.5) |" in table[0]
+    # the headline is the thesis' measure, beside the thesis' figure; solved-only after them (issue 19 item 5)
+    header = [h.strip() for h in table[0].strip("|").split("|")]
+    at = header.index("thesis (Fig. 4.5)")
+    assert header[at - 1] == "evaluations, unsolved at budget"
+    assert header[at + 1] == "evaluations to solve (solved runs only)"
     ns = next(line for line in table if line.startswith("| medium | NS |"))
     rs = next(line for line in table if line.startswith("| medium | RS |"))
     assert "| 19.8k ± 3.1k |" in ns and "| – |" in rs

@@ -41,16 +41,19 @@ def maze_section(store, cells: list[dict], rows: list[dict], out: Path, *, cell:
     quoted = {(inst, s.key): thesis_efficiency(experiment, inst, s.algorithm) if s.variant == "default" else None
               for inst, s, _ in _with_runs(instances, series, by)}
     sources = sorted({q[0] for q in quoted.values() if q})
-    header = ["maze", "algorithm", "runs", "successes", "evaluations to solve (solved runs)",
-              "evaluations, unsolved at budget"] + ([f"thesis ({', '.join(sources)})"] if sources else []) + ["budget"]
+    # the thesis' measure first, its quoted figure beside it, the solved-only mean after them (issue 19 item 5)
+    header = (["maze", "algorithm", "runs", "successes", "evaluations, unsolved at budget"]
+              + ([f"thesis ({', '.join(sources)})"] if sources else []) + ["evaluations to solve (solved runs only)",
+                                                                            "budget"])
     table, csv_rows = [], []
     for inst, s, rr in _with_runs(instances, series, by):
         e = A.efficiency(rr)
         q = quoted[(inst, s.key)]
         table.append([inst, s.name, e["runs"], e["successes"],
-                      _fmt(e["mean_evaluations_to_solve"], e["ci95_evaluations_to_solve"]),
                       _fmt(e["mean_evaluations_unsolved_at_budget"], e["ci95_evaluations_unsolved_at_budget"])]
-                     + ([_fmt(q[1], q[2]) if q else "–"] if sources else []) + [f"{e['max_evaluations']:,}"])
+                     + ([_fmt(q[1], q[2]) if q else "–"] if sources else [])
+                     + [_fmt(e["mean_evaluations_to_solve"], e["ci95_evaluations_to_solve"]),
+                        f"{e['max_evaluations']:,}"])
         csv_rows.append([inst, s.algorithm, s.variant, e["runs"], e["successes"], e["mean_evaluations_to_solve"],
                          e["ci95_evaluations_to_solve"], e["mean_evaluations_unsolved_at_budget"],
                          e["ci95_evaluations_unsolved_at_budget"], e["max_evaluations"],
@@ -63,8 +66,9 @@ def maze_section(store, cells: list[dict], rows: list[dict], out: Path, *, cell:
     quoted_note = (" The thesis column gives the mean and 95 % CI the dissertation's text quotes for "
                    f"{', '.join(sources)} (same measure; – where the text gives no number)." if sources else "")
     sec += ["### Efficiency\n",
-            "Mean evaluations to solve with 95 % confidence intervals (Student t); the thesis' measure (Fig. 4.5) "
-            "counts runs without a solution at the budget." + quoted_note + " Table: [efficiency.md](efficiency.md), "
+            "Mean evaluations to solve with 95 % confidence intervals (Student t). The headline column is the "
+            "thesis' measure (Fig. 4.5): runs without a solution count at the budget; the mean over solved runs "
+            "only follows it." + quoted_note + " Table: [efficiency.md](efficiency.md), "
             "[efficiency.csv](efficiency.csv).\n", _md_table(header, table), "![efficiency](efficiency.png)\n"]
 
     # -- robustness ------------------------------------------------------------------------------------------
