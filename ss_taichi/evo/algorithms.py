@@ -124,9 +124,18 @@ class Algorithm:
     objectives: tuple[str, ...] = ()
     thesis: str = ""
 
+    #: Whether a single-score algorithm has a surprise model (multi-objective ones: read off ``objectives``).
+    single_score_surprise: bool = False
+
     @property
     def multi_objective(self) -> bool:
         return bool(self.objectives)
+
+    @property
+    def uses_surprise(self) -> bool:
+        """Whether its scorer holds a surprise model (so the ``surprise_*`` parameters can change its runs)."""
+        return self.single_score_surprise or bool({"surprise", "novelty_surprise", "surprise_archive"}
+                                                  & set(self.objectives))
 
 
 def _pareto(name: str, objectives: tuple[str, ...], thesis: str, lc_archive_default: bool = True) -> Algorithm:
@@ -138,10 +147,10 @@ REGISTRY: dict[str, Algorithm] = {a.name: a for a in (
     Algorithm("os", _objective, thesis="§4.1.2"),
     Algorithm("rs", lambda p: RandomScorer(), thesis="§4.1.2"),
     Algorithm("ns", _novelty, thesis="Eq. 2.3, §4.1.2"),
-    Algorithm("ss", _surprise, thesis="Alg. 2, Eqs. 3.1-3.2"),
-    Algorithm("ss-r", lambda p: _surprise(p, "random"), thesis="§4.1.2 (SS_r)"),
-    Algorithm("ss-np", lambda p: _surprise(p, "current"), thesis="§4.1.2 (SS_np)"),
-    Algorithm("nss", _novelty_surprise, thesis="Eq. 3.3, §5.1.1"),
+    Algorithm("ss", _surprise, thesis="Alg. 2, Eqs. 3.1-3.2", single_score_surprise=True),
+    Algorithm("ss-r", lambda p: _surprise(p, "random"), thesis="§4.1.2 (SS_r)", single_score_surprise=True),
+    Algorithm("ss-np", lambda p: _surprise(p, "current"), thesis="§4.1.2 (SS_np)", single_score_surprise=True),
+    Algorithm("nss", _novelty_surprise, thesis="Eq. 3.3, §5.1.1", single_score_surprise=True),
     _pareto("ns-ss", ("novelty", "surprise"), "§3.2, §5.1.1"),
     _pareto("ns-lc", ("novelty", "local_competition"), "Alg. 1, §6.1.1"),
     _pareto("ss-lc", ("surprise", "local_competition"), "§3.3.1", lc_archive_default=False),

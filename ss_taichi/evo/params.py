@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 from ss_taichi.errors import InputError, flag_of, require
-from ss_taichi.evo.algorithms import ALGORITHMS, MULTI_OBJECTIVE
+from ss_taichi.evo.algorithms import ALGORITHMS, MULTI_OBJECTIVE, lookup
 from ss_taichi.evo.local_competition import LC_COUNTS
 from ss_taichi.evo.neat import NeatParams
 from ss_taichi.evo.novelty import METRICS, ArchiveParams
@@ -127,8 +127,23 @@ class SteadyStateParams:
                                                    "surprise_initial_update": "twice",
                                                    "moea_breeding": "tournament"}
 
+    #: Fields only a surprise model reads, and fields only the multi-objective replacement policy reads.
+    SURPRISE_FIELDS: ClassVar[tuple[str, ...]] = ("k_ss", "n_ss", "history", "kmeans_max_iter", "surprise_clusters",
+                                                  "surprise_rescore", "empty_cluster_prediction",
+                                                  "surprise_predict_from", "surprise_initial_update")
+    MOEA_FIELDS: ClassVar[tuple[str, ...]] = ("moea", "moea_tie_break", "nsga3_partitions", "moea_breeding")
+
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update({**self.BEFORE_IT_EXISTED, **state})  # frozen: bypass __setattr__, as pickle does
+
+    def inert_fields(self) -> frozenset[str]:
+        """The fields that cannot change this algorithm's runs: the surprise model's without one, the
+        multi-objective policy's for a single-score algorithm. An experiment store written before such a field
+        existed stays resumable whatever its new default (``Cell.matches_stored``): novelty search's rows do not
+        depend on how the Pareto algorithms breed."""
+        algorithm = lookup(self.algorithm)
+        inert = set() if algorithm.uses_surprise else set(self.SURPRISE_FIELDS)
+        return frozenset(inert if algorithm.multi_objective else inert | set(self.MOEA_FIELDS))
 
     def validate(self) -> SteadyStateParams:
         """Raise :class:`InputError` naming the flag of the first bad value; return ``self`` (a domain's subclass

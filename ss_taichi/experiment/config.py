@@ -87,16 +87,21 @@ class Cell:
     def matches_stored(self, stored_json: str) -> bool:
         """Whether ``stored_json`` (this cell's :meth:`params_json` as an earlier version stored it) describes the same
         runs: equal, or equal except for parameters added since, which this cell sets to the value that reproduces
-        the behaviour from before they existed (their default, or ``BEFORE_IT_EXISTED`` of the parameter class),
-        so a long experiment's store stays resumable across versions; a parameter that was removed, or a new one
-        set to another value, is a conflict."""
+        the behaviour from before they existed (their default, or ``BEFORE_IT_EXISTED`` of the parameter class)
+        or which cannot change this cell's algorithm (``inert_fields``), so a long experiment's store stays
+        resumable across versions; a parameter that was removed, or a new one set to another value, is a
+        conflict."""
         current = self.params_json()
         if stored_json == current:
             return True
         params_type = type(self.params)
         before = getattr(params_type, "BEFORE_IT_EXISTED", {})  # where the old behaviour is not the default
         defaults = {"params": json.loads(json.dumps({**dataclasses.asdict(params_type()), **before})), "options": {}}
-        return _agrees_but_new_defaults(json.loads(stored_json), json.loads(current), defaults)
+        inert = getattr(self.params, "inert_fields", frozenset)()
+        stored, now = json.loads(stored_json), json.loads(current)
+        for name in inert - set(stored.get("params", {})):  # added since, and no value of it changes these runs
+            now["params"].pop(name, None)
+        return _agrees_but_new_defaults(stored, now, defaults)
 
     @property
     def max_evaluations(self) -> int:

@@ -13,7 +13,7 @@ import hashlib
 import numpy as np
 import pytest
 
-from ss_taichi.evo.algorithms import ALGORITHMS
+from ss_taichi.evo.algorithms import ALGORITHMS, MULTI_OBJECTIVE
 from ss_taichi.evo.lockstep import LockstepRuns, WeightHashEvaluator
 from ss_taichi.evo.params import apply_overrides
 from ss_taichi.maze.params import defaults_for
@@ -169,6 +169,23 @@ def test_golden_with_the_initial_population_clustered_twice(case, algo):
 @pytest.mark.parametrize("case,algo", sorted(GOLDEN_TOURNAMENT))
 def test_golden_with_tournament_breeding(case, algo):
     assert digests(case, algo, moea_breeding="tournament") == GOLDEN_TOURNAMENT[(case, algo)]
+
+
+#: Values other than the defaults for every field ``inert_fields`` lists, valid for the small case.
+INERT_VALUES = {"k_ss": 4, "n_ss": 1, "history": 3, "kmeans_max_iter": 7, "surprise_clusters": "births",
+                "surprise_rescore": "birth", "empty_cluster_prediction": "hold", "surprise_predict_from": "newest",
+                "surprise_initial_update": "twice", "moea": "nsga3", "moea_tie_break": "oldest",
+                "nsga3_partitions": 5, "moea_breeding": "tournament"}
+
+
+@pytest.mark.parametrize("algo", ["ns", "ss", "ns-lc"])
+def test_inert_fields_leave_the_runs_bit_identical(algo):
+    """What ``inert_fields`` claims (an experiment store resumes across a change of such a field's default):
+    setting every field it lists for an algorithm to another value reproduces the golden digests."""
+    inert = apply_overrides(defaults_for("medium", algo), CASES["small"][0]).inert_fields()
+    assert set(inert) <= set(INERT_VALUES) and inert
+    refused = {"moea"} if algo not in MULTI_OBJECTIVE else set()  # NSGA-III is refused for one score
+    assert digests("small", algo, **{k: INERT_VALUES[k] for k in inert - refused}) == GOLDEN[("small", algo)]
 
 
 def test_golden_table_complete():

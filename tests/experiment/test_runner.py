@@ -228,20 +228,37 @@ def test_a_store_from_before_a_new_parameter_stays_resumable(tmp_path):
         assert store.register_cells(exp.cells, exp.name) == [cell.key]
         assert store.register_cells([dataclasses.replace(cell, seed=cell.seed + 1)], exp.name) == [cell.key]
     # fields whose default is not the behaviour from before they existed (SearchParams.BEFORE_IT_EXISTED): stored runs
-    # predicted from "newest", clustered the initial population twice, bred the Pareto algorithms by tournament
-    for folder, field, default, before in (("b", "surprise_predict_from", "previous", "newest"),
-                                           ("c", "surprise_initial_update", "once", "twice"),
-                                           ("d", "moea_breeding", "species", "tournament")):
+    # predicted from "newest", clustered the initial population twice, bred the Pareto algorithms by tournament --
+    # a conflict, unless the field cannot change the cell's algorithm (inert_fields): novelty search has no surprise
+    # model, and the single-score algorithms do not breed by the Pareto policy
+    def as_algorithm(name: str):
+        return dataclasses.replace(cell, algorithm=name, params=dataclasses.replace(cell.params, algorithm=name))
+
+    for folder, algorithm, field, default, before, conflict in (
+            ("b", "ss", "surprise_predict_from", "previous", "newest", True),
+            ("c", "ss", "surprise_initial_update", "once", "twice", True),
+            ("d", "ns-lc", "moea_breeding", "species", "tournament", True),
+            ("e", "ns", "surprise_initial_update", "once", "twice", False),
+            ("f", "ns", "surprise_predict_from", "previous", "newest", False),
+            ("g", "ss", "moea_breeding", "species", "tournament", False),
+            ("h", "ns-lc", "surprise_initial_update", "once", "twice", False)):
+        this = as_algorithm(algorithm)
         with Store(tmp_path / folder) as store:
-            older = json.loads(cell.params_json())
+            older = json.loads(this.params_json())
             del older["params"][field]
-            store.register_cells(exp.cells, exp.name)
+            store.register_cells([this], exp.name)
             store.db.execute("UPDATE cells SET params = ? WHERE cell = ?",
-                             (json.dumps(older, sort_keys=True), cell.key))
-            assert getattr(cell.params, field) == default
-            assert store.register_cells(exp.cells, exp.name) == [cell.key]
-            pinned = dataclasses.replace(cell, params=dataclasses.replace(cell.params, **{field: before}))
+                             (json.dumps(older, sort_keys=True), this.key))
+            assert getattr(this.params, field) == default
+            assert (field in this.params.inert_fields()) is not conflict
+            assert store.register_cells([this], exp.name) == ([this.key] if conflict else [])
+            pinned = dataclasses.replace(this, params=dataclasses.replace(this.params, **{field: before}))
             assert store.register_cells([pinned], exp.name) == []
+            # an inert field is not a licence for other differences: a retired parameter still conflicts
+            store.db.execute("UPDATE cells SET params = ? WHERE cell = ?",
+                             (json.dumps({**older, "params": {**older["params"], "retired": 1}}, sort_keys=True),
+                              this.key))
+            assert store.register_cells([this], exp.name) == [this.key]
 
 
 def test_a_run_equals_run_maze_with_the_cell_seed(taichi_cpu, tmp_path):
