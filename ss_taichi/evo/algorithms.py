@@ -37,6 +37,7 @@ name          objectives                                          thesis
 
 from __future__ import annotations
 
+import importlib.util
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -57,7 +58,8 @@ from ss_taichi.evo.scorers import (
 if TYPE_CHECKING:  # pragma: no cover
     from ss_taichi.evo.params import SteadyStateParams
 
-__all__ = ["Algorithm", "REGISTRY", "ALGORITHMS", "MULTI_OBJECTIVE", "build_scorer", "build_policy"]
+__all__ = ["Algorithm", "REGISTRY", "ALGORITHMS", "MULTI_OBJECTIVE", "MAP_ELITES", "PYRIBS_HINT", "build_scorer",
+           "build_policy", "pyribs_available", "require_pyribs"]
 
 
 def _novelty(p: SteadyStateParams) -> NoveltyScorer:
@@ -171,3 +173,23 @@ def build_policy(p: SteadyStateParams) -> ReplacementPolicy:
     """Who breeds and who is removed: rtNEAT species replacement for single scores, steady-state NSGA-II (or
     NSGA-III with ``moea="nsga3"``) for the multi-objective algorithms, breeding as ``moea_breeding`` says."""
     return lookup(p.algorithm).policy(p)
+
+
+#: The MAP-Elites algorithms (:mod:`ss_taichi.evo.map_elites`: a grid of elites, not a scorer composition of the
+#: steady-state loop, so not in :data:`REGISTRY`; thesis §7.1.3). They need pyribs (the package's ``qd`` extra).
+MAP_ELITES = ("me", "ns-me", "ss-me")
+PYRIBS_HINT = "pip install 'ss_taichi[qd]'"
+
+
+def pyribs_available() -> bool:
+    """Whether pyribs can be imported (looked up, not imported: the import costs seconds)."""
+    try:
+        return importlib.util.find_spec("ribs") is not None
+    except (ImportError, ValueError):  # a broken or stubbed-out installation
+        return False
+
+
+def require_pyribs(source: str = "--algo", algorithm: str = "me") -> None:
+    """Raise :class:`InputError` naming ``source`` and :data:`PYRIBS_HINT` unless pyribs is installed."""
+    if not pyribs_available():
+        raise InputError(source, "", f"{algorithm} (MAP-Elites) needs pyribs, which is not installed: {PYRIBS_HINT}")

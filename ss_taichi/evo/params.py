@@ -17,14 +17,14 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 from ss_taichi.errors import InputError, flag_of, require
-from ss_taichi.evo.algorithms import ALGORITHMS, MULTI_OBJECTIVE
+from ss_taichi.evo.algorithms import ALGORITHMS, MAP_ELITES, MULTI_OBJECTIVE, require_pyribs
 from ss_taichi.evo.local_competition import LC_COUNTS
 from ss_taichi.evo.neat import NeatParams
 from ss_taichi.evo.novelty import METRICS, ArchiveParams
 from ss_taichi.evo.replacement import BREEDINGS, SURVIVALS, TIE_BREAKS
 from ss_taichi.evo.scorers import CLUSTER_SETS, EMPTY_PREDICTIONS, INITIAL_UPDATES, PREDICT_FROM, RESCORE_AGAINST
 
-__all__ = ["SteadyStateParams", "validate_steady_state", "validate_neat", "apply_overrides", "as_recorded_before",
+__all__ = ["SteadyStateParams", "validate_steady_state", "validate_neat", "validate_map_elites", "apply_overrides", "as_recorded_before",
            "completed_record", "NORMALISATIONS"]
 
 NORMALISATIONS = ("none", "running_max")
@@ -118,6 +118,13 @@ class SteadyStateParams:
     #: Offspring proposed per run per lockstep round; 1 = exact steady state (see lockstep.py).
     offspring_per_step: int = 1
     record_positions: bool = True
+    #: MAP-Elites (``me``, ``ns-me``, ``ss-me``; thesis §7.1.3, docs/algorithms.md decisions 34-41): cells per axis
+    #: of the grid over ``behaviour_bounds`` (20: 10-unit cells on the 200 x 200 mazes, below the robot's 16-unit
+    #: diameter; 400 cells, more than a population), offspring per round (None = ``population_size``: a round is a
+    #: generation of evaluations) and the size of the novelty / surprise selection tournament.
+    me_bins: int = 20
+    me_batch: int | None = None
+    me_tournament: int = 2
     neat: NeatParams = field(default_factory=NeatParams)
 
     #: Fields added after results were first stored, with the value that reproduces the behaviour from before
@@ -156,7 +163,8 @@ def validate_steady_state(p: SteadyStateParams) -> SteadyStateParams:
     fields; return ``p`` (a domain's ``validate`` calls this, then checks its own fields)."""
     need = require
 
-    need(p.algorithm in ALGORITHMS, "algorithm", f"expected one of {', '.join(ALGORITHMS)}, got {p.algorithm!r}")
+    known = ALGORITHMS + MAP_ELITES
+    need(p.algorithm in known, "algorithm", f"expected one of {', '.join(known)}, got {p.algorithm!r}")
     need(isinstance(p.population_size, int) and p.population_size > 0, "population_size",
          f"must be a positive integer, got {p.population_size!r}")
     need(isinstance(p.generations, int) and p.generations >= 1, "generations",
@@ -211,8 +219,27 @@ def validate_steady_state(p: SteadyStateParams) -> SteadyStateParams:
          f"must be an integer >= 1, got {p.nsga3_partitions!r}")
     need(p.moea_breeding in BREEDINGS, "moea_breeding",
          f"expected one of {', '.join(BREEDINGS)}, got {p.moea_breeding!r}")
+    validate_map_elites(p)
     validate_neat(p.neat)
     return p
+
+
+def _integer(v, low: int) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= low
+
+
+def validate_map_elites(p) -> None:
+    """The MAP-Elites fields ``me_batch`` and ``me_tournament`` (every parameter class that has them) and, for a
+    MAP-Elites ``algorithm``, that pyribs is installed (:func:`~ss_taichi.evo.algorithms.require_pyribs`);
+    ``me_bins`` where the class has it."""
+    need = require
+    if hasattr(p, "me_bins"):
+        need(_integer(p.me_bins, 1), "me_bins", f"must be an integer >= 1, got {p.me_bins!r}")
+    need(p.me_batch is None or _integer(p.me_batch, 1), "me_batch",
+         f"must be an integer >= 1 or null (= {flag_of('population_size')}), got {p.me_batch!r}")
+    need(_integer(p.me_tournament, 1), "me_tournament", f"must be an integer >= 1, got {p.me_tournament!r}")
+    if p.algorithm in MAP_ELITES:
+        require_pyribs("--algo", p.algorithm)
 
 
 def validate_neat(n: NeatParams) -> NeatParams:

@@ -14,8 +14,9 @@ from typing import Any
 import numpy as np
 
 from ss_taichi import pickles
-from ss_taichi.evo.algorithms import ALGORITHMS
+from ss_taichi.evo.algorithms import ALGORITHMS, MAP_ELITES
 from ss_taichi.evo.lockstep import LockstepRuns
+from ss_taichi.evo.map_elites import MapElitesRuns
 from ss_taichi.evo.parallel import ParallelLockstepRuns
 from ss_taichi.maze.generator import GeneratorParams, generate_mazes
 from ss_taichi.maze.instances import resolve_maze
@@ -42,7 +43,7 @@ class MazeDomain:
     #: The fields an experiment's grid sets (not overridable by its parameter tables).
     grid_fields = ("algorithm", "maze")
     #: The algorithms it runs, and the parameter tables an experiment may choose (``chapter``) with their help.
-    algorithms = ALGORITHMS
+    algorithms = ALGORITHMS + MAP_ELITES
     chapters = ((4, 5, 6), "4 (Table A.2), 5 (Table A.3) or 6 (Tables A.4/6.2)")
 
     def default_params(self, instance, algorithm: str, *, chapter: int | None = None) -> SearchParams:
@@ -89,8 +90,11 @@ class MazeDomain:
     def new_driver(self, params: SearchParams, evaluator: Any, *, root_seed: int, run_indices: list[int],
                    workers: int = 1):
         """:class:`~ss_taichi.evo.lockstep.LockstepRuns`, or the process-parallel driver with ``workers > 1``
-        (identical results)."""
+        (identical results); :class:`~ss_taichi.evo.map_elites.MapElitesRuns` for the MAP-Elites algorithms (in
+        process: ``workers`` is not used)."""
 
+        if params.algorithm in MAP_ELITES:
+            return MapElitesRuns(params, evaluator, root_seed=root_seed, run_indices=run_indices)
         if workers > 1:
             return ParallelLockstepRuns(params, evaluator, root_seed=root_seed, run_indices=run_indices,
                                         workers=workers)
@@ -101,7 +105,8 @@ class MazeDomain:
         says which driver wrote it."""
 
         state = pickles.loads(state) if isinstance(state, bytes | bytearray) else state
-        loader = ParallelLockstepRuns if "parallel" in state else LockstepRuns
+        loader = (MapElitesRuns if "map_elites" in state else ParallelLockstepRuns if "parallel" in state
+                  else LockstepRuns)
         return loader.from_state_dict(state, evaluator)
 
     def driver_state(self, driver) -> bytes:
@@ -116,6 +121,8 @@ class MazeDomain:
         summary = summarise(results, driver.params.max_evaluations)
         summary.update(seconds=seconds, evaluations=driver.evaluations,
                        evaluations_per_second=timed_evaluations / max(seconds, 1e-9))
+        if isinstance(driver, MapElitesRuns):  # the final grids' pyribs QD metrics, averaged over the runs
+            summary.update(driver.qd_summary())
         write_results(out, results, summary)
         return summary
 
@@ -131,16 +138,20 @@ class MazeDomain:
 
     def store_record(self, cell, run, evaluator) -> dict:
         """Store row of a finished run: ``best`` and ``metrics.champion_distance`` = the champion's final distance
-        to the goal; ``arrays``: every evaluation's final position, the generation log, the champion network."""
+        to the goal (MAP-Elites also ``metrics.elites``, ``coverage``, ``qd_score``, ``objective_max``,
+        ``objective_mean`` of the final grid); ``arrays``: every evaluation's final position, the generation log, the champion network."""
 
         result = run.result()
         champion_distance = float(distance_of_quality(result.champion_quality))
+        metrics = {"champion_distance": champion_distance}
+        if hasattr(run, "qd_stats"):  # MAP-Elites: the final grid's pyribs metrics
+            metrics.update(run.qd_stats())
         return dict(
             cell=cell.key, run_index=int(result.run_index), evaluations=int(result.evaluations),
             solved=result.evaluations_to_solve is not None, evaluations_to_solve=result.evaluations_to_solve,
             best=champion_distance, connections=float(result.connections),
             hidden_nodes=float(result.hidden_nodes),
-            metrics={"champion_distance": champion_distance},
+            metrics=metrics,
             arrays={"positions": result.positions.astype(np.float32),
                     "generations": generation_rows(result.generations),
                     "champion": result.champion.to_network().to_dict()})

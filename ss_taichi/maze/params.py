@@ -15,7 +15,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ss_taichi.errors import InputError, require
-from ss_taichi.evo.algorithms import ALGORITHMS, MULTI_OBJECTIVE
+from ss_taichi.evo.algorithms import ALGORITHMS, MAP_ELITES, MULTI_OBJECTIVE
 from ss_taichi.evo.params import SteadyStateParams, validate_steady_state
 from ss_taichi.maze.instances import MAX_EPISODE_STEPS
 
@@ -97,8 +97,8 @@ def defaults_for(maze: str = "medium", algorithm: str = "ss", *, chapter: int | 
     """
     if maze not in MAZES:
         raise InputError("--maze", "", f"expected one of {', '.join(MAZES)}, got {maze!r}")
-    if algorithm not in ALGORITHMS:
-        raise InputError("--algorithm", "", f"expected one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
+    if algorithm not in ALGORITHMS + MAP_ELITES:  # MAP-Elites: the chapter 4 table's n_NS, k_SS, n_SS, h
+        raise InputError("--algorithm", "", f"expected one of {', '.join(ALGORITHMS + MAP_ELITES)}, got {algorithm!r}")
     if chapter is None:
         chapter = 6 if algorithm in MULTI_OBJECTIVE else 5 if algorithm == "nss" else 4
     if chapter not in (4, 5, 6):
