@@ -29,7 +29,7 @@ FORBIDDEN = {
 #: Third-party libraries whose import is costly enough to defer (a function-level import's comment names them).
 COSTLY = {"taichi": "Taichi", "scipy": "SciPy", "ray": "Ray", "matplotlib": "matplotlib", "trimesh": "trimesh",
           "pymoo": "pymoo", "moocore": "pymoo", "numpy": "NumPy", "sklearn": "scikit-learn", "tqdm": "tqdm",
-          "numba": "Numba"}
+          "numba": "Numba", "ribs": "pyribs"}
 
 
 def _module_name(path: Path) -> str:

@@ -232,7 +232,8 @@ class Elite:
 @dataclass
 class MapElitesGeneration:
     """One round's log row (after its batch was inserted): pyribs' QD metrics of the grid (``archive.stats``) and
-    the run's progress. ``best_quality`` = the best quality evaluated so far (the maze shows it as a distance)."""
+    the run's progress. ``added`` = offspring of the batch that are elites after it; ``best_quality`` = the
+    champion's quality (the best evaluated so far, or the first solver's; the maze shows it as a distance)."""
 
     generation: int
     evaluations: int
@@ -387,13 +388,13 @@ class MapElitesRun:
         keep = np.flatnonzero(valid)
         if len(keep):
             objective = np.maximum(quality[keep] + s.objective_offset, s.objective_floor)
-            info = self.archive.add(ids[keep, None].astype(np.float64), objective, descriptor[keep])
-            added = int(np.count_nonzero(info["status"]))
+            self.archive.add(ids[keep, None].astype(np.float64), objective, descriptor[keep])
             for j in keep:
                 self.elites[int(ids[j])] = Elite(kids[j], behaviour[j].copy(), float(quality[j]))
             alive = set(self.elite_ids().tolist())
             for gid in [g for g in self.elites if g not in alive]:  # replaced, or never entered
                 del self.elites[gid]
+            added = sum(int(i) in alive for i in ids)
             self.selection.observe(self.selection_state, behaviour[keep], self.rng)
         if self.solved_at is not None and s.stop_at_solution:
             self.stopped = True
