@@ -102,7 +102,8 @@ ENGINE_CHOICES = ("compiled", "reference")
 #: (:data:`ss_taichi.evo.novelty.METRICS`' first two), named here so that parsing the command line does not load
 #: SciPy (a refusal of a bad flag takes well under a second).
 MAZE_ALGORITHM_CHOICES = ("os", "rs", "ns", "ss", "ss-r", "ss-np", "nss", "ns-ss", "ns-lc", "ss-lc", "nss-lc",
-                          "ns-ss-lc", "ssa-lc")
+                          "ns-ss-lc", "ssa-lc",
+                          "me", "ns-me", "ss-me")  # the MAP-Elites ones: ss_taichi.evo.algorithms.MAP_ELITES
 BEHAVIOUR_METRIC_CHOICES = ("euclidean", "mean_abs")
 
 

@@ -56,7 +56,7 @@ RUN_FLAGS = ("maze", "algorithm", "runs", "chapter", "population_size", "generat
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("maze", help="evolve maze controllers (os, rs, ns, ss, ss-r, ss-np, nss and the "
-                              "multi-objective ns-ss, ns-lc, ss-lc, nss-lc, ns-ss-lc, ssa-lc)",
+                              "multi-objective ns-ss, ns-lc, ss-lc, nss-lc, ns-ss-lc, ssa-lc; MAP-Elites me, ns-me, ss-me)",
                               description=__doc__.splitlines()[0])
     p.add_argument("--maze", default="medium", help="authored maze name or maze file (default medium)")
     p.add_argument("--algo", "--algorithm", dest="algorithm", default="ss", choices=MAZE_ALGORITHM_CHOICES,

@@ -58,11 +58,12 @@ RUN_FLAGS = ("resolution", "algorithms", "runs", "model", "population_size", "ge
 
 
 def add_parser(subparsers) -> None:
-    p = subparsers.add_parser("soft", help="evolve voxel soft robots with CPPN-NEAT (os, ns, ss, nss, ns-ss)",
+    p = subparsers.add_parser("soft", help="evolve voxel soft robots with CPPN-NEAT (os, ns, ss, nss, ns-ss; "
+                              "MAP-Elites me, ns-me, ss-me)",
                               description=__doc__.splitlines()[0])
     p.add_argument("--res", dest="resolution", type=int, default=10, help="lattice resolution n (n³ voxels; 10)")
     p.add_argument("--algo", "--algorithm", dest="algorithms", default="ns-ss",
-                   help="os, ns, ss, nss, ns-ss or a comma-separated list (default ns-ss)")
+                   help="os, ns, ss, nss, ns-ss, me, ns-me, ss-me or a comma-separated list (default ns-ss)")
     p.add_argument("--runs", type=int, default=1, help="runs per algorithm, advanced together (default 1)")
     p.add_argument("--seed", type=seed_value, default=None, help="root seed (default: fresh entropy, recorded)")
     p.add_argument("--out", type=Path, default=None, help="run directory (default runs/soft-<algos>-res<n>-seed<S>)")
@@ -91,14 +92,15 @@ def add_parser(subparsers) -> None:
 
 
 def _algorithms(text: str) -> list[str]:
-    from ss_taichi.softbody.search import SOFT_ALGORITHMS  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
+    from ss_taichi.softbody.search import MAP_ELITES, SOFT_ALGORITHMS  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
 
+    known = SOFT_ALGORITHMS + MAP_ELITES
     names = [a.strip() for a in text.split(",") if a.strip()]
     if not names:
-        raise InputError("--algo", "", f"expected one or more of {', '.join(SOFT_ALGORITHMS)}")
+        raise InputError("--algo", "", f"expected one or more of {', '.join(known)}")
     for name in names:
-        if name not in SOFT_ALGORITHMS:
-            raise InputError("--algo", "", f"expected one of {', '.join(SOFT_ALGORITHMS)}, got {name!r}")
+        if name not in known:
+            raise InputError("--algo", "", f"expected one of {', '.join(known)}, got {name!r}")
     if len(set(names)) != len(names):
         raise InputError("--algo", "", f"an algorithm is listed twice: {text!r}")
     return names
@@ -140,7 +142,8 @@ def _run(args: argparse.Namespace) -> int:
               "flags": recorded_flags(args, per_algo[0]), "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
     seed, config = open_run_dir(
         args, CHECKPOINT, lambda s: Path("runs") / f"soft-{'+'.join(algos)}-res{args.resolution}-seed{s}",
-        lambda c: (c.get("params"), c.get("runs"), c.get("model")) == (config_params, args.runs, args.model),
+        lambda c: (_completed_params(per_algo, c), c.get("runs"), c.get("model")) == (config_params, args.runs,
+                                                                                      args.model),
         config, stored)
     info = start_runtime(args)
     from ss_taichi.evo.engine_warm_up import EngineWarmUp  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
@@ -193,6 +196,19 @@ def announce_duration(args: argparse.Namespace, runs, threads: int | None) -> No
     if seconds > LONG_RUN_SECONDS:
         line += "; warning: more than an hour (stop early with --max-generations, continue with --resume)"
     print(line, file=sys.stderr)
+
+
+def _completed_params(per_algo, config: dict):
+    """The recorded parameters of each algorithm with the fields added since at their defaults
+    (:func:`~ss_taichi.evo.params.completed_record`: a run directory written before a field existed resumes)."""
+    from ss_taichi.evo.params import completed_record  # noqa: PLC0415  (SciPy, NumPy import cost)
+
+    recorded = config.get("params")
+    if not isinstance(recorded, dict):
+        return recorded
+    by_algo = {p.algorithm: p for p in per_algo}
+    return {a: completed_record(by_algo[a], r) if a in by_algo and isinstance(r, dict) else r
+            for a, r in recorded.items()}
 
 
 def _recorded_params(config: dict) -> dict:

@@ -9,7 +9,9 @@ from typing import Any
 import numpy as np
 
 from ss_taichi import pickles
+from ss_taichi.evo.algorithms import MAP_ELITES
 from ss_taichi.softbody.evaluate import RobotEvaluator
+from ss_taichi.softbody.map_elites import soft_run
 from ss_taichi.softbody.results import write_results
 from ss_taichi.softbody.search import SOFT_ALGORITHMS, SoftSearch, SoftSearchParams, validate_soft
 
@@ -26,7 +28,7 @@ class SoftDomain:
     #: The fields an experiment's grid sets (not overridable by its parameter tables).
     grid_fields = ("algorithm", "resolution")
     #: The algorithms it runs, and the parameter tables an experiment may choose (``chapter``) with their help.
-    algorithms = SOFT_ALGORITHMS
+    algorithms = SOFT_ALGORITHMS + MAP_ELITES
     chapters = ((4, 5), "4 or 5 (both use Table A.5 for soft robots)")
 
     def default_params(self, instance: str, algorithm: str, *, chapter: int | None = None) -> SoftSearchParams:
@@ -54,9 +56,10 @@ class SoftDomain:
                    run_indices: list[int], workers: int = 1) -> SoftSearch:
         """One :class:`~ss_taichi.softbody.search.SoftSearch` of the runs ``run_indices`` (one simulator launch
         per generation of all of them); ``params`` may give each run its own (``run soft --algo ns,ss``).
-        ``workers`` is not used: the simulator already spreads a generation over the cores."""
+        ``workers`` is not used: the simulator already spreads a generation over the cores. The MAP-Elites
+        algorithms' runs are :class:`~ss_taichi.softbody.map_elites.SoftMapElitesRun` (a batch per generation)."""
         per_run = list(params) if isinstance(params, list | tuple) else [params] * len(run_indices)
-        return SoftSearch(per_run, root_seed, run_indices=list(run_indices))
+        return SoftSearch(per_run, root_seed, run_indices=list(run_indices), run_factory=soft_run)
 
     def resume_driver(self, state: bytes, evaluator: Any) -> SoftSearch:
         return pickles.loads(state)
@@ -87,7 +90,8 @@ class SoftDomain:
         Stored per run: ``best`` = best fitness (body lengths), ``solved`` = False (soft robots have no
         goal), ``connections`` / ``hidden_nodes`` of the champion's CPPN; ``metrics``: ``best_fitness``,
         ``best_generation``, ``explored_bins`` (feature-map bins, thesis §4.2.3), ``explored_fraction``, ``bins``,
-        ``generations``, ``sample_interval``; ``arrays``: ``best_fitness`` and ``mean_fitness`` (float64 ``(G,)``, per
+        ``generations``, ``sample_interval`` (MAP-Elites also ``elites``, ``coverage``, ``qd_score``, ``objective_max``,
+        ``objective_mean`` of the final grid); ``arrays``: ``best_fitness`` and ``mean_fitness`` (float64 ``(G,)``, per
         generation), ``history`` (``run soft``'s ``history.csv`` rows), ``features`` (its ``features.json``),
         ``champion`` (the fittest robot, ``ss_taichi.robot/1``), ``champion_cppn`` (its genome, ``ss_taichi.cppn/1``)
         and ``champion_trajectory`` (float64 ``(S, 2)``: its behaviour in body lengths, ``sample_interval`` seconds
@@ -110,6 +114,8 @@ class SoftDomain:
         metrics = {k: summary[k] for k in ("best_fitness", "best_generation", "explored_bins", "explored_fraction",
                                            "generations")}
         metrics["bins"] = run.params.feature_bins ** 2
+        if hasattr(run, "qd_stats"):  # MAP-Elites: the final grid's pyribs metrics
+            metrics.update(run.qd_stats())
         metrics["sample_interval"] = 1.0 / evaluator.params.sample_rate  # of champion_trajectory, seconds
         return dict(
             cell=cell.key, run_index=int(run.index), evaluations=int(run.evaluations), solved=False,

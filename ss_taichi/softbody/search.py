@@ -35,11 +35,12 @@ import numpy as np
 
 from ss_taichi.errors import flag_of, require
 from ss_taichi.evo import nsga2
+from ss_taichi.evo.algorithms import MAP_ELITES
 from ss_taichi.evo.engines import ENGINES
 from ss_taichi.evo.generational import GenerationalNEAT, GenerationalParams, soft_neat_params
 from ss_taichi.evo.neat import InnovationTracker, NeatParams, spawn_genome
 from ss_taichi.evo.novelty import ArchiveParams
-from ss_taichi.evo.params import validate_neat
+from ss_taichi.evo.params import validate_map_elites, validate_neat
 from ss_taichi.evo.scorers import (
     NoveltyScorer,
     NoveltySurpriseScorer,
@@ -97,6 +98,10 @@ class SoftSearchParams:
     dropoff_age: int = 15               # Table A.5
     elitism_min_size: int = 5           # Table A.5 smallest species size with elitism
     copy_champion: bool = True          # Table A.5 force copy generation champion
+    #: MAP-Elites (``me``, ``ns-me``, ``ss-me``; ss_taichi.softbody.map_elites, docs/algorithms.md decisions
+    #: 34-41): offspring per batch (None = population_size: a batch is a generation) and selection tournament size.
+    me_batch: int | None = None
+    me_tournament: int = 2
     neat: NeatParams = field(default_factory=soft_neat_params)
 
     @property
@@ -125,8 +130,8 @@ def validate_soft(p: SoftSearchParams) -> SoftSearchParams:
         need(isinstance(v, int) and not isinstance(v, bool) and v >= low, name,
              f"must be an integer >= {low}, got {v!r}")
 
-    need(p.algorithm in SOFT_ALGORITHMS, "algorithm", f"expected one of {', '.join(SOFT_ALGORITHMS)}, "
-         f"got {p.algorithm!r}")
+    known = SOFT_ALGORITHMS + MAP_ELITES
+    need(p.algorithm in known, "algorithm", f"expected one of {', '.join(known)}, got {p.algorithm!r}")
     integer("resolution", 1)
     integer("population_size", 2)
     integer("generations", 1)
@@ -157,6 +162,7 @@ def validate_soft(p: SoftSearchParams) -> SoftSearchParams:
     need(math.isfinite(p.bias_value), "bias_value", f"must be finite, got {p.bias_value!r}")
     need(p.neat.recur_only_prob == 0.0, "recur_only_prob", "must be 0: CPPNs are feed-forward")
     need(not p.neat.outputs_recurrent, "outputs_recurrent", "must be false for CPPNs")
+    validate_map_elites(p)
     validate_neat(p.neat)
     return p
 
@@ -217,6 +223,9 @@ class SoftRun:
 
     def __init__(self, params: SoftSearchParams, seed: np.random.SeedSequence, index: int = 0) -> None:
         validate_soft(params)
+        if params.algorithm in MAP_ELITES:
+            raise ValueError(f"{params.algorithm} is run by ss_taichi.softbody.map_elites.SoftMapElitesRun "
+                             "(SoftSearch(..., run_factory=soft_run), as SoftDomain.new_driver builds it)")
         self.params = params
         self.index = index
         self.seed_entropy = seed.entropy
@@ -443,15 +452,18 @@ class SoftSearch:
             voxel, is not simulated again; Cheney's code caches phenotypes the same way). 0 disables it.
         engine: the birth operators (:data:`~ss_taichi.evo.engines.ENGINES`: ``compiled`` or ``reference``,
             the same decisions).
+        run_factory: ``(params, seed sequence, index) -> run`` (default :class:`SoftRun`;
+            ``ss_taichi.softbody.map_elites.soft_run`` also builds the MAP-Elites runs).
     """
 
     def __init__(self, params_list: list[SoftSearchParams], root_seed: int, *, run_indices: list[int] | None = None,
-                 cache_size: int = 20000, engine: str = "compiled") -> None:
+                 cache_size: int = 20000, engine: str = "compiled", run_factory=None) -> None:
         self.root_seed = int(root_seed)
         indices = list(range(len(params_list))) if run_indices is None else [int(i) for i in run_indices]
         if len(indices) != len(params_list) or len(set(indices)) != len(indices):
             raise ValueError(f"run_indices {run_indices!r} must be {len(params_list)} distinct indices")
-        self.runs = [SoftRun(p, np.random.SeedSequence(self.root_seed, spawn_key=(i,)), i)
+        make = SoftRun if run_factory is None else run_factory
+        self.runs = [make(p, np.random.SeedSequence(self.root_seed, spawn_key=(i,)), i)
                      for p, i in zip(params_list, indices)]
         self.use_engine(engine)
         self.wall_simulation = 0.0

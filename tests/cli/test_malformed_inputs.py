@@ -265,7 +265,7 @@ def test_a_malformed_input_is_one_line_naming_it_and_exit_status_2(tmp_path, cap
 def test_the_parsers_choices_are_the_algorithms_and_metrics_of_evo():
     """``cli.common`` names the maze algorithms and metrics so that parsing loads no SciPy; they must stay evo's."""
     from ss_taichi.cli.common import BEHAVIOUR_METRIC_CHOICES, MAZE_ALGORITHM_CHOICES
-    from ss_taichi.evo.algorithms import ALGORITHMS
+    from ss_taichi.evo.algorithms import ALGORITHMS, MAP_ELITES
     from ss_taichi.evo.novelty import METRICS
 
-    assert MAZE_ALGORITHM_CHOICES == ALGORITHMS and BEHAVIOUR_METRIC_CHOICES == METRICS[:2]
+    assert MAZE_ALGORITHM_CHOICES == ALGORITHMS + MAP_ELITES and BEHAVIOUR_METRIC_CHOICES == METRICS[:2]
