@@ -104,6 +104,11 @@ ENGINE_CHOICES = ("compiled", "reference")
 MAZE_ALGORITHM_CHOICES = ("os", "rs", "ns", "ss", "ss-r", "ss-np", "nss", "ns-ss", "ns-lc", "ss-lc", "nss-lc",
                           "ns-ss-lc", "ssa-lc")
 BEHAVIOUR_METRIC_CHOICES = ("euclidean", "mean_abs")
+#: The surprise variants of issue 22 (:data:`ss_taichi.evo.surprise.SURPRISE_MODELS`, ``SURPRISE_DEVIATIONS`` and
+#: :data:`ss_taichi.evo.local_competition.LC_SPACES`), named here for the same reason.
+SURPRISE_MODEL_CHOICES = ("linear", "quadratic", "ensemble")
+SURPRISE_DEVIATION_CHOICES = ("distance", "heatmap")
+LC_SPACE_CHOICES = ("behaviour", "prediction")
 
 
 def add_engine_flag(parser: argparse.ArgumentParser) -> None:
@@ -172,6 +177,9 @@ def add_search_flags(group, defaults: dict[str, str] | None = None) -> None:
     group.add_argument("--k-ss", dest="k_ss", type=int, help=text("k_ss", "surprise: clusters k_SS"))
     group.add_argument("--n-ss", dest="n_ss", type=int, help=text("n_ss", "surprise: nearest predictions n_SS"))
     group.add_argument("--history", type=int, help=text("history", "surprise: past generations h of the prediction"))
+    group.add_argument("--surprise-model", dest="surprise_model", choices=SURPRISE_MODEL_CHOICES,
+                       help=text("surprise_model", "surprise: prediction model m (linear = thesis; quadratic needs "
+                                 "--history >= 3; ensemble weights persistence, linear, quadratic by accuracy)"))
     group.add_argument("--lam", "--lambda", dest="lam", type=float,
                        help=text("lam", "novelty-surprise weight lambda in [0, 1]"))
 

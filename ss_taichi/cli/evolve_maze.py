@@ -21,7 +21,9 @@ from pathlib import Path
 from ss_taichi import __version__
 from ss_taichi.cli.common import (
     BEHAVIOUR_METRIC_CHOICES,
+    LC_SPACE_CHOICES,
     MAZE_ALGORITHM_CHOICES,
+    SURPRISE_DEVIATION_CHOICES,
     add_arch_flag,
     add_engine_flag,
     add_search_flags,
@@ -50,7 +52,7 @@ __all__ = ["add_parser"]
 CHECKPOINT = "checkpoint.pkl"
 #: The flags that define a run (recorded in config.json; ``--resume --out DIR`` alone takes them from there).
 RUN_FLAGS = ("maze", "algorithm", "runs", "chapter", "population_size", "generations", "episode_steps", "n_ns",
-             "k_ss", "n_ss", "history", "lam", "n_lc", "moea", "metric", "archive_threshold", "offspring_per_step",
+             "k_ss", "n_ss", "history", "surprise_model", "surprise_deviation", "lam", "n_lc", "lc_space", "moea", "metric", "archive_threshold", "offspring_per_step",
              "overrides", "sensor_layout", "round_weights", "no_positions")
 
 
@@ -80,7 +82,13 @@ def add_parser(subparsers) -> None:
     g.add_argument("--generations", type=int, help="budget in generations of --population births")
     g.add_argument("--steps", dest="episode_steps", type=int, help="simulation steps per evaluation")
     add_search_flags(g)
+    g.add_argument("--surprise-deviation", dest="surprise_deviation", choices=SURPRISE_DEVIATION_CHOICES,
+                   help="surprise: deviation from the prediction (distance = thesis Eq. 3.2; heatmap = 1 - H_t on a "
+                   "predicted heatmap of --set heatmap_cell=5 unit cells, thesis Fig. 7.1)")
     g.add_argument("--n-lc", dest="n_lc", type=int, help="local competition: nearest neighbours n_LC")
+    g.add_argument("--lc-space", dest="lc_space", choices=LC_SPACE_CHOICES,
+                   help="local competition neighbourhood: around the behaviour (thesis) or around the nearest "
+                   "surprise prediction (ss-lc, nss-lc, ns-ss-lc)")
     g.add_argument("--moea", choices=("nsga2", "nsga3"),
                    help="multi-objective replacement: steady-state NSGA-II (default) or NSGA-III survival")
     g.add_argument("--metric", choices=BEHAVIOUR_METRIC_CHOICES, help="behaviour distance (euclidean = thesis, mean_abs = original code)")

@@ -54,7 +54,7 @@ __all__ = ["add_parser"]
 CHECKPOINT = "checkpoint.pkl"
 #: The flags that define a run (recorded in config.json; ``--resume --out DIR`` alone takes them from there).
 RUN_FLAGS = ("resolution", "algorithms", "runs", "model", "population_size", "generations", "n_ns", "k_ss", "n_ss",
-             "history", "lam", "archive_threshold", "overrides")
+             "history", "surprise_model", "lam", "archive_threshold", "overrides")
 
 
 def add_parser(subparsers) -> None:
@@ -75,7 +75,8 @@ def add_parser(subparsers) -> None:
     g = p.add_argument_group("algorithm parameters (defaults: thesis Table A.5)")
     g.add_argument("--population", dest="population_size", type=int, help="population size (30)")
     g.add_argument("--generations", type=int, help="generations, the initial one included (1000)")
-    add_search_flags(g, {"n_ns": "10", "k_ss": "15", "n_ss": "4", "history": "2", "lam": "0.6"})
+    add_search_flags(g, {"n_ns": "10", "k_ss": "15", "n_ss": "4", "history": "2", "surprise_model": "linear",
+                         "lam": "0.6"})
     g.add_argument("--archive-threshold", dest="archive_threshold", type=float,
                    help="initial novelty-archive threshold, Eq. 4.1 units (20)")
     g.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE",
@@ -111,6 +112,8 @@ def _params(args: argparse.Namespace, algorithm: str):
     params = SoftSearchParams(algorithm=algorithm)
     flags = {k: getattr(args, k) for k in ("resolution", "population_size", "generations", "n_ns", "k_ss", "n_ss",
                                            "history", "lam", "archive_threshold")}
+    if algorithm in ("ss", "nss", "ns-ss"):  # --surprise-model: the listed algorithms that have a prediction model
+        flags["surprise_model"] = args.surprise_model
     params = apply_overrides(params, flags, validate_soft)
     overrides = parse_overrides(args.overrides)
     if "algorithm" in overrides:

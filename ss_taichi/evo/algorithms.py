@@ -68,7 +68,8 @@ def _surprise(p: SteadyStateParams, mode: str = "predict") -> SurpriseScorer:
     return SurpriseScorer(k=p.k_ss, n=p.n_ss, h=p.history, mode=mode, metric=p.metric, bounds=p.behaviour_bounds,
                           max_iter=p.kmeans_max_iter, cluster_on=p.surprise_clusters,
                           rescore_against=p.surprise_rescore, empty_predictions=p.empty_cluster_prediction,
-                          predict_from=p.surprise_predict_from, initial_update=p.surprise_initial_update)
+                          predict_from=p.surprise_predict_from, initial_update=p.surprise_initial_update,
+                          model=p.surprise_model, deviation=p.surprise_deviation, cell=p.heatmap_cell)
 
 
 def _objective(p: SteadyStateParams) -> ObjectiveScorer:
@@ -92,7 +93,8 @@ def _multi_objective(objectives: tuple[str, ...], lc_archive_default: bool
         needs_surprise = bool({"surprise", "novelty_surprise", "surprise_archive"} & set(objectives))
         return MultiObjectiveScorer(objectives, novelty=_novelty(p) if needs_novelty else None,
                                     surprise=_surprise(p) if needs_surprise else None,
-                                    lc=LocalCompetition(p.n_lc, use_archive, p.metric, p.lc_count) if has_lc else None,
+                                    lc=LocalCompetition(p.n_lc, use_archive, p.metric, p.lc_count, p.lc_space)
+                                    if has_lc else None,
                                     lam=p.lam, normalise=p.nss_normalise)
 
     return build

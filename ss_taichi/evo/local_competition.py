@@ -3,6 +3,9 @@
 
 Used as an objective by the quality-diversity algorithms (:class:`~ss_taichi.evo.scorers.MultiObjectiveScorer`).
 Qualities are maximised (the maze's: minus the final distance to the goal).
+
+``LocalCompetition(space="prediction")`` (thesis §7.1.3; docs/algorithms.md decision 33) takes the neighbourhood
+around the individual's nearest prediction point instead of its behaviour (:func:`prediction_centres`).
 """
 
 from __future__ import annotations
@@ -13,11 +16,23 @@ import numpy as np
 
 from ss_taichi.evo.novelty import pairwise_distance, scratch, squared_distances
 
-__all__ = ["LC_COUNTS", "LocalCompetition", "local_competition", "lc_counts", "lc_flags"]
+__all__ = ["LC_COUNTS", "LC_SPACES", "LocalCompetition", "local_competition", "lc_counts", "lc_flags",
+           "prediction_centres"]
 
 #: How local competition counts (docs/algorithms.md decision 28): ``"not_better"`` = n_LC minus the neighbours
 #: closer to the goal (Algorithm 1 as printed); ``"worse"`` = the neighbours farther from it (the thesis' text).
 LC_COUNTS = ("not_better", "worse")
+#: Where local competition takes the neighbourhood (decision 33): ``"behaviour"`` = the n_LC references nearest the
+#: individual's behaviour (Algorithm 1); ``"prediction"`` = the n_LC references nearest the surprise model's
+#: prediction point nearest the individual (thesis §7.1.3's "prediction space used by surprise").
+LC_SPACES = ("behaviour", "prediction")
+
+
+def prediction_centres(queries: np.ndarray, points: np.ndarray, metric: str = "euclidean") -> np.ndarray:
+    """``(q, d)``: for each ``(q, d)`` query the prediction point of ``(k, d)`` ``points`` nearest it in ``metric``
+    (equally near points: the first, in point order). The centre of a prediction-space neighbourhood (decision 33)."""
+    points = np.asarray(points, np.float64)
+    return points[pairwise_distance(queries, points, metric).argmin(axis=1)]
 
 
 def local_competition(queries: np.ndarray, query_quality: np.ndarray, refs: np.ndarray, ref_quality: np.ndarray,
@@ -135,9 +150,11 @@ def lc_counts(d: np.ndarray, flags: np.ndarray, n: int, count: str = "not_better
 class LocalCompetition:
     """Local-competition settings: ``n`` nearest neighbours; ``use_archive`` = neighbours from population ∪
     novelty archive (NS-LC, NSS-LC, NS-SS-LC, SSA-LC) or the population only (SS-LC, thesis §3.3.1); ``count``
-    one of :data:`LC_COUNTS`."""
+    one of :data:`LC_COUNTS`; ``space`` one of :data:`LC_SPACES` (pickles from before it existed read the class
+    default, ``"behaviour"``)."""
 
     n: int = 5
     use_archive: bool = True
     metric: str = "euclidean"
     count: str = "not_better"
+    space: str = "behaviour"

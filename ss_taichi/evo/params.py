@@ -18,14 +18,23 @@ from typing import Any, ClassVar
 
 from ss_taichi.errors import InputError, flag_of, require
 from ss_taichi.evo.algorithms import ALGORITHMS, MULTI_OBJECTIVE, lookup
-from ss_taichi.evo.local_competition import LC_COUNTS
+from ss_taichi.evo.local_competition import LC_COUNTS, LC_SPACES
 from ss_taichi.evo.neat import NeatParams
 from ss_taichi.evo.novelty import METRICS, ArchiveParams
 from ss_taichi.evo.replacement import BREEDINGS, SURVIVALS, TIE_BREAKS
-from ss_taichi.evo.scorers import CLUSTER_SETS, EMPTY_PREDICTIONS, INITIAL_UPDATES, PREDICT_FROM, RESCORE_AGAINST
+from ss_taichi.evo.scorers import (
+    CLUSTER_SETS,
+    EMPTY_PREDICTIONS,
+    INITIAL_UPDATES,
+    PREDICT_FROM,
+    RESCORE_AGAINST,
+    SURPRISE_DEVIATIONS,
+    SURPRISE_MODELS,
+)
+from ss_taichi.evo.surprise import HEATMAP_CELL
 
 __all__ = ["SteadyStateParams", "validate_steady_state", "validate_neat", "apply_overrides", "as_recorded_before",
-           "completed_record", "NORMALISATIONS"]
+           "completed_record", "NORMALISATIONS", "validate_surprise_variants", "validate_surprise_model"]
 
 NORMALISATIONS = ("none", "running_max")
 
@@ -95,6 +104,18 @@ class SteadyStateParams:
     #: individual); "worse" = the neighbours farther from the goal (the text of §2.3.3 / §3.3.1, Lehman & Stanley
     #: 2011b: ties count for nobody).
     lc_count: str = "not_better"
+    #: The surprise prediction model m of Eq. 3.1 (thesis §7.1.1, docs/algorithms.md decision 31): "linear" (the
+    #: thesis'), "quadratic" (least squares through the last h >= 3) or "ensemble" (persistence, linear and, for
+    #: h >= 3, quadratic, weighted by their past accuracy).
+    surprise_model: str = "linear"
+    #: How surprise measures deviation (thesis §7.1.1, Fig. 7.1; decision 32): "distance" (Eq. 3.2) or "heatmap"
+    #: (1 - H_t at the individual's cell of a predicted heatmap over behaviour_bounds).
+    surprise_deviation: str = "distance"
+    #: Heatmap cell side in behaviour units (surprise_deviation="heatmap"): the heatmap analysis' grid.
+    heatmap_cell: float = HEATMAP_CELL
+    #: Where local competition takes its n_LC neighbours (thesis §7.1.3; decision 33): "behaviour" (Algorithm 1) or
+    #: "prediction" (around the individual's nearest surprise prediction; ss-lc, nss-lc, ns-ss-lc).
+    lc_space: str = "behaviour"
     moea: str = "nsga2"                 # steady-state NSGA-II (§3.3); "nsga3" = pymoo NSGA-III survival (§7.1.3)
     moea_tie_break: str = "newborn"     # equally worst: remove the offspring if it is one of them, else the oldest
     nsga3_partitions: int = 12          # Das-Dennis partitions of the NSGA-III reference directions
@@ -131,6 +152,8 @@ class SteadyStateParams:
     SURPRISE_FIELDS: ClassVar[tuple[str, ...]] = ("k_ss", "n_ss", "history", "kmeans_max_iter", "surprise_clusters",
                                                   "surprise_rescore", "empty_cluster_prediction",
                                                   "surprise_predict_from", "surprise_initial_update")
+    # (surprise_model, surprise_deviation, heatmap_cell and lc_space are not inert anywhere: another value than
+    # their default, which is the behaviour from before they existed, is refused where it cannot apply)
     MOEA_FIELDS: ClassVar[tuple[str, ...]] = ("moea", "moea_tie_break", "nsga3_partitions", "moea_breeding")
 
     def __setstate__(self, state: dict) -> None:
@@ -198,9 +221,12 @@ def validate_steady_state(p: SteadyStateParams) -> SteadyStateParams:
          f"must be an integer >= 1, got {p.kmeans_max_iter!r}")
     for name, choices in (("surprise_clusters", CLUSTER_SETS), ("surprise_rescore", RESCORE_AGAINST),
                           ("empty_cluster_prediction", EMPTY_PREDICTIONS), ("surprise_predict_from", PREDICT_FROM),
-                          ("surprise_initial_update", INITIAL_UPDATES), ("lc_count", LC_COUNTS)):
+                          ("surprise_initial_update", INITIAL_UPDATES), ("lc_count", LC_COUNTS),
+                          ("surprise_model", SURPRISE_MODELS), ("surprise_deviation", SURPRISE_DEVIATIONS),
+                          ("lc_space", LC_SPACES)):
         value = getattr(p, name)
         need(value in choices, name, f"expected one of {', '.join(choices)}, got {value!r}")
+    validate_surprise_variants(p)
     try:
         (x0, x1), (y0, y1) = p.behaviour_bounds
         bounds_ok = all(math.isfinite(v) for v in (x0, x1, y0, y1)) and x0 < x1 and y0 < y1
@@ -228,6 +254,50 @@ def validate_steady_state(p: SteadyStateParams) -> SteadyStateParams:
          f"expected one of {', '.join(BREEDINGS)}, got {p.moea_breeding!r}")
     validate_neat(p.neat)
     return p
+
+
+#: The algorithms with a surprise prediction model (surprise_model applies), with a surprise score whose deviation
+#: can be a heatmap (ss-np: the newest map), and with local competition next to a surprise model (lc_space).
+PREDICTING = ("ss", "nss", "ns-ss", "ss-lc", "nss-lc", "ns-ss-lc", "ssa-lc")
+HEATMAP_ALGORITHMS = ("ss", "ss-np", "nss", "ns-ss", "ss-lc", "nss-lc", "ns-ss-lc")
+PREDICTION_LC = ("ss-lc", "nss-lc", "ns-ss-lc")
+
+
+def validate_surprise_model(p, predicting: tuple[str, ...]) -> None:
+    """``p.surprise_model`` (decision 31) against ``p.algorithm`` and ``p.history``; ``predicting``: the algorithms
+    of ``p``'s domain that have a prediction model (shared with the soft robots' parameters)."""
+    need = require
+    if p.surprise_model == "linear":
+        return
+    need(p.surprise_model in SURPRISE_MODELS, "surprise_model",
+         f"expected one of {', '.join(SURPRISE_MODELS)}, got {p.surprise_model!r}")
+    need(p.algorithm in predicting, "surprise_model",
+         f"{p.surprise_model} needs an algorithm with a prediction model ({', '.join(predicting)}), "
+         f"got {p.algorithm!r}")
+    need(p.surprise_model != "quadratic" or p.history >= 3, "surprise_model",
+         f"quadratic needs {flag_of('history')} >= 3, got {p.history}")
+    need(p.surprise_model != "ensemble" or p.history >= 2, "surprise_model",
+         f"ensemble needs {flag_of('history')} >= 2, got {p.history}")
+
+
+def validate_surprise_variants(p) -> None:
+    """The surprise variants of issue 22 (decisions 31-33): each is an error where it cannot apply (another value
+    than the default names the flag), so that a setting is never silently ignored."""
+    need = require
+    algo = p.algorithm
+    validate_surprise_model(p, PREDICTING)
+    if p.surprise_deviation != "distance":
+        need(algo in HEATMAP_ALGORITHMS, "surprise_deviation",
+             f"heatmap needs one of {', '.join(HEATMAP_ALGORITHMS)}, got {algo!r}")
+        need(isinstance(p.heatmap_cell, (int, float)) and not isinstance(p.heatmap_cell, bool)
+             and math.isfinite(p.heatmap_cell) and p.heatmap_cell > 0, "heatmap_cell",
+             f"must be a positive number, got {p.heatmap_cell!r}")
+        need(p.empty_cluster_prediction == "centroid", "empty_cluster_prediction",
+             "hold needs surprise_deviation=distance (a heatmap has no clusters)")
+    if p.lc_space != "behaviour":
+        need(algo in PREDICTION_LC, "lc_space", f"prediction needs one of {', '.join(PREDICTION_LC)}, got {algo!r}")
+        need(p.surprise_deviation == "distance", "lc_space",
+             "prediction needs surprise_deviation=distance (a heatmap has no prediction points)")
 
 
 def validate_neat(n: NeatParams) -> NeatParams:

@@ -28,13 +28,26 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ss_taichi.evo.local_competition import LocalCompetition, lc_counts, lc_flags, local_competition
+from ss_taichi.evo.local_competition import (
+    LocalCompetition,
+    lc_counts,
+    lc_flags,
+    local_competition,
+    prediction_centres,
+)
 from ss_taichi.evo.novelty import (
     ArchiveParams,
     NoveltyArchive,
     knn_mean,
 )
-from ss_taichi.evo.surprise import SurpriseModel, surprise_scores
+from ss_taichi.evo.surprise import (
+    HEATMAP_CELL,
+    SURPRISE_DEVIATIONS,
+    SURPRISE_MODELS,
+    SurpriseModel,
+    ensemble_members,
+    surprise_scores,
+)
 
 __all__ = [
     "ScoreBatch",
@@ -51,6 +64,8 @@ __all__ = [
     "EMPTY_PREDICTIONS",
     "PREDICT_FROM",
     "INITIAL_UPDATES",
+    "SURPRISE_MODELS",
+    "SURPRISE_DEVIATIONS",
     "SCORERS",
     "make_scorer",
 ]
@@ -265,6 +280,11 @@ class SurpriseScorer(Scorer):
     it, and a steady-state boundary that comes before any birth (``birth_counts`` 0) leaves the model unchanged, so
     the random phase lasts as long as ``h`` (and ``predict_from``) require (thesis §4.1.2, Algorithm 2 lines 2-4).
     ``"twice"``: that boundary clusters the initial population a second time (decision 29).
+
+    ``model`` (:data:`SURPRISE_MODELS`, decision 31): the prediction model m of Eq. 3.1 -- ``"linear"`` (default),
+    ``"quadratic"`` (``h >= 3``) or ``"ensemble"`` (``h >= 2``). ``deviation`` (:data:`SURPRISE_DEVIATIONS`, decision
+    32): ``"distance"`` (Eq. 3.2, default) or ``"heatmap"`` (``1 - H_t`` on a predicted heatmap of ``cell``-sided
+    cells over ``bounds``; 2-D behaviours; ``mode`` "predict" or "current").
     """
 
     name = "surprise"
@@ -273,8 +293,10 @@ class SurpriseScorer(Scorer):
     def __init__(self, k: int = 200, n: int = 1, h: int = 2, mode: str = "predict", metric: str = "euclidean",
                  bounds=None, max_iter: int = 100, cluster_on: str = "population",
                  rescore_against: str = "latest", empty_predictions: str = "centroid",
-                 predict_from: str = "newest", initial_update: str = "once") -> None:
-        for name, value, choices in (("cluster_on", cluster_on, CLUSTER_SETS),
+                 predict_from: str = "newest", initial_update: str = "once", model: str = "linear",
+                 deviation: str = "distance", cell: float = HEATMAP_CELL) -> None:
+        for name, value, choices in (("cluster_on", cluster_on, CLUSTER_SETS), ("model", model, SURPRISE_MODELS),
+                                     ("deviation", deviation, SURPRISE_DEVIATIONS),
                                      ("rescore_against", rescore_against, RESCORE_AGAINST),
                                      ("empty_predictions", empty_predictions, EMPTY_PREDICTIONS),
                                      ("predict_from", predict_from, PREDICT_FROM),
@@ -289,10 +311,27 @@ class SurpriseScorer(Scorer):
         self.empty_predictions = empty_predictions
         self.predict_from = predict_from
         self.initial_update = initial_update
+        if model == "quadratic" and h < 3:
+            raise ValueError(f"a quadratic prediction needs h >= 3, got {h}")
+        if model == "ensemble":
+            ensemble_members(h)  # h >= 2
+        if model != "linear" and mode != "predict":
+            raise ValueError(f"mode {mode!r} has no prediction model, so model must be linear, got {model!r}")
+        if deviation == "heatmap" and (mode == "random" or bounds is None or not cell > 0):
+            raise ValueError("a heatmap deviation needs mode predict or current, bounds and a positive cell")
+        self.model = model
+        self.deviation = deviation
+        self.cell = cell
+
+    @property
+    def plain(self) -> bool:
+        """The thesis' scoring: one ``(k, d)`` prediction set per run, by distance (the batched fast paths)."""
+        return self.model != "ensemble" and self.deviation == "distance"
 
     def new_state(self, capacity):
         model = SurpriseModel(self.k, self.h, self.mode, self.bounds, self.max_iter, self.empty_predictions,
-                              self.predict_from)
+                              self.predict_from, model=self.model, deviation=self.deviation, cell=self.cell,
+                              metric=self.metric)
         if self.rescore_against == "birth":
             model.birth_scores = np.full(capacity, np.nan)
         return model
@@ -320,7 +359,7 @@ class SurpriseScorer(Scorer):
     def score(self, states, batches, rngs, *, rescore):
         if self.rescore_against == "birth" and rescore:
             return [model.birth_scores[b.slots].copy() for model, b in zip(states, batches)]
-        if (len(batches) > 1 and all(len(b.slots) == 1 for b in batches)
+        if (self.plain and len(batches) > 1 and all(len(b.slots) == 1 for b in batches)
                 and all(m.predictions is not None for m in states)):
             out = self._score_singles(states, batches)
         else:
@@ -328,8 +367,10 @@ class SurpriseScorer(Scorer):
             for model, b, rng in zip(states, batches, rngs):
                 if model.predictions is None:
                     out.append(rng.random(len(b.slots)))
-                else:
+                elif self.plain:
                     out.append(surprise_scores(b.behaviour, model.predictions, self.n, self.metric))
+                else:
+                    out.append(model.surprise(b.behaviour, self.n, self.metric))
         if self.rescore_against == "birth":
             for model, b, values in zip(states, batches, out):
                 model.birth_scores[b.slots] = values
@@ -357,7 +398,8 @@ class SurpriseScorer(Scorer):
         # checkpoints from before these parameters existed: the behaviour they had then
         for name, before in (("cluster_on", "population"), ("rescore_against", "latest"),
                              ("empty_predictions", "centroid"), ("predict_from", "newest"),
-                             ("initial_update", "twice")):
+                             ("initial_update", "twice"), ("model", "linear"), ("deviation", "distance"),
+                             ("cell", HEATMAP_CELL)):
             self.__dict__.setdefault(name, before)
 
     def _score_singles(self, states, batches):
@@ -487,6 +529,11 @@ class MultiObjectiveScorer(Scorer):
             raise ValueError("local_competition needs lc settings")
         if lc is not None and lc.use_archive and novelty is None:
             raise ValueError("local competition against the archive needs a novelty scorer (the archive keeper)")
+        if lc is not None and lc.space == "prediction" and (surprise is None or surprise.deviation != "distance"):
+            raise ValueError("local competition in prediction space needs a surprise scorer with prediction points "
+                             "(deviation distance)")
+        if "surprise_archive" in objectives and surprise.deviation != "distance":
+            raise ValueError("the surprise-archive objective needs deviation distance")
         self.objectives = tuple(objectives)
         self.novelty = novelty
         self.surprise = surprise
@@ -524,11 +571,17 @@ class MultiObjectiveScorer(Scorer):
                 out.append(rng.random(len(b.slots)))
                 continue
             arch = st.novelty.archive
+            if not self.surprise.plain:  # the ensemble: each model's predictions ∪ the archive, weighted
+                out.append(model.surprise(b.behaviour, self.surprise.n, self.surprise.metric,
+                                          arch.points if arch.size else None))
+                continue
             refs = np.concatenate([model.predictions, arch.points]) if arch.size else model.predictions
             out.append(knn_mean(b.behaviour, refs, self.surprise.n, self.surprise.metric))
         return out
 
     def _local_competition(self, states, batches) -> list[np.ndarray]:
+        if self.lc.space == "prediction":
+            batches = self._prediction_centred(states, batches)
         if (len(batches) > 1 and self.lc.metric == "euclidean" and all(len(b.slots) == 1 for b in batches)
                 and all(b.population.shape[1] == 2 for b in batches)):
             got = self._local_competition_singles(states, batches)
@@ -546,6 +599,20 @@ class MultiObjectiveScorer(Scorer):
                 ref_d = np.concatenate([ref_d, arch.values])
             out.append(local_competition(b.behaviour, b.quality, refs, ref_d, self.lc.n, self.lc.metric,
                                          self.lc.count))
+        return out
+
+    def _prediction_centred(self, states, batches) -> list[ScoreBatch]:
+        """``lc_space="prediction"`` (decision 33): each query moved to its nearest prediction point, so that its
+        n_LC neighbours are the references nearest that point; a run still in its random phase (no predictions)
+        keeps the behavioural neighbourhood."""
+        out = []
+        for st, b in zip(states, batches):
+            model = st.surprise
+            if model.predictions is None:
+                out.append(b)
+                continue
+            centres = prediction_centres(b.behaviour, model.prediction_points(), self.lc.metric)
+            out.append(ScoreBatch(b.slots, centres, b.quality, b.population, b.population_quality))
         return out
 
     def _local_competition_singles(self, states, batches) -> list[np.ndarray] | None:

@@ -39,7 +39,7 @@ from ss_taichi.evo.engines import ENGINES
 from ss_taichi.evo.generational import GenerationalNEAT, GenerationalParams, soft_neat_params
 from ss_taichi.evo.neat import InnovationTracker, NeatParams, spawn_genome
 from ss_taichi.evo.novelty import ArchiveParams
-from ss_taichi.evo.params import validate_neat
+from ss_taichi.evo.params import validate_neat, validate_surprise_model
 from ss_taichi.evo.scorers import (
     NoveltyScorer,
     NoveltySurpriseScorer,
@@ -81,6 +81,9 @@ class SoftSearchParams:
     k_ss: int = 15                      # Table A.5 k_SS
     n_ss: int = 4                       # §4.2.2 text (Table A.5 lists "h 4": read as n_SS, see docs)
     history: int = 2                    # h, §4.2.2 text
+    #: The surprise prediction model m (thesis §7.1.1; docs/algorithms.md decision 31): linear (the thesis'),
+    #: quadratic (h >= 3) or ensemble (h >= 2); ss, nss and ns-ss.
+    surprise_model: str = "linear"
     lam: float = 0.6                    # λ, Table A.5 / §5.2.1
     nss_normalise: str = "none"         # Eq. 3.3 is unnormalised
     archive_threshold: float = 20.0     # decision: 0.5 body lengths per sample × 40 samples (docs)
@@ -143,6 +146,7 @@ def validate_soft(p: SoftSearchParams) -> SoftSearchParams:
     integer("archive_raise_above", 0)
     need(p.n_ss <= p.k_ss, "n_ss", f"must be <= k_ss ({p.k_ss})")
     need(p.k_ss <= p.population_size, "k_ss", f"must be <= {flag_of('population_size')} ({p.population_size})")
+    validate_surprise_model(p, ("ss", "nss", "ns-ss"))
     need(0.0 <= p.lam <= 1.0, "lam", f"must be in [0, 1], got {p.lam!r}")
     need(p.nss_normalise in ("none", "running_max"), "nss_normalise",
          f"expected none or running_max, got {p.nss_normalise!r}")
@@ -239,7 +243,7 @@ class SoftRun:
             self.neat = None
             self.novelty = NoveltyScorer(k=p.n_ns, archive=p.archive)
             self.surprise = SurpriseScorer(k=p.k_ss, n=p.n_ss, h=p.history, metric="trajectory",
-                                           max_iter=p.kmeans_max_iter)
+                                           max_iter=p.kmeans_max_iter, model=p.surprise_model)
             self.nov_state = self.novelty.new_state(2 * p.population_size)
             self.sur_state = self.surprise.new_state(2 * p.population_size)
             self.tracker = InnovationTracker.for_seed(seed_genome)
@@ -261,7 +265,8 @@ class SoftRun:
 
     def _scorer(self) -> Scorer:
         p = self.params
-        surprise = SurpriseScorer(k=p.k_ss, n=p.n_ss, h=p.history, metric="trajectory", max_iter=p.kmeans_max_iter)
+        surprise = SurpriseScorer(k=p.k_ss, n=p.n_ss, h=p.history, metric="trajectory", max_iter=p.kmeans_max_iter,
+                                  model=p.surprise_model)
         if p.algorithm == "os":
             # the fitness itself, floored at 0 (ObjectiveScorer: max(quality + offset, floor), quality = fitness)
             return ObjectiveScorer(offset=0.0, floor=0.0)
