@@ -372,3 +372,104 @@ def test_variants_decide_the_same_with_either_engine_and_resume_from_a_checkpoin
                                            WeightHashEvaluator(goal=(299.0, 1.0), radius=0.5))
     resumed.run()
     assert _digest(resumed) == _digest(compiled)
+
+
+# ------------------------------------------------------------------------------------------- the command line
+def test_the_parsers_choices_are_the_variants_of_evo():
+    from ss_taichi.cli.common import LC_SPACE_CHOICES, SURPRISE_DEVIATION_CHOICES, SURPRISE_MODEL_CHOICES
+    from ss_taichi.evo.local_competition import LC_SPACES
+    from ss_taichi.evo.surprise import SURPRISE_DEVIATIONS, SURPRISE_MODELS
+
+    assert (SURPRISE_MODEL_CHOICES, SURPRISE_DEVIATION_CHOICES, LC_SPACE_CHOICES) == (
+        SURPRISE_MODELS, SURPRISE_DEVIATIONS, LC_SPACES)
+
+
+CLI_TINY = ["maze", "--maze", "medium", "--runs", "1", "--population", "30", "--generations", "4", "--k-ss", "6",
+            "--steps", "100", "--no-progress", "--seed", "4"]
+
+
+def _cli_positions(tmp_path, name, *extra):
+    import json
+
+    from ss_taichi.run import main
+
+    out = tmp_path / name
+    assert main([*CLI_TINY, "--out", str(out), *extra]) == 0
+    config = json.loads((out / "config.json").read_text())
+    with np.load(out / "positions.npz") as positions:
+        return config, positions["run_000"]
+
+
+def test_run_maze_takes_the_variant_flags(taichi_cpu, tmp_path):
+    flags = ["--algo", "ss-lc", "--surprise-model", "ensemble", "--lc-space", "prediction"]
+    config, a = _cli_positions(tmp_path, "a", *flags)
+    assert (config["params"]["surprise_model"], config["params"]["lc_space"]) == ("ensemble", "prediction")
+    assert config["flags"]["surprise_model"] == "ensemble" and config["flags"]["lc_space"] == "prediction"
+    _, b = _cli_positions(tmp_path, "b", *flags)
+    _, default = _cli_positions(tmp_path, "c", "--algo", "ss-lc")
+    np.testing.assert_array_equal(a, b)
+    assert a.shape == default.shape == (120, 2) and not np.array_equal(a, default)
+    config, heat = _cli_positions(tmp_path, "d", "--algo", "ss", "--surprise-deviation", "heatmap",
+                                  "--set", "heatmap_cell=10")
+    assert (config["params"]["surprise_deviation"], config["params"]["heatmap_cell"]) == ("heatmap", 10)
+    assert heat.shape == (120, 2)
+
+
+@pytest.mark.parametrize(("argv", "named"), [
+    (["--algo", "ss", "--surprise-model", "quadratic"], "--surprise-model"),
+    (["--algo", "ns-lc", "--lc-space", "prediction"], "--lc-space"),
+    (["--algo", "ss-r", "--surprise-deviation", "heatmap"], "--surprise-deviation"),
+    (["--algo", "ss", "--surprise-deviation", "heatmap", "--set", "heatmap_cell=-1"], "--set heatmap_cell"),
+])
+def test_run_maze_refuses_a_variant_where_it_cannot_apply_in_one_line(tmp_path, capsys, argv, named):
+    from ss_taichi.run import main
+
+    assert main([*CLI_TINY, "--out", str(tmp_path / "x"), *argv]) == 2
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert len(lines) == 1 and named in lines[0], lines
+
+
+def test_run_soft_applies_the_prediction_model_to_the_listed_algorithms_that_predict():
+    import argparse
+
+    from ss_taichi.cli.evolve_soft import _params
+
+    args = argparse.Namespace(resolution=3, population_size=None, generations=None, n_ns=None, k_ss=None, n_ss=None,
+                              history=None, lam=None, archive_threshold=None, surprise_model="ensemble", overrides=[])
+    assert [_params(args, a).surprise_model for a in ("os", "ns", "ss", "nss", "ns-ss")] == [
+        "linear", "linear", "ensemble", "ensemble", "ensemble"]
+    args.surprise_model = "quadratic"
+    with pytest.raises(InputError, match="--surprise-model: quadratic needs --history >= 3"):
+        _params(args, "ss")
+    args.history = 3
+    assert _params(args, "ns-ss").surprise_model == "quadratic"
+
+
+def _soft_evaluate(robots):
+    """A stand-in for the soft-robot simulator: 9-sample trajectories that depend on the materials."""
+    fit, beh = np.zeros(len(robots)), np.zeros((len(robots), 18))
+    t = np.linspace(0, 1, 9)
+    for i, r in enumerate(robots):
+        counts = np.bincount(r.ravel(), minlength=5)[1:] / r.size
+        speed = 3 * counts[2] + 2 * counts[3] - counts[0] + 0.5 * counts[1]
+        fit[i] = abs(speed) * 10
+        beh[i, 0::2] = speed * 10 * t
+        beh[i, 1::2] = (counts[1] - counts[3]) * 10 * np.sin(3 * t)
+    return fit, beh
+
+
+def test_soft_runs_with_the_ensemble_and_quadratic_models_are_seeded_and_differ_from_linear():
+    from ss_taichi.softbody.search import SoftSearch, SoftSearchParams
+
+    def fingerprints(model: str, history: int) -> list:
+        ps = [SoftSearchParams(algorithm=a, resolution=3, population_size=12, generations=6, k_ss=4, n_ss=2,
+                               history=history, surprise_model=model) for a in ("ss", "ns-ss")]
+        search = SoftSearch(ps, root_seed=7)
+        while not search.done:
+            search.step(_soft_evaluate)
+        return [[g.weight.tolist() for g in r.ask()] for r in search.runs]
+
+    for model, h in (("ensemble", 2), ("quadratic", 3)):
+        got = fingerprints(model, h)
+        assert got == fingerprints(model, h)
+        assert all(a != b for a, b in zip(got, fingerprints("linear", h)))
