@@ -473,3 +473,49 @@ def test_soft_runs_with_the_ensemble_and_quadratic_models_are_seeded_and_differ_
         got = fingerprints(model, h)
         assert got == fingerprints(model, h)
         assert all(a != b for a, b in zip(got, fingerprints("linear", h)))
+
+
+def test_experiment_files_set_the_variants_per_algorithm_and_as_variants():
+    from ss_taichi.experiment.config import parse_experiment
+
+    text = """
+name = "variants"
+domain = "maze"
+seed = 1
+runs = 2
+algorithms = ["ss", "ss-lc", "ns"]
+[maze]
+mazes = ["medium"]
+[algorithm_params.ss]
+surprise_deviation = "heatmap"
+heatmap_cell = 10.0
+[algorithm_params.ss-lc]
+lc_space = "prediction"
+[[variant]]
+name = "linear"
+[[variant]]
+name = "ensemble"
+params = { surprise_model = "ensemble" }
+"""
+    with pytest.raises(InputError, match="surprise_model"):  # ns has no prediction model
+        parse_experiment(text)
+    cells = parse_experiment(text.replace('"ss-lc", "ns"', '"ss-lc"')).cells
+    got = {(c.algorithm, c.variant): (c.params.surprise_model, c.params.surprise_deviation, c.params.heatmap_cell,
+                                      c.params.lc_space) for c in cells}
+    assert got == {("ss", "linear"): ("linear", "heatmap", 10.0, "behaviour"),
+                   ("ss", "ensemble"): ("ensemble", "heatmap", 10.0, "behaviour"),
+                   ("ss-lc", "linear"): ("linear", "distance", HEATMAP_CELL, "prediction"),
+                   ("ss-lc", "ensemble"): ("ensemble", "distance", HEATMAP_CELL, "prediction")}
+    # a store written before the fields existed matches the cell that keeps the thesis defaults, and only that one
+    import json
+
+    plain = text[: text.index("[algorithm_params.ss]")] + text[text.index("[[variant]]"):]
+    plain = plain.replace('"ss-lc", "ns"', '"ss-lc"')
+    matches = {}
+    for cell in parse_experiment(plain).cells:
+        stored = json.loads(cell.params_json())
+        for name in ("surprise_model", "surprise_deviation", "heatmap_cell", "lc_space"):
+            del stored["params"][name]
+        matches[cell.algorithm, cell.variant] = cell.matches_stored(json.dumps(stored, sort_keys=True))
+    assert matches == {("ss", "linear"): True, ("ss", "ensemble"): False, ("ss-lc", "linear"): True,
+                       ("ss-lc", "ensemble"): False}
