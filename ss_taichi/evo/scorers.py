@@ -370,7 +370,7 @@ class SurpriseScorer(Scorer):
                 elif self.plain:
                     out.append(surprise_scores(b.behaviour, model.predictions, self.n, self.metric))
                 else:
-                    out.append(model.surprise(b.behaviour, self.n, self.metric))
+                    out.append(model.scores(b.behaviour, self.n, self.metric))
         if self.rescore_against == "birth":
             for model, b, values in zip(states, batches, out):
                 model.birth_scores[b.slots] = values
@@ -572,8 +572,8 @@ class MultiObjectiveScorer(Scorer):
                 continue
             arch = st.novelty.archive
             if not self.surprise.plain:  # the ensemble: each model's predictions ∪ the archive, weighted
-                out.append(model.surprise(b.behaviour, self.surprise.n, self.surprise.metric,
-                                          arch.points if arch.size else None))
+                out.append(model.scores(b.behaviour, self.surprise.n, self.surprise.metric,
+                                        arch.points if arch.size else None))
                 continue
             refs = np.concatenate([model.predictions, arch.points]) if arch.size else model.predictions
             out.append(knn_mean(b.behaviour, refs, self.surprise.n, self.surprise.metric))

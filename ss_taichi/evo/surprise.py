@@ -343,8 +343,8 @@ class SurpriseModel:
             raise ValueError("a heatmap deviation has no prediction points")
         return self.predictions.reshape(-1, self.predictions.shape[-1])
 
-    def surprise(self, queries: np.ndarray, n: int, metric: str = "euclidean",
-                 extra_refs: np.ndarray | None = None) -> np.ndarray:
+    def scores(self, queries: np.ndarray, n: int, metric: str = "euclidean",
+               extra_refs: np.ndarray | None = None) -> np.ndarray:
         """``(q,)`` surprise of ``(q, d)`` behaviours against the current predictions (not ``None``).
 
         ``distance``: Eq. 3.2, the mean distance to the ``n`` nearest predictions (∪ ``extra_refs``, SSA-LC's

@@ -92,7 +92,7 @@ def test_ensemble_weights_follow_each_models_smoothed_error_by_hand():
     np.testing.assert_allclose(m.weights, [2 / 7, 5 / 7], rtol=1e-10)
     np.testing.assert_array_equal(m.predictions[:, a], [[6.0, 0.0], [9.0, 0.0]])
     # surprise = the weighted sum of the deviations: (7, 0) is 1 from persistence's 6 and 2 from linear's 9
-    assert m.surprise(np.array([[7.0, 0.0]]), 1)[0] == pytest.approx(2 / 7 * 1 + 5 / 7 * 2, rel=1e-10)
+    assert m.scores(np.array([[7.0, 0.0]]), 1)[0] == pytest.approx(2 / 7 * 1 + 5 / 7 * 2, rel=1e-10)
     # predict_from="previous" predicts one generation later from the same clusterings: the same weights one later
     p = _ensemble_model(predict_from="previous")
     for gen in [*MOVES, MOVES[3]]:
