@@ -143,7 +143,8 @@ def _run(args: argparse.Namespace) -> int:
               "flags": recorded_flags(args, per_algo[0]), "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
     seed, config = open_run_dir(
         args, CHECKPOINT, lambda s: Path("runs") / f"soft-{'+'.join(algos)}-res{args.resolution}-seed{s}",
-        lambda c: (c.get("params"), c.get("runs"), c.get("model")) == (config_params, args.runs, args.model),
+        lambda c: (_completed_params(per_algo, c), c.get("runs"), c.get("model")) == (config_params, args.runs,
+                                                                                      args.model),
         config, stored)
     info = start_runtime(args)
     from ss_taichi.evo.engine_warm_up import EngineWarmUp  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
@@ -196,6 +197,19 @@ def announce_duration(args: argparse.Namespace, runs, threads: int | None) -> No
     if seconds > LONG_RUN_SECONDS:
         line += "; warning: more than an hour (stop early with --max-generations, continue with --resume)"
     print(line, file=sys.stderr)
+
+
+def _completed_params(per_algo: list, config: dict):
+    """A run's recorded ``params`` (one table per algorithm) with the fields added since at their old behaviour
+    (:func:`~ss_taichi.evo.params.completed_record`, e.g. ``surprise_model``), to compare with ``per_algo``'s."""
+    from ss_taichi.evo.params import completed_record  # noqa: PLC0415  (SciPy, NumPy import cost)
+
+    recorded = config.get("params")
+    if not isinstance(recorded, dict):
+        return recorded
+    by_name = {p.algorithm: p for p in per_algo}
+    return {a: completed_record(by_name[a], r) if a in by_name and isinstance(r, dict) else r
+            for a, r in recorded.items()}
 
 
 def _recorded_params(config: dict) -> dict:
