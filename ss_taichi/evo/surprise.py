@@ -6,7 +6,7 @@ into expected behaviours ``p``; an individual's surprise is its mean distance to
 Centroids are seeded from the previous generation's so that cluster ``j`` of generation ``t`` continues cluster
 ``j`` of generation ``t-1`` (this correspondence is what makes the linear prediction meaningful, thesis Fig. 4.3).
 
-The thesis' future work (§7.1.1) adds, as options (docs/algorithms.md decisions 31-33): other prediction models
+The thesis' future work (§7.1.1) adds, as options (docs/algorithms.md decisions 31 and 32): other prediction models
 ``m`` (a least-squares quadratic, and an ensemble of models weighted by their past accuracy,
 :data:`SURPRISE_MODELS`) and a non-distance deviation (a predicted heatmap of the behaviours, Fig. 7.1,
 :data:`SURPRISE_DEVIATIONS`). The defaults (``linear``, ``distance``) are the thesis' Algorithm 2.
