@@ -54,7 +54,7 @@ __all__ = ["add_parser"]
 CHECKPOINT = "checkpoint.pkl"
 #: The flags that define a run (recorded in config.json; ``--resume --out DIR`` alone takes them from there).
 RUN_FLAGS = ("resolution", "algorithms", "runs", "model", "population_size", "generations", "n_ns", "k_ss", "n_ss",
-             "history", "lam", "archive_threshold", "overrides")
+             "history", "surprise_model", "lam", "archive_threshold", "overrides")
 
 
 def add_parser(subparsers) -> None:
@@ -76,7 +76,8 @@ def add_parser(subparsers) -> None:
     g = p.add_argument_group("algorithm parameters (defaults: thesis Table A.5)")
     g.add_argument("--population", dest="population_size", type=int, help="population size (30)")
     g.add_argument("--generations", type=int, help="generations, the initial one included (1000)")
-    add_search_flags(g, {"n_ns": "10", "k_ss": "15", "n_ss": "4", "history": "2", "lam": "0.6"})
+    add_search_flags(g, {"n_ns": "10", "k_ss": "15", "n_ss": "4", "history": "2", "surprise_model": "linear",
+                         "lam": "0.6"})
     g.add_argument("--archive-threshold", dest="archive_threshold", type=float,
                    help="initial novelty-archive threshold, Eq. 4.1 units (20)")
     g.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE",
@@ -113,6 +114,8 @@ def _params(args: argparse.Namespace, algorithm: str):
     params = SoftSearchParams(algorithm=algorithm)
     flags = {k: getattr(args, k) for k in ("resolution", "population_size", "generations", "n_ns", "k_ss", "n_ss",
                                            "history", "lam", "archive_threshold")}
+    if algorithm in ("ss", "nss", "ns-ss"):  # --surprise-model: the listed algorithms that have a prediction model
+        flags["surprise_model"] = args.surprise_model
     params = apply_overrides(params, flags, validate_soft)
     overrides = parse_overrides(args.overrides)
     if "algorithm" in overrides:
@@ -198,16 +201,16 @@ def announce_duration(args: argparse.Namespace, runs, threads: int | None) -> No
     print(line, file=sys.stderr)
 
 
-def _completed_params(per_algo, config: dict):
-    """The recorded parameters of each algorithm with the fields added since at their defaults
-    (:func:`~ss_taichi.evo.params.completed_record`: a run directory written before a field existed resumes)."""
+def _completed_params(per_algo: list, config: dict):
+    """A run's recorded ``params`` (one table per algorithm) with the fields added since at their old behaviour
+    (:func:`~ss_taichi.evo.params.completed_record`, e.g. ``surprise_model``), to compare with ``per_algo``'s."""
     from ss_taichi.evo.params import completed_record  # noqa: PLC0415  (SciPy, NumPy import cost)
 
     recorded = config.get("params")
     if not isinstance(recorded, dict):
         return recorded
-    by_algo = {p.algorithm: p for p in per_algo}
-    return {a: completed_record(by_algo[a], r) if a in by_algo and isinstance(r, dict) else r
+    by_name = {p.algorithm: p for p in per_algo}
+    return {a: completed_record(by_name[a], r) if a in by_name and isinstance(r, dict) else r
             for a, r in recorded.items()}
 
 
