@@ -1,10 +1,11 @@
-"""``python -m ss_taichi.run mazes path|generate|show|select|tournament``: maze utilities."""
+"""``python -m ss_taichi.run mazes path|generate|show|select|tournament|calibrate``: maze utilities."""
 
 from __future__ import annotations
 
 import argparse
 import csv
 import json
+import sys
 from pathlib import Path
 
 from ss_taichi.cli.common import (
@@ -17,6 +18,7 @@ from ss_taichi.cli.common import (
     start_runtime,
 )
 from ss_taichi.errors import InputError
+from ss_taichi.files import check_output_dir
 
 __all__ = ["add_parser"]
 
@@ -87,6 +89,32 @@ def add_parser(subparsers) -> None:
     tour.add_argument("--sensor-layout", choices=("lehman2011", "fixed"), default="lehman2011")
     add_arch_flag(tour)
     tour.set_defaults(func=_tournament)
+
+    cal = sub.add_parser("calibrate", help="run maze designs with the parameters of the maze they are to replace "
+                         "and judge them by issue 20's bands (A*, OS/RS none, NS successes and mean); resumable")
+    cal.add_argument("candidates", nargs="+", type=Path, metavar="CANDIDATE", help="maze files to calibrate")
+    cal.add_argument("--as", dest="target", required=True, metavar="MAZE",
+                     help="the maze each candidate is to replace: very_hard or extremely_hard (its chapter-4 "
+                     "parameters and bands)")
+    cal.add_argument("--out", type=Path, required=True, help="output folder (results.sqlite, calibration.md/json, "
+                     "pictures); rerun the same command to resume")
+    cal.add_argument("--stage", default="screen", metavar="STAGE",
+                     help="screen (default: 5 NS runs) or confirm (20 runs of NS, OS and RS); they share the store")
+    cal.add_argument("--runs", type=int, default=None, help="runs per algorithm (default: 5 screen, 20 confirm)")
+    cal.add_argument("--algorithms", default=None,
+                     help="comma-separated algorithms (default: ns for screen, ns,os,rs for confirm; add os to a "
+                     "screen as a quick deception check; others are reported, never judged)")
+    cal.add_argument("--seed", type=seed_value, default=2026, help="root seed of the calibration (default 2026)")
+    cal.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE",
+                     help="parameter override for every run (repeatable; e.g. for a quick trial)")
+    cal.add_argument("--checkpoint-every", type=float, default=300.0,
+                     help="seconds between checkpoints of a running batch in the store (default 300)")
+    cal.add_argument("--discard-changed", action="store_true",
+                     help="delete stored results of a candidate whose file changed since they ran, and rerun it "
+                     "(without it such a store is refused)")
+    cal.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_arch_flag(cal)
+    cal.set_defaults(func=_calibrate)
 
     show = sub.add_parser("show", help="draw a maze (with its A* path) as PNG")
     show.add_argument("maze", metavar="MAZE", help="maze name or file")
@@ -210,6 +238,42 @@ def _tournament(args: argparse.Namespace) -> int:
     print((args.out / "tournament.md").read_text(), end="")
     print(f"per-maze successes in {args.out}/successes.csv")
     return 0
+
+
+def _calibrate(args: argparse.Namespace) -> int:
+    import signal  # noqa: PLC0415
+
+    from ss_taichi.experiment.calibration import calibrate  # noqa: PLC0415  (NumPy, SciPy import cost)
+
+    require_positive(args, "checkpoint_every", *(["runs"] if args.runs is not None else []))
+    check_output_dir(args.out, "--out")
+    algorithms = None if args.algorithms is None else [a.strip() for a in args.algorithms.split(",") if a.strip()]
+    previous = {sig: signal.signal(sig, _stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        report = calibrate(args.candidates, args.target, args.out, stage=args.stage, runs=args.runs,
+                           algorithms=algorithms, seed=args.seed, overrides=parse_overrides(args.overrides),
+                           arch=args.arch, threads=args.threads, checkpoint_every=args.checkpoint_every,
+                           discard_changed=args.discard_changed, progress=not args.no_progress, log=_log)
+    except KeyboardInterrupt:
+        print(f"interrupted: finished runs and the running batch's checkpoint are stored in {args.out}; repeat the "
+              "command to resume", file=sys.stderr)
+        return 130
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    for c in report["candidates"]:
+        parts = [f"{r['algorithm'].upper()} {r['successes']}/{r['done']}" for r in c["results"] if r.get("done")]
+        print(f"{c['name']}: {c['verdict']}" + (f" ({', '.join(parts)})" if parts else ""))
+    print(f"tables in {args.out}/calibration.md and calibration.json")
+    return 0 if all(c["verdict"] != "incomplete" for c in report["candidates"]) else 1
+
+
+def _stop(signum, frame):  # noqa: ARG001
+    from ss_taichi.experiment.runner import STOP, request_stop  # noqa: PLC0415  (NumPy import cost)
+
+    if STOP.is_set():
+        raise KeyboardInterrupt
+    request_stop()
 
 
 def _log(line: str) -> None:

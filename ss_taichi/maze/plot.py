@@ -53,3 +53,31 @@ def save_maze_png(maze: Maze, out: str | Path, *, path: np.ndarray | None = None
     fig.tight_layout()
     fig.savefig(out, dpi=dpi)
     plt.close(fig)
+
+
+def save_positions_png(maze: Maze, positions: np.ndarray, out: str | Path, *, title: str | None = None,
+                       cell: float = 4.0, dpi: int = 110) -> None:
+    """Write a PNG of ``maze`` over a log-scaled 2-D histogram of final positions ``(n, 2)`` (``cell``-unit bins):
+    where a search's evaluations ended, e.g. the pockets that held it (``mazes calibrate``)."""
+    import matplotlib  # noqa: PLC0415
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+    from matplotlib.colors import LogNorm  # noqa: PLC0415
+
+    xmin, ymin, xmax, ymax = maze.bounds()
+    aspect = (ymax - ymin + 10) / (xmax - xmin + 10)
+    fig, ax = plt.subplots(figsize=(5.6, max(2.5, 5.0 * aspect)))
+    points = np.asarray(positions, np.float64).reshape(-1, 2)
+    if len(points):
+        xs = np.arange(xmin, xmax + cell, cell)
+        ys = np.arange(ymin, ymax + cell, cell)
+        counts, _, _ = np.histogram2d(points[:, 0], points[:, 1], bins=(xs, ys))
+        if counts.max() > 0:
+            mesh = ax.pcolormesh(xs, ys, np.ma.masked_equal(counts.T, 0), cmap="viridis",
+                                 norm=LogNorm(vmin=1, vmax=counts.max()))
+            fig.colorbar(mesh, ax=ax, label="evaluations ending here")
+    draw_maze(ax, maze, title=title)
+    fig.tight_layout()
+    fig.savefig(out, dpi=dpi)
+    plt.close(fig)
