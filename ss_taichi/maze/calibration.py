@@ -26,6 +26,9 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
 
 from ss_taichi.maze.astar import DEFAULT_CLEARANCE, shortest_path
 from ss_taichi.maze.instances import ROBOT_RADIUS, Maze, resolve_maze
@@ -97,9 +100,8 @@ def check_geometry(maze: Maze, band: Band) -> dict:
     of the hard maze's (issue 20: "same outer size as hard"; the hard maze's box is 3..195 x 5..202, the behaviour
     box 0..200 x 0..200). Also the travel length (octile metric at the robot's radius), for the designer. ``ok``
     is whether the design may run."""
-    length = shortest_path(maze, DEFAULT_CLEARANCE).length
-    travel = shortest_path(maze, ROBOT_RADIUS, "octile").length
-    reachable = shortest_path(maze, ROBOT_CLEARANCE).solvable
+    key = (np.ascontiguousarray(maze.walls, np.float32).tobytes(), tuple(maze.start), tuple(maze.goal))
+    length, travel, reachable = _lengths(key)
     low, high = band.astar_range
     box = maze.bounds()
     reference = resolve_maze(band.outer_like).bounds()
@@ -110,6 +112,16 @@ def check_geometry(maze: Maze, band: Band) -> dict:
             "travel_length": travel if math.isfinite(travel) else None, "box": list(box),
             "reference_box": list(reference), "box_verdict": PASS if box_ok else FAIL,
             "ok": bool(astar_ok and reachable and box_ok)}
+
+
+@lru_cache(maxsize=32)
+def _lengths(key: tuple) -> tuple[float, float, bool]:
+    """A* length, travel length and reachability of the maze ``key`` (walls' float32 bytes, start, goal): cached,
+    since a calibration repeated to resume checks the same designs again."""
+    walls = np.frombuffer(key[0], np.float32).reshape(-1, 4)
+    maze = Maze(walls, key[1], 0.0, key[2])
+    return (shortest_path(maze, DEFAULT_CLEARANCE).length, shortest_path(maze, ROBOT_RADIUS, "octile").length,
+            shortest_path(maze, ROBOT_CLEARANCE).solvable)
 
 
 def _meets(interval: tuple[float, float], band: tuple[float, float]) -> bool:
