@@ -113,6 +113,9 @@ def add_parser(subparsers) -> None:
                      help="delete stored results of a candidate whose file changed since they ran, and rerun it "
                      "(without it such a store is refused)")
     cal.add_argument("--no-progress", action="store_true", help="no progress bar")
+    cal.add_argument("--tables-only", action="store_true",
+                     help="run nothing: write calibration.md/json from what the store holds (e.g. while the "
+                     "calibration runs in another process)")
     add_arch_flag(cal)
     cal.set_defaults(func=_calibrate)
 
@@ -253,7 +256,8 @@ def _calibrate(args: argparse.Namespace) -> int:
         report = calibrate(args.candidates, args.target, args.out, stage=args.stage, runs=args.runs,
                            algorithms=algorithms, seed=args.seed, overrides=parse_overrides(args.overrides),
                            arch=args.arch, threads=args.threads, checkpoint_every=args.checkpoint_every,
-                           discard_changed=args.discard_changed, progress=not args.no_progress, log=_log)
+                           discard_changed=args.discard_changed, progress=not args.no_progress,
+                           run=not args.tables_only, log=_log)
     except KeyboardInterrupt:
         print(f"interrupted: finished runs and the running batch's checkpoint are stored in {args.out}; repeat the "
               "command to resume", file=sys.stderr)

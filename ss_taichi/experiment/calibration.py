@@ -106,13 +106,15 @@ def _check_overrides(target: str, algorithms: Sequence[str], overrides: dict) ->
 def calibrate(files: Sequence[str | Path], target: str, out: Path, *, stage: str = "screen", runs: int | None = None,
               algorithms: Sequence[str] | None = None, seed: int = 2026, overrides: dict | None = None,
               arch: str = "cpu", threads: int | None = None, checkpoint_every: float = 300.0,
-              discard_changed: bool = False, progress: bool = True, pictures: bool = True,
+              discard_changed: bool = False, progress: bool = True, pictures: bool = True, run: bool = True,
               log: Callable[[str], None] = print) -> dict:
     """Run (or continue) a calibration of the maze files ``files`` as ``target`` into ``out``; returns the report
     (``calibration.json``'s content). Bad input (a missing or malformed file, an unknown target, stage or
     algorithm, a bad override) raises :class:`InputError` before anything runs; Ctrl-C / SIGTERM
     (:func:`~ss_taichi.experiment.runner.request_stop`) raise ``KeyboardInterrupt`` after the tables of what has
-    finished are written."""
+    finished are written. ``run=False`` only writes the tables of what the store holds (e.g. while another
+    process runs the calibration)."""
+    STOP.clear()   # a stop requested from here on (the CLI's signal handlers are set) stops this calibration
     if target not in BANDS:
         raise InputError("--as", "", f"expected one of {', '.join(TARGETS)}, got {target!r}")
     if stage not in STAGES:
@@ -150,17 +152,15 @@ def calibrate(files: Sequence[str | Path], target: str, out: Path, *, stage: str
         atomic_write(toml, _experiment_text(runnable, target, algorithms, runs, seed, overrides).encode())
         exp = load_experiment(toml)
         cells = exp.cells
-        STOP.clear()
         try:
-            run_experiment(exp, out, arch=arch, threads=threads, progress=progress,
-                           checkpoint_every=checkpoint_every, discard_changed=discard_changed)
-        finally:
-            report = _write_report(out, mazes, files, geometry, cells, band, stage, runs, algorithms, seed,
-                                   overrides, pictures)
-    else:
-        report = _write_report(out, mazes, files, geometry, cells, band, stage, runs, algorithms, seed, overrides,
-                               pictures)
-    return report
+            if run:
+                run_experiment(exp, out, arch=arch, threads=threads, progress=progress,
+                               checkpoint_every=checkpoint_every, discard_changed=discard_changed)
+        except KeyboardInterrupt:  # the tables of what has finished, then stop (a refused store writes none)
+            _write_report(out, mazes, files, geometry, cells, band, stage, runs, algorithms, seed, overrides, pictures)
+            raise
+    return _write_report(out, mazes, files, geometry, cells, band, stage, runs, algorithms, seed, overrides,
+                         pictures)
 
 
 def _box(box) -> str:

@@ -204,8 +204,10 @@ def test_a_killed_calibration_resumes_to_the_uninterrupted_result(tmp_path, taic
     with Store(tmp_path / "killed") as store:
         key = f"maze/{CANDIDATE.stem}/ns/as_extremely_hard"
         assert store.checkpoints(key) and len(store.done(key)) < 2      # stopped mid-batch, checkpointed
-    partial = json.loads((tmp_path / "killed" / "calibration.md").with_suffix(".json").read_text())
+    partial = json.loads((tmp_path / "killed" / "calibration.json").read_text())
     assert partial["candidates"][0]["verdict"] == "incomplete"          # the tables of what had finished
+    calibrate([CANDIDATE], "extremely_hard", tmp_path / "killed", **args, run=False)   # --tables-only: no run
+    assert json.loads((tmp_path / "killed" / "calibration.json").read_text()) == partial and len(calls) == 1
     monkeypatch.setattr(runner, "run_batch", original)
     resumed = calibrate([CANDIDATE], "extremely_hard", tmp_path / "killed", **args)
     assert _results(resumed) == _results(fresh)
@@ -234,10 +236,12 @@ def test_an_edited_candidate_is_refused_by_the_store(tmp_path, taichi_cpu, capsy
     assert (tmp_path / "cal" / "design.png").exists()
     assert (tmp_path / "cal" / "design_extremely_hard_ns_positions.png").exists()
     capsys.readouterr()
+    table = (tmp_path / "cal" / "calibration.md").read_text()
     design.write_text(CANDIDATE.read_text().replace("18.6 181.4", "18.6 181.0", 1))   # move the start
     assert main(argv) == 2
     err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
     assert len(err) == 1 and "another version of its maze" in err[0]
+    assert (tmp_path / "cal" / "calibration.md").read_text() == table   # no table of old runs under the new file
 
 
 # ------------------------------------------------------------------------------------------ malformed input
