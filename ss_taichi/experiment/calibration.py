@@ -241,7 +241,7 @@ def _pictures(out: Path, maze, band: Band, cells, arrays: dict) -> dict:
             name = f"{maze.name}_{band.target}_{c.algorithm}_positions.png"
             points = np.concatenate([np.asarray(a, np.float64).reshape(-1, 2) for a in arrays[c.key]])
             save_positions_png(maze, points, out / name,
-                               title=f"{maze.name}, {c.algorithm.upper()}: final positions of {c.runs} runs")
+                               title=f"{maze.name} as {band.target}\n{c.algorithm.upper()}: final positions, {c.runs} runs")
             drawn[c.algorithm] = name
     return drawn
 

@@ -77,7 +77,9 @@ def save_positions_png(maze: Maze, positions: np.ndarray, out: str | Path, *, ti
             mesh = ax.pcolormesh(xs, ys, np.ma.masked_equal(counts.T, 0), cmap="viridis",
                                  norm=LogNorm(vmin=1, vmax=counts.max()))
             fig.colorbar(mesh, ax=ax, label="evaluations ending here")
-    draw_maze(ax, maze, title=title)
+    draw_maze(ax, maze)
+    if title:
+        ax.set_title(title, fontsize=9)
     fig.tight_layout()
     fig.savefig(out, dpi=dpi)
     plt.close(fig)
