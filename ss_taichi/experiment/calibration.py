@@ -32,7 +32,7 @@ from ss_taichi.errors import InputError
 from ss_taichi.evo.algorithms import ALGORITHMS
 from ss_taichi.evo.params import apply_overrides
 from ss_taichi.experiment.config import load_experiment
-from ss_taichi.experiment.runner import STOP, run_experiment
+from ss_taichi.experiment.runner import STOP, instance_digest, run_experiment
 from ss_taichi.experiment.store import STORE_NAME, Store
 from ss_taichi.files import atomic_write
 from ss_taichi.maze.astar import shortest_path
@@ -152,6 +152,8 @@ def calibrate(files: Sequence[str | Path], target: str, out: Path, *, stage: str
         atomic_write(toml, _experiment_text(runnable, target, algorithms, runs, seed, overrides).encode())
         exp = load_experiment(toml)
         cells = exp.cells
+        if not run:
+            _refuse_changed(exp.cells, out)
         try:
             if run:
                 run_experiment(exp, out, arch=arch, threads=threads, progress=progress,
@@ -161,6 +163,20 @@ def calibrate(files: Sequence[str | Path], target: str, out: Path, *, stage: str
             raise
     return _write_report(out, mazes, files, geometry, cells, band, stage, runs, algorithms, seed, overrides,
                          pictures)
+
+
+def _refuse_changed(cells, out: Path) -> None:
+    """As the runner does before it runs: refuse a store whose results were computed on another version of a
+    candidate (here read-only, for ``run=False``)."""
+    if not (out / STORE_NAME).exists():
+        return
+    with Store(out) as store:
+        meta = store.meta()
+    for c in cells:
+        recorded = meta.get(f"instance_digest:{c.key}")
+        if recorded is not None and recorded != instance_digest(c):
+            raise InputError(out, "", f"holds results of cell {c.key} run on another version of its maze (the maze "
+                             "file changed); use another --out")
 
 
 def _box(box) -> str:

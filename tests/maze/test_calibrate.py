@@ -242,6 +242,8 @@ def test_an_edited_candidate_is_refused_by_the_store(tmp_path, taichi_cpu, capsy
     err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
     assert len(err) == 1 and "another version of its maze" in err[0]
     assert (tmp_path / "cal" / "calibration.md").read_text() == table   # no table of old runs under the new file
+    assert main([*argv, "--tables-only"]) == 2
+    assert "another version of its maze" in capsys.readouterr().err
 
 
 # ------------------------------------------------------------------------------------------ malformed input
