@@ -170,8 +170,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     args = p.parse_args(argv)
     args.rankers = [r.strip() for r in args.rankers.split(",") if r.strip()]
     unknown = [r for r in args.rankers if r not in RANKERS]
-    if unknown or not args.rankers:
-        p.error(f"--rankers: unknown {unknown}; choose from {', '.join(RANKERS)}")
+    if unknown or not args.rankers or len(set(args.rankers)) < len(args.rankers):
+        p.error(f"--rankers: give distinct names from {', '.join(RANKERS)} (unknown: {unknown})")
     for name in ("seeds", "iterations", "dim", "grid", "emitters", "batch_size", "log_every"):
         if getattr(args, name) < 1:
             p.error(f"--{name.replace('_', '-')} must be positive")
