@@ -16,6 +16,8 @@ Modules (import them directly; this package imports nothing at import time):
 * ``lockstep``: many runs with one batched evaluator call per round; ``parallel``: the same with the runs in worker
   processes.
 * ``generational``: generational NEAT (the soft robots' loop, :mod:`ss_taichi.softbody.search`).
+* ``ribs_surprise``: ``SurpriseRanker``, surprise as a pyribs ranker for CMA-ME (imports pyribs, the ``qd`` extra;
+  docs/ribs.md).
 
 See ``docs/algorithms.md`` and ``docs/architecture.md``.
 """
