@@ -20,7 +20,7 @@ import numpy as np
 
 from ss_taichi.evo.algorithms import MAP_ELITES
 from ss_taichi.evo.map_elites import MapElitesRun, MapElitesSettings
-from ss_taichi.softbody.cppn import ActivationTable, cppn_seed_genome, lattice_inputs
+from ss_taichi.softbody.cppn import cppn_seed_genome
 from ss_taichi.softbody.search import SoftRun, SoftSearchParams, feature_bins, validate_soft
 
 __all__ = ["SoftMapElitesRun", "soft_run", "soft_settings", "descriptors"]
@@ -60,22 +60,7 @@ class SoftMapElitesRun(SoftRun):
         validate_soft(params)
         if params.algorithm not in MAP_ELITES:
             raise ValueError(f"{params.algorithm!r} is not a MAP-Elites algorithm ({', '.join(MAP_ELITES)})")
-        self.params = params
-        self.index = index
-        self.seed_entropy = seed.entropy
-        self.seed_spawn_key = tuple(seed.spawn_key)
-        self.rng = np.random.default_rng(seed)
-        self.activations = ActivationTable()
-        self.generation = 0
-        self.evaluations = 0
-        self.history: list[dict] = []
-        self.behaviours: list[np.ndarray] = []
-        self.features: list[dict] = []
-        self.best_fitness = -np.inf
-        self.best_robot: np.ndarray | None = None
-        self.best_genome: dict | None = None
-        self.best_generation = -1
-        self._inputs = lattice_inputs(params.resolution, params.bias_value)
+        self._start(params, seed, index)
         self.neat = None  # SoftRun.ask hands out ``offspring``
         self.map_elites = MapElitesRun(soft_settings(params), index, self.rng, cppn_seed_genome(),
                                        on_new_genome=self._assign, engine=self.engine)

@@ -225,11 +225,9 @@ class SoftRun:
         if self.neat is not None:
             self.neat.engine = self.engine
 
-    def __init__(self, params: SoftSearchParams, seed: np.random.SeedSequence, index: int = 0) -> None:
-        validate_soft(params)
-        if params.algorithm in MAP_ELITES:
-            raise ValueError(f"{params.algorithm} is run by ss_taichi.softbody.map_elites.SoftMapElitesRun "
-                             "(SoftSearch(..., run_factory=soft_run), as SoftDomain.new_driver builds it)")
+    def _start(self, params: SoftSearchParams, seed: np.random.SeedSequence, index: int) -> None:
+        """The state every soft run starts with (this class and the MAP-Elites run): its stream from ``seed``,
+        counters, records and the champion, none yet."""
         self.params = params
         self.index = index
         self.seed_entropy = seed.entropy
@@ -246,6 +244,13 @@ class SoftRun:
         self.best_genome: dict | None = None
         self.best_generation = -1
         self._inputs = lattice_inputs(params.resolution, params.bias_value)
+
+    def __init__(self, params: SoftSearchParams, seed: np.random.SeedSequence, index: int = 0) -> None:
+        validate_soft(params)
+        if params.algorithm in MAP_ELITES:
+            raise ValueError(f"{params.algorithm} is run by ss_taichi.softbody.map_elites.SoftMapElitesRun "
+                             "(SoftSearch(..., run_factory=soft_run), as SoftDomain.new_driver builds it)")
+        self._start(params, seed, index)
         seed_genome = cppn_seed_genome()
         p = params
         if p.algorithm == "ns-ss":

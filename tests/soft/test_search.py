@@ -10,35 +10,13 @@ import sys
 import numpy as np
 import pytest
 from conftest import REPO
+from soft_fakes import FakeEvaluator, S
 
 from ss_taichi.errors import InputError
 from ss_taichi.evo.generational import GenerationalNEAT, GenerationalParams, soft_neat_params
 from ss_taichi.evo.params import apply_overrides
 from ss_taichi.softbody.cppn import cppn_seed_genome
 from ss_taichi.softbody.search import SOFT_ALGORITHMS, SoftRun, SoftSearch, SoftSearchParams, validate_soft
-
-S = 41
-
-
-class FakeEvaluator:
-    """Deterministic stand-in for the simulator: a trajectory and fitness that depend on the materials."""
-
-    def __init__(self):
-        self.calls = []
-
-    def __call__(self, robots):
-        self.calls.append(len(robots))
-        fit = np.zeros(len(robots))
-        beh = np.zeros((len(robots), 2 * S))
-        t = np.linspace(0, 1, S)
-        for i, r in enumerate(robots):
-            counts = np.bincount(r.ravel(), minlength=5)[1:] / r.size
-            speed = 3 * counts[2] + 2 * counts[3] - counts[0] + 0.5 * counts[1]
-            curve = counts[1] - counts[3]
-            fit[i] = abs(speed) * 10
-            beh[i, 0::2] = speed * 10 * t
-            beh[i, 1::2] = curve * 10 * np.sin(3 * t)
-        return fit, beh
 
 
 def _params(algo, **kw):

@@ -8,34 +8,12 @@ import pickle
 
 import numpy as np
 import pytest
+from soft_fakes import FakeEvaluator
 
 from ss_taichi.errors import InputError
 from ss_taichi.evo import algorithms
 from ss_taichi.softbody.map_elites import SoftMapElitesRun, descriptors, soft_run
 from ss_taichi.softbody.search import SoftRun, SoftSearch, SoftSearchParams, feature_bins, feature_map, validate_soft
-
-S = 41
-
-
-class FakeEvaluator:
-    """Deterministic stand-in for the simulator (as tests/soft/test_search.py's): the materials set the trail."""
-
-    def __init__(self):
-        self.calls = []
-
-    def __call__(self, robots):
-        self.calls.append(len(robots))
-        fit = np.zeros(len(robots))
-        beh = np.zeros((len(robots), 2 * S))
-        t = np.linspace(0, 1, S)
-        for i, r in enumerate(robots):
-            counts = np.bincount(r.ravel(), minlength=5)[1:] / r.size
-            speed = 3 * counts[2] + 2 * counts[3] - counts[0] + 0.5 * counts[1]
-            curve = counts[1] - counts[3]
-            fit[i] = abs(speed) * 10
-            beh[i, 0::2] = speed * 10 * t
-            beh[i, 1::2] = curve * 10 * np.sin(3 * t)
-        return fit, beh
 
 
 def params(algo, **kw):
