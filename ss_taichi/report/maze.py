@@ -71,6 +71,27 @@ def maze_section(store, cells: list[dict], rows: list[dict], out: Path, *, cell:
             "only follows it." + quoted_note + " Table: [efficiency.md](efficiency.md), "
             "[efficiency.csv](efficiency.csv).\n", _md_table(header, table), "![efficiency](efficiency.png)\n"]
 
+    # -- quality diversity (the MAP-Elites cells: archive metrics stored per run) ---------------------------------
+    qd_cells = [(inst, s, [r["metrics"] for r in rr if "qd_score" in r["metrics"]])
+                for inst, s, rr in _with_runs(instances, series, by)]
+    qd_cells = [(inst, s, m) for inst, s, m in qd_cells if m]
+    if qd_cells:
+        head = ["maze", "algorithm", "runs", "QD score", "coverage (% of cells)", "elites"]
+        table, csv_rows = [], []
+        for inst, s, m in qd_cells:
+            score, cover, elites = (mean_with_ci([x[key] for x in m]) for key in ("qd_score", "coverage", "elites"))
+            table.append([inst, s.name, len(m), _fmt(*score), _fmt(cover[0] * 100, cover[1] * 100, k=False),
+                          _fmt(*elites, k=False)])
+            csv_rows.append([inst, s.algorithm, s.variant, len(m), *score, *cover, *elites])
+        _write_csv(out / "quality_diversity.csv", ["maze", "algorithm", "variant", "runs", "qd_score", "ci95_qd_score",
+                                                   "coverage", "ci95_coverage", "elites", "ci95_elites"], csv_rows)
+        (out / "quality_diversity.md").write_text(_md_table(head, table))
+        sec += ["### Quality diversity (MAP-Elites)\n",
+                "The archive of each MAP-Elites run when it ended (at its first solution, or at the budget): QD "
+                "score (the sum of the elites' objectives), coverage and elites, mean ± 95 % CI over the runs "
+                "(docs/algorithms.md decisions 34-41). [quality_diversity.md](quality_diversity.md), "
+                "[quality_diversity.csv](quality_diversity.csv).\n", _md_table(head, table)]
+
     # -- robustness ------------------------------------------------------------------------------------------
     _robustness_figure(out / "robustness.png", instances, series, by, budgets)
     sec += ["### Robustness\n", "Successes (runs that found the goal) within a number of evaluations (Fig. 4.6).\n",

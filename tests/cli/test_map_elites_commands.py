@@ -86,6 +86,17 @@ def test_an_experiment_file_runs_map_elites_and_stores_its_qd_metrics(taichi_cpu
             assert 0 < metrics["coverage"] <= 1 and metrics["elites"] <= 100
             np.testing.assert_array_equal(store.array(cell.key, row["run_index"], "positions"),
                                           positions[f"run_{row['run_index']:03d}"])
+        coverage = [json.loads(r["metrics"])["coverage"] if isinstance(r["metrics"], str) else r["metrics"]["coverage"]
+                    for r in rows]
+    # the report tables the archives' metrics of the MAP-Elites cells: the ns-me row is the mean of its two runs
+    from ss_taichi.report import main as report_main
+
+    assert report_main([str(tmp_path / "exp"), "--out", str(tmp_path / "rep"), "--no-heatmaps"]) == 0
+    table = (tmp_path / "rep" / "quality_diversity.md").read_text().splitlines()
+    assert table[0].startswith("| maze | algorithm | runs | QD score | coverage")
+    ns_me = next(line.split(" | ") for line in table if "| ns-me |" in line)
+    assert ns_me[2] == "2" and ns_me[4].startswith(f"{np.mean(coverage) * 100:.1f} ± ")
+    assert "### Quality diversity (MAP-Elites)" in (tmp_path / "rep" / "index.md").read_text()
 
 
 def test_without_pyribs_map_elites_is_one_line_naming_the_extra_and_exit_code_2(monkeypatch, tmp_path, capsys):
