@@ -14,6 +14,8 @@ from dataclasses import dataclass
 from ss_taichi.evo import (
     neat,
     neat_compiled,
+    novelty,
+    novelty_compiled,
     nsga2,
     nsga2_compiled,
     population,
@@ -34,7 +36,8 @@ class Engine:
     (:func:`~ss_taichi.evo.speciation.first_match_many`), ``crowding_by_front(F, rank)`` and
     ``crowded_fitness(rank, crowding)`` (:mod:`ss_taichi.evo.nsga2`) and ``refresh_species_averages(run)``
     (:meth:`~ss_taichi.evo.speciation.Speciation.refresh_species_averages`), the last three for species breeding
-    under NSGA-II."""
+    under NSGA-II, and ``knn_means_many(queries, refs, k, metric)`` (:func:`~ss_taichi.evo.novelty.knn_means_many`:
+    the novelty scores of every run of a re-scoring)."""
 
     name: str
     crossover: Callable
@@ -45,16 +48,17 @@ class Engine:
     crowding_by_front: Callable
     crowded_fitness: Callable
     refresh_species_averages: Callable
+    knn_means_many: Callable
 
 
 ENGINES = {
     "compiled": Engine("compiled", neat_compiled.crossover, neat_compiled.mutate, speciation_compiled.respeciate,
                        population_compiled.worst_slot, speciation_compiled.first_match_many,
                        nsga2_compiled.crowding_by_front, nsga2_compiled.crowded_fitness,
-                       speciation_compiled.refresh_species_averages),
+                       speciation_compiled.refresh_species_averages, novelty_compiled.knn_means_many),
     "reference": Engine("reference", neat.crossover, neat.mutate, Speciation.respeciate, population.worst_slot,
                         first_match_many, nsga2.crowding_by_front, nsga2.crowded_fitness,
-                        Speciation.refresh_species_averages),
+                        Speciation.refresh_species_averages, novelty.knn_means_many),
 }
 ENGINE_NAMES = tuple(ENGINES)
 

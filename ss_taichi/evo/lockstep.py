@@ -134,6 +134,7 @@ class LockstepRuns:
         indices = list(range(n_runs)) if run_indices is None else [int(i) for i in run_indices]
         self.root_seed = int(root_seed)
         self.scorer = build_scorer(self.params)
+        self.scorer.use_engine(ENGINES[engine])
         self.runs = [SteadyStateRun(self.params, self.scorer, i,
                                     np.random.SeedSequence(self.root_seed, spawn_key=(i,)), layout,
                                     engine=engine)
@@ -151,6 +152,7 @@ class LockstepRuns:
         (:data:`~ss_taichi.evo.engines.ENGINES`; the same decisions)."""
         for run in self.runs:
             run.engine = ENGINES[name].name
+        self.scorer.use_engine(ENGINES[name])
 
     # --------------------------------------------------------------------------------------- helpers
     def _stack(self) -> None:

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["METRICS", "squared_distances", "pairwise_distance", "trajectory_distance", "knn_mean", "ArchiveParams", "NoveltyArchive"]
+__all__ = ["METRICS", "squared_distances", "pairwise_distance", "trajectory_distance", "knn_mean", "knn_means_many", "KD_TREE_ABOVE", "ArchiveParams", "NoveltyArchive"]
 
 #: ``euclidean`` (thesis §4.1.2) or ``mean_abs`` = (|dx| + |dy|) / 2, the original code's metric (§5);
 #: ``trajectory`` = thesis Eq. 4.1 for soft robots: behaviours are flattened ``(S, 2)`` ground-plane trajectories
@@ -95,6 +95,11 @@ def trajectory_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.sqrt(dx * dx + dy * dy).sum(axis=2)
 
 
+#: :func:`knn_mean` answers with a k-d tree (the ``k`` nearest in increasing order) when ``queries x refs`` exceeds
+#: this, else from the dense distance matrix (summed in ``np.partition``'s order).
+KD_TREE_ABOVE = 20000
+
+
 def knn_mean(queries: np.ndarray, refs: np.ndarray, k: int, metric: str = "euclidean") -> np.ndarray:
     """Mean distance of each query to its ``k`` nearest references (all of them if fewer than ``k``).
 
@@ -110,11 +115,13 @@ def knn_mean(queries: np.ndarray, refs: np.ndarray, k: int, metric: str = "eucli
     if m == 0 or q == 0:
         return np.zeros(q)
     kk = min(k, m)
-    if q * m <= 20000 or metric not in ("euclidean", "mean_abs"):
+    if q * m <= KD_TREE_ABOVE or metric not in ("euclidean", "mean_abs"):
         d = pairwise_distance(queries, refs, metric)
         if kk < m:
             d = np.partition(d, kk - 1, axis=1)[:, :kk]
-        return d.mean(axis=1)
+        # summed in increasing order, as the k-d tree returns them: np.partition's order depends on the CPU's SIMD
+        # (AVX2 or AVX-512), and so would the sum's last bit
+        return np.sort(d, axis=1).mean(axis=1)
     # Larger problems: a k-d tree (Minkowski p=2, or p=1 halved for the mean absolute difference).
     p = 2 if metric == "euclidean" else 1
     d, _ = cKDTree(refs).query(queries, k=kk, p=p)
@@ -122,6 +129,51 @@ def knn_mean(queries: np.ndarray, refs: np.ndarray, k: int, metric: str = "eucli
     if metric == "mean_abs":
         d = d / refs.shape[1]
     return d.mean(axis=1)
+
+
+def knn_means_many(queries: list[np.ndarray], refs: list[np.ndarray], k: int,
+                   metric: str = "euclidean") -> list[np.ndarray]:
+    """:func:`knn_mean` of several runs: ``queries[j]`` ``(q_j, d)`` against ``refs[j]`` ``(m_j, d)``; returns the
+    ``(q_j,)`` means, bit for bit those of :func:`knn_mean` (the reference engine's novelty scores;
+    :mod:`ss_taichi.evo.novelty_compiled` is the compiled twin).
+
+    One 2-D query per run (a newborn's novelty): one padded ``(R, M)`` distance matrix and one partition for all
+    runs, instead of a call per run.
+    """
+    if (len(queries) > 1 and all(len(q) == 1 for q in queries) and metric in ("euclidean", "mean_abs")
+            and {q.shape[1] for q in queries} | {r.shape[1] for r in refs} == {2}):
+        return _knn_means_singles(queries, refs, k, metric)
+    return [knn_mean(q, r, k, metric) for q, r in zip(queries, refs)]
+
+
+def _knn_means_singles(queries: list[np.ndarray], refs: list[np.ndarray], k: int, metric: str) -> list[np.ndarray]:
+    """:func:`knn_means_many` for ``(1, 2)`` queries: the runs' references padded with ``inf`` to ``(R, M, 2)``."""
+    n_runs, width = len(refs), max(len(r) for r in refs)
+    if width == 0:
+        return [np.zeros(1) for _ in refs]
+    padded = np.full((n_runs, width, refs[0].shape[1]), np.inf)
+    for j, r in enumerate(refs):
+        padded[j, : len(r)] = r
+    q = np.concatenate(queries).astype(np.float64, copy=False)
+    with np.errstate(invalid="ignore"):
+        if metric == "euclidean":  # dx*dx + dy*dy: squared_distances' operations, batched
+            d = padded[:, :, 0] - q[:, 0:1]
+            d *= d
+            dy = padded[:, :, 1] - q[:, 1:2]
+            dy *= dy
+            d += dy
+            np.sqrt(d, out=d)
+        else:
+            d = np.abs(padded - q[:, None, :]).mean(axis=2)
+    kk = min(k, width)
+    # the kk smallest in increasing order (knn_mean's order on any CPU; np.partition's own order depends on its SIMD)
+    part = np.sort(np.partition(d, kk - 1, axis=1)[:, :kk], axis=1)
+    means = part.sum(axis=1) / kk
+    out = list(means[:, None])
+    for j, r in enumerate(refs):
+        if len(r) < kk:  # fewer references than kk: padding among the kk nearest; the run's own call
+            out[j] = knn_mean(queries[j], r, k, metric)
+    return out
 
 
 @dataclass(frozen=True)

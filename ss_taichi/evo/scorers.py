@@ -39,6 +39,7 @@ from ss_taichi.evo.novelty import (
     ArchiveParams,
     NoveltyArchive,
     knn_mean,
+    knn_means_many,
 )
 from ss_taichi.evo.surprise import (
     HEATMAP_CELL,
@@ -141,6 +142,18 @@ class Scorer(ABC):
         """Scalar per-run statistics for the per-generation log (e.g. archive size)."""
         return {}
 
+    #: the novelty k-nearest-neighbour means of a batch of runs: :func:`~ss_taichi.evo.novelty.knn_means_many`, or
+    #: an engine's twin (:meth:`use_engine`; the same scores, bit for bit)
+    knn_means_many = staticmethod(knn_means_many)
+
+    def use_engine(self, engine) -> None:
+        """Compute the scores' batched hot loops with ``engine`` (an :class:`~ss_taichi.evo.engines.Engine`) from
+        now on, and so do the scorers this one is made of."""
+        self.knn_means_many = engine.knn_means_many
+        for part in vars(self).values():
+            if isinstance(part, Scorer):
+                part.use_engine(engine)
+
 
 class ObjectiveScorer(Scorer):
     """Objective search (OS, thesis §4.1.2): fitness ``max(quality + offset, floor)``.
@@ -208,43 +221,11 @@ class NoveltyScorer(Scorer):
         return None
 
     def score(self, states, batches, rngs, *, rescore):
-        metric = self.archive_params.metric
-        if batches and all(len(b.slots) == 1 for b in batches):
-            return self._score_singles(states, batches, metric)
-        out = []
+        refs = []
         for st, b in zip(states, batches):
             pop = b.population[np.isfinite(b.population[:, 0])]
-            refs = np.concatenate([st.archive.points, pop]) if st.archive.size else pop
-            out.append(knn_mean(b.behaviour, refs, self.k, metric))
-        return out
-
-    def _score_singles(self, states, batches, metric):
-        """One query per run, all runs at once: a padded ``(R, M)`` distance matrix and one partition."""
-        r = len(batches)
-        width = max(st.archive.size + len(b.population) for st, b in zip(states, batches))
-        refs = np.full((r, width, 2), np.inf)
-        for j, (st, b) in enumerate(zip(states, batches)):
-            a = st.archive.size
-            refs[j, :a] = st.archive.points
-            refs[j, a: a + len(b.population)] = b.population
-        q = np.concatenate([b.behaviour for b in batches])
-        with np.errstate(invalid="ignore"):
-            if metric == "euclidean":  # dx*dx + dy*dy: the same operations as (|diff|**2).sum(axis=2), faster
-                d = refs[:, :, 0] - q[:, 0:1]
-                d *= d
-                dy = refs[:, :, 1] - q[:, 1:2]
-                dy *= dy
-                d += dy
-                np.sqrt(d, out=d)
-            else:
-                d = np.abs(refs - q[:, None, :]).mean(axis=2)
-        d[np.isnan(d)] = np.inf
-        finite = np.isfinite(d).sum(axis=1)
-        k = min(self.k, width)
-        part = np.partition(d, k - 1, axis=1)[:, :k]
-        kk = np.minimum(k, finite)
-        part[np.arange(k)[None, :] >= kk[:, None]] = 0.0
-        return list((part.sum(axis=1) / np.maximum(kk, 1))[:, None])
+            refs.append(np.concatenate([st.archive.points, pop]) if st.archive.size else pop)
+        return self.knn_means_many([b.behaviour for b in batches], refs, self.k, self.archive_params.metric)
 
     def stats(self, state):
         return {"archive_size": float(state.archive.size), "archive_threshold": state.archive.threshold}
@@ -420,7 +401,7 @@ class SurpriseScorer(Scorer):
         n = min(self.n, d.shape[1])
         if n < d.shape[1]:
             d = np.partition(d, n - 1, axis=1)[:, :n]
-        return list(d.mean(axis=1)[:, None])
+        return list(np.sort(d, axis=1).mean(axis=1)[:, None])  # increasing: knn_mean's order, on any CPU
 
     def stats(self, state):
         return {"surprise_generations": float(state.generations)}
