@@ -14,7 +14,15 @@ from pathlib import Path
 
 import numba
 
-from ss_taichi.evo import neat_compiled, nsga2_compiled, numpy_sums, pcg64, population_compiled, speciation_compiled
+from ss_taichi.evo import (
+    neat_compiled,
+    novelty_compiled,
+    nsga2_compiled,
+    numpy_sums,
+    pcg64,
+    population_compiled,
+    speciation_compiled,
+)
 from ss_taichi.evo.engines import get_engine
 from ss_taichi.evo.lockstep import LockstepRuns, WeightHashEvaluator
 from ss_taichi.evo.params import SteadyStateParams
@@ -23,7 +31,8 @@ __all__ = ["COMPILED_MODULES", "EngineWarmUp", "cache_is_warm", "compile_engine"
 
 
 #: The modules whose Numba functions the compiled engine uses (their on-disk cache is what a warm-up fills).
-COMPILED_MODULES = (neat_compiled, pcg64, numpy_sums, speciation_compiled, population_compiled, nsga2_compiled)
+COMPILED_MODULES = (neat_compiled, pcg64, numpy_sums, speciation_compiled, population_compiled, nsga2_compiled,
+                    novelty_compiled)
 
 
 def _compiled_functions() -> list:
