@@ -1,4 +1,4 @@
-"""``python -m ss_taichi.run mazes path|generate|show|select|tournament|calibrate``: maze utilities."""
+"""``python -m ss_taichi.run mazes path|generate|show|select|tournament|calibrate|variants``: maze utilities."""
 
 from __future__ import annotations
 
@@ -119,6 +119,22 @@ def add_parser(subparsers) -> None:
     add_arch_flag(cal)
     cal.set_defaults(func=_calibrate)
 
+    var = sub.add_parser("variants", help="random variants of a maze design (dead-end pockets, walls moved "
+                         "sideways, lengthened or shortened) that pass a calibration band's geometry checks")
+    var.add_argument("base", metavar="BASE", help="the design: an authored maze name or a maze file")
+    var.add_argument("--as", dest="target", required=True, metavar="MAZE",
+                     help="the maze the variants are candidates for: very_hard or extremely_hard (its A* band)")
+    var.add_argument("--count", type=int, default=10, help="variants to write (default 10)")
+    var.add_argument("--seed", type=seed_value, default=2026, help="root seed (default 2026)")
+    var.add_argument("--edits", type=parse_int_range, default=(1, 3), metavar="LOW-HIGH",
+                     help="edits per variant (default 1-3)")
+    var.add_argument("--operators", default="pocket,shift,stretch",
+                     help="comma-separated edits to draw from (default pocket,shift,stretch)")
+    var.add_argument("--out", type=Path, required=True, help="output folder (the variants' files, variants.json "
+                     "and variants.csv); screen them with mazes calibrate")
+    var.add_argument("--png", action="store_true", help="also draw each variant with its A* path")
+    var.set_defaults(func=_variants)
+
     show = sub.add_parser("show", help="draw a maze (with its A* path) as PNG")
     show.add_argument("maze", metavar="MAZE", help="maze name or file")
     show.add_argument("--out", type=Path, required=True, help="PNG file to write")
@@ -175,6 +191,58 @@ def _generate(args: argparse.Namespace) -> int:
         {"generator": "recursive-division", "seed": args.seed, "subdivisions": list(args.subdivisions),
          "cell": args.cell, "mazes": rows}, indent=1) + "\n")
     print(f"wrote {len(rows)} mazes and index.csv/index.json to {args.out}")
+    return 0
+
+
+def _variants(args: argparse.Namespace) -> int:
+    from ss_taichi.maze.calibration import BANDS  # noqa: PLC0415  (NumPy import cost)
+    from ss_taichi.maze.instances import resolve_maze  # noqa: PLC0415  (NumPy import cost)
+    from ss_taichi.maze.variants import VariantParams, make_variants  # noqa: PLC0415  (NumPy import cost)
+
+    if args.target not in BANDS:
+        raise InputError("--as", "", f"expected one of {', '.join(BANDS)}, got {args.target!r}")
+    if args.count < 1:
+        raise InputError("--count", "", f"expected a positive integer, got {args.count}")
+    operators = tuple(o.strip() for o in args.operators.split(",") if o.strip())
+    try:
+        params = VariantParams(edits=tuple(args.edits), operators=operators)
+    except ValueError as error:
+        raise InputError("--operators" if "operators" in str(error) else "--edits", "", str(error)) from None
+    base = resolve_maze(args.base, "BASE")
+    check_output_dir(args.out, "--out")
+    band = BANDS[args.target]
+    variants, drawn = make_variants(base, args.count, args.seed, band, params)
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for v in variants:
+        file = args.out / f"{v.maze.name}.txt"
+        edits = "; ".join(", ".join(f"{k} {val}" for k, val in e.items()) for e in v.edits)
+        v.maze.save(file, comment=(f"ss_taichi variant {v.maze.name} of {base.name} ({base.source}), seed {args.seed}"
+                                   f", for {args.target}: A* {v.geometry['astar']:g}\nedits: {edits}"))
+        if args.png:
+            from ss_taichi.maze.astar import shortest_path  # noqa: PLC0415  (NumPy import cost)
+            from ss_taichi.maze.plot import save_maze_png  # noqa: PLC0415  (matplotlib import cost)
+
+            save_maze_png(v.maze, file.with_suffix(".png"), path=shortest_path(v.maze).path,
+                          title=f"{v.maze.name}: A* {v.geometry['astar']:g}")
+        rows.append({"name": v.maze.name, "file": file.name, "walls": v.maze.n_walls, "astar": v.geometry["astar"],
+                     "travel_length": v.geometry["travel_length"], "edits": v.edits})
+    (args.out / "variants.json").write_text(json.dumps(
+        {"base": base.name, "base_source": str(base.source), "target": args.target, "seed": args.seed,
+         "astar_range": list(band.astar_range), "edits": list(params.edits), "operators": list(params.operators),
+         "candidates_drawn": drawn, "variants": rows}, indent=1) + "\n")
+    with open(args.out / "variants.csv", "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=["name", "file", "walls", "astar", "travel_length", "edits"])
+        writer.writeheader()
+        writer.writerows({**r, "edits": json.dumps(r["edits"])} for r in rows)
+    low, high = band.astar_range
+    if not variants:
+        print(f"no variant of {base.name} passed the {args.target} geometry checks (A* {low:g}-{high:g}) in {drawn} "
+              "candidates; try more --edits or other --operators", file=sys.stderr)
+        return 1
+    print(f"wrote {len(variants)} variants of {base.name} (A* {low:g}-{high:g}, {drawn} candidates drawn) to "
+          f"{args.out}; screen them with: python -m ss_taichi.run mazes calibrate {args.out}/*.txt --as "
+          f"{args.target} --out DIR")
     return 0
 
 
