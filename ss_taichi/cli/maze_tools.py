@@ -221,7 +221,7 @@ def _variants(args: argparse.Namespace) -> int:
                                    f", for {args.target}: A* {v.geometry['astar']:g}\nedits: {edits}"))
         if args.png:
             from ss_taichi.maze.astar import shortest_path  # noqa: PLC0415  (NumPy import cost)
-            from ss_taichi.maze.plot import save_maze_png  # noqa: PLC0415  (matplotlib import cost)
+            from ss_taichi.maze.plot import save_maze_png  # noqa: PLC0415  (NumPy import cost)
 
             save_maze_png(v.maze, file.with_suffix(".png"), path=shortest_path(v.maze).path,
                           title=f"{v.maze.name}: A* {v.geometry['astar']:g}")
