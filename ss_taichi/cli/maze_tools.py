@@ -217,7 +217,7 @@ def _variants(args: argparse.Namespace) -> int:
     for v in variants:
         file = args.out / f"{v.maze.name}.txt"
         edits = "; ".join(", ".join(f"{k} {val}" for k, val in e.items()) for e in v.edits)
-        v.maze.save(file, comment=(f"ss_taichi variant {v.maze.name} of {base.name} ({base.source}), seed {args.seed}"
+        v.maze.save(file, comment=(f"ss_taichi variant {v.maze.name} of {args.base}, seed {args.seed}"
                                    f", for {args.target}: A* {v.geometry['astar']:g}\nedits: {edits}"))
         if args.png:
             from ss_taichi.maze.astar import shortest_path  # noqa: PLC0415  (NumPy import cost)
@@ -228,7 +228,7 @@ def _variants(args: argparse.Namespace) -> int:
         rows.append({"name": v.maze.name, "file": file.name, "walls": v.maze.n_walls, "astar": v.geometry["astar"],
                      "travel_length": v.geometry["travel_length"], "edits": v.edits})
     (args.out / "variants.json").write_text(json.dumps(
-        {"base": base.name, "base_source": str(base.source), "target": args.target, "seed": args.seed,
+        {"base": base.name, "base_argument": str(args.base), "target": args.target, "seed": args.seed,
          "astar_range": list(band.astar_range), "edits": list(params.edits), "operators": list(params.operators),
          "candidates_drawn": drawn, "variants": rows}, indent=1) + "\n")
     with open(args.out / "variants.csv", "w", newline="") as handle:
