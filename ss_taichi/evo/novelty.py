@@ -95,8 +95,8 @@ def trajectory_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.sqrt(dx * dx + dy * dy).sum(axis=2)
 
 
-#: :func:`knn_mean` answers with a k-d tree (the ``k`` nearest in increasing order) when ``queries x refs`` exceeds
-#: this, else from the dense distance matrix (summed in ``np.partition``'s order).
+#: :func:`knn_mean` answers with a k-d tree when ``queries x refs`` exceeds this, else from the dense distance matrix;
+#: both sum the ``k`` nearest in increasing order.
 KD_TREE_ABOVE = 20000
 
 
