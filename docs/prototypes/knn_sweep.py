@@ -1,5 +1,5 @@
-"""The compiled novelty scores (evo/novelty_compiled.py) against the reference (one SciPy k-d tree per run), on
-maze-like behaviours: 50 runs x 250 end points bunched at a few traps, against population and archive, k = 15.
+"""The compiled novelty scores (evo/novelty_compiled.py; a grid since the fourth pass) against the reference (one
+SciPy k-d tree per run), on maze-like behaviours: 50 runs x 250 end points bunched at a few traps, against population and archive, k = 15.
 
     python docs/prototypes/knn_sweep.py [--runs 50] [--repeats 5]
 

@@ -63,7 +63,7 @@ def test_the_reference_sums_the_k_nearest_in_increasing_order():
         assert np.array_equal(np.concatenate(knn_means_many(list(q[:, None, :]), [r, r, r], 15)), want)
 
 
-def test_the_sweep_finds_the_k_nearest_when_references_are_fewer_or_far_apart():
+def test_the_grid_finds_the_k_nearest_when_references_are_fewer_or_far_apart():
     rng = np.random.default_rng(9)
     queries = rng.uniform(0, 1, (300, 2))
     refs = [np.concatenate([queries, [[1e6, -1e6]]]), queries[:5]]  # an outlier; fewer references than k
@@ -89,10 +89,35 @@ def test_other_metrics_and_dimensions_take_the_reference():
     assert novelty_compiled.knn_means_many([np.zeros((0, 2))], [r], 15)[0].shape == (0,)
 
 
-def test_a_few_queries_scan_and_many_sweep_to_the_same_means():
+def test_a_few_queries_scan_and_many_use_the_grid_to_the_same_means():
     rng = np.random.default_rng(11)
     refs = _maze_like(rng, 400)
     many = refs[:novelty_compiled.BRUTE_FORCE_QUERIES + 1]
-    swept = novelty_compiled.knn_means_many([many], [refs], 15)[0]
+    gridded = novelty_compiled.knn_means_many([many], [refs], 15)[0]
     scanned = np.concatenate(novelty_compiled.knn_means_many([q[None] for q in many], [refs] * len(many), 15))
-    assert np.array_equal(swept, scanned) and np.array_equal(swept, knn_mean(many, refs, 15))
+    assert np.array_equal(gridded, scanned) and np.array_equal(gridded, knn_mean(many, refs, 15))
+
+
+@pytest.mark.parametrize("shape", ["vertical wall", "horizontal wall", "one point", "queries outside", "thin strip"])
+def test_the_grid_is_exact_on_degenerate_layouts(shape):
+    """End points pressed against one wall (one coordinate shared), all at one point, a strip one cell wide, and
+    queries outside the references' box: the grid's cells and ring bounds must still find the k nearest."""
+    rng = np.random.default_rng(len(shape))
+    n = 400
+    refs = rng.uniform(0.0, 200.0, (n, 2))
+    queries = refs[:250].copy()
+    if shape == "vertical wall":
+        refs[:, 0] = 37.25
+    elif shape == "horizontal wall":
+        refs[:, 1] = 3.5
+    elif shape == "one point":
+        refs[:] = (10.0, 20.0)
+    elif shape == "thin strip":
+        refs[:, 1] = 50.0 + 1e-9 * rng.random(n)
+    else:
+        queries = rng.uniform(-500.0, 700.0, (250, 2))
+    if shape != "queries outside":
+        queries = np.concatenate([refs[:200], rng.uniform(-50.0, 250.0, (50, 2))])
+    for k in (1, 15, n):
+        got = novelty_compiled.knn_means_many([queries], [refs], k)[0]
+        assert np.array_equal(got, knn_mean(queries, refs, k)), f"k = {k}"
