@@ -22,7 +22,7 @@ from ss_taichi.evo import (
     population_compiled,
     speciation_compiled,
 )
-from ss_taichi.evo.speciation import Speciation, first_match_many
+from ss_taichi.evo.speciation import Speciation, first_match_many, pick_parents
 
 __all__ = ["Engine", "ENGINES", "ENGINE_NAMES", "get_engine"]
 
@@ -37,7 +37,8 @@ class Engine:
     ``crowded_fitness(rank, crowding)`` (:mod:`ss_taichi.evo.nsga2`) and ``refresh_species_averages(run)``
     (:meth:`~ss_taichi.evo.speciation.Speciation.refresh_species_averages`), the last three for species breeding
     under NSGA-II, and ``knn_means_many(queries, refs, k, metric)`` (:func:`~ss_taichi.evo.novelty.knn_means_many`:
-    the novelty scores of every run of a re-scoring)."""
+    the novelty scores of every run of a re-scoring), and ``pick_parents(members, fitness, rng, params)``
+    (:func:`~ss_taichi.evo.speciation.pick_parents`: the ranking and the parents of an in-species birth)."""
 
     name: str
     crossover: Callable
@@ -49,16 +50,18 @@ class Engine:
     crowded_fitness: Callable
     refresh_species_averages: Callable
     knn_means_many: Callable
+    pick_parents: Callable
 
 
 ENGINES = {
     "compiled": Engine("compiled", neat_compiled.crossover, neat_compiled.mutate, speciation_compiled.respeciate,
                        population_compiled.worst_slot, speciation_compiled.first_match_many,
                        nsga2_compiled.crowding_by_front, nsga2_compiled.crowded_fitness,
-                       speciation_compiled.refresh_species_averages, novelty_compiled.knn_means_many),
+                       speciation_compiled.refresh_species_averages, novelty_compiled.knn_means_many,
+                       speciation_compiled.pick_parents),
     "reference": Engine("reference", neat.crossover, neat.mutate, Speciation.respeciate, population.worst_slot,
                         first_match_many, nsga2.crowding_by_front, nsga2.crowded_fitness,
-                        Speciation.refresh_species_averages, novelty.knn_means_many),
+                        Speciation.refresh_species_averages, novelty.knn_means_many, pick_parents),
 }
 ENGINE_NAMES = tuple(ENGINES)
 

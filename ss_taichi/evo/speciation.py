@@ -21,7 +21,12 @@ if TYPE_CHECKING:  # pragma: no cover
     from ss_taichi.evo.neat import Genome
     from ss_taichi.evo.steady_state import SteadyStateRun
 
-__all__ = ["Species", "Speciation", "batchable_newborns", "first_match_many"]
+__all__ = ["Species", "Speciation", "batchable_newborns", "first_match_many", "rank_members", "pick_parents",
+           "MUTATE_ONLY", "MATE", "MATE_OTHER_SPECIES"]
+
+#: what :func:`pick_parents` chose: mutate ``mom``; cross ``mom`` with ``dad`` of the same species; cross ``mom`` with
+#: another species' representative (the caller draws it: a normal variate, rarely needed)
+MUTATE_ONLY, MATE, MATE_OTHER_SPECIES = 0, 1, 2
 
 
 @dataclass(eq=False)
@@ -188,11 +193,42 @@ class Speciation:
 
     def rank_species(self, sp: Species) -> np.ndarray:
         """``Species::rank``: sort the member list in place, fittest first (this also makes the fittest member
-        the representative, ``first()``). Stable, so ties keep list order (the C++ ``std::sort`` is unstable)."""
-        members = np.asarray(sp.members, np.int64)
-        ranked = members[np.argsort(-self.fitness[members], kind="stable")]
+        the representative, ``first()``); :func:`rank_members`."""
+        ranked = rank_members(sp.members, self.fitness)
         sp.members = ranked.tolist()
         return ranked
+
+
+def rank_members(members, fitness: np.ndarray) -> np.ndarray:
+    """``Species::rank`` of the slots ``members`` (a sequence of ints): ``(n,)`` int64, fittest first. Stable, so
+    ties keep list order (the C++ ``std::sort`` is unstable)."""
+    members = np.asarray(members, np.int64)
+    return members[np.argsort(-fitness[members], kind="stable")]
+
+
+def pick_parents(members, fitness: np.ndarray, rng: np.random.Generator, p) -> tuple[np.ndarray, int, int, int, bool]:
+    """The choices of ``Species::reproduce_one`` (maze-domain.md §7.4) before any operator runs, in its order of
+    random draws: rank the species (:func:`rank_members`), take the pool of the top ``survival_thresh``, then mutation
+    only (always when the pool is one organism), or a mother from the pool and, unless ``interspecies_mate_rate``
+    says another species, a father from the pool and averaging unless ``mate_multipoint_prob``.
+
+    Args:
+        members: the species' slots in list order; fitness: ``(C,)`` by slot; p: the run's ``NeatParams``.
+
+    Returns:
+        ``(ranked, kind, mom, dad, average)``: ``(n,)`` the ranked slots; :data:`MUTATE_ONLY` (``mom``),
+        :data:`MATE` (``mom``, ``dad``, ``average``) or :data:`MATE_OTHER_SPECIES` (``mom``; the caller draws the
+        other species and then ``average``); ``dad = -1`` and ``average = False`` where they are not chosen here.
+    """
+    ranked = rank_members(members, fitness)
+    pool = math.floor((len(ranked) - 1) * p.survival_thresh)
+    if pool == 0 or rng.random() < p.mutate_only_prob:
+        return ranked, MUTATE_ONLY, int(ranked[rng.integers(0, pool + 1)]), -1, False
+    mom = int(ranked[rng.integers(0, pool + 1)])
+    if rng.random() > p.interspecies_mate_rate:
+        dad = int(ranked[rng.integers(0, pool + 1)])
+        return ranked, MATE, mom, dad, not (rng.random() < p.mate_multipoint_prob)
+    return ranked, MATE_OTHER_SPECIES, mom, -1, False
 
 
 

@@ -18,14 +18,17 @@ cases take the reference.
 from __future__ import annotations
 
 import itertools
+import math
 
 import numba
 import numpy as np
 
+from ss_taichi.evo.nsga2_compiled import _stable_order
 from ss_taichi.evo.numpy_sums import pairwise_sum
-from ss_taichi.evo.speciation import Speciation, batchable_newborns
+from ss_taichi.evo.pcg64 import integers, next_double, stream_state
+from ss_taichi.evo.speciation import MATE, MATE_OTHER_SPECIES, MUTATE_ONLY, Speciation, batchable_newborns
 
-__all__ = ["first_match_many", "respeciate", "refresh_species_averages"]
+__all__ = ["first_match_many", "pick_parents", "respeciate", "refresh_species_averages"]
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -355,3 +358,35 @@ def refresh_species_averages(run) -> None:
     _averages(run.fitness, members, counts, out)
     for sp, average in zip(species, out.tolist()):
         sp.average = average
+
+
+@_jit
+def _pick_parents_kernel(members, fitness, words, buffer, survival_thresh, mutate_only_prob, interspecies_mate_rate,
+                         mate_multipoint_prob):
+    """:func:`~ss_taichi.evo.speciation.pick_parents` on ``(n,)`` int64 ``members``, drawing from the run's stream
+    (``words``, ``buffer``: :class:`~ss_taichi.evo.pcg64.StreamState`): a stable sort of minus the fitness (the
+    permutation of NumPy's stable argsort), then the reference's draws in its order."""
+    n = members.shape[0]
+    keys = np.empty(n)
+    for i in range(n):
+        keys[i] = -fitness[members[i]]
+    order = np.empty(n, np.int64)
+    _stable_order(keys, n, order)
+    ranked = members[order]
+    pool = math.floor((n - 1) * survival_thresh)
+    if pool == 0 or next_double(words) < mutate_only_prob:
+        return ranked, MUTATE_ONLY, ranked[integers(words, buffer, 0, pool + 1)], -1, False
+    mom = ranked[integers(words, buffer, 0, pool + 1)]
+    if next_double(words) > interspecies_mate_rate:
+        dad = ranked[integers(words, buffer, 0, pool + 1)]
+        return ranked, MATE, mom, dad, not (next_double(words) < mate_multipoint_prob)
+    return ranked, MATE_OTHER_SPECIES, mom, -1, False
+
+
+def pick_parents(members, fitness: np.ndarray, rng: np.random.Generator, p) -> tuple[np.ndarray, int, int, int, bool]:
+    """:func:`~ss_taichi.evo.speciation.pick_parents`, compiled: the same choices from the same draws."""
+    st = stream_state(rng)
+    ranked, kind, mom, dad, average = _pick_parents_kernel(
+        np.asarray(members, np.int64), fitness, st.words, st.buffer, float(p.survival_thresh),
+        float(p.mutate_only_prob), float(p.interspecies_mate_rate), float(p.mate_multipoint_prob))
+    return ranked, int(kind), int(mom), int(dad), bool(average)

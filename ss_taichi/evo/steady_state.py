@@ -14,7 +14,6 @@ The run is three concepts in three modules: the population store (:mod:`ss_taich
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,7 +25,7 @@ from ss_taichi.evo.params import SteadyStateParams
 from ss_taichi.evo.population import PopulationStore
 from ss_taichi.evo.replacement import ReplacementPolicy, SpeciesReplacement
 from ss_taichi.evo.scorers import Scorer
-from ss_taichi.evo.speciation import Speciation, Species
+from ss_taichi.evo.speciation import MATE_OTHER_SPECIES, MUTATE_ONLY, Speciation, Species
 
 __all__ = ["Child", "GenerationStats", "RunResult", "SteadyStateRun"]
 
@@ -246,17 +245,14 @@ class SteadyStateRun(PopulationStore, Speciation):
         """``Species::reproduce_one`` (maze-domain.md §7.4)."""
         p = self.neat
         rng = self.rng
-        ranked = self.rank_species(sp)
-        pool = math.floor((len(ranked) - 1) * p.survival_thresh)
-        if pool == 0 or rng.random() < p.mutate_only_prob:
-            mom = int(ranked[rng.integers(0, pool + 1)])
+        ops = ENGINES[self.engine]
+        ranked, kind, mom, dad, average = ops.pick_parents(sp.members, self.fitness, rng, p)
+        sp.members = ranked.tolist()  # Species::rank: the fittest member represents the species from now on
+        if kind == MUTATE_ONLY:
             child = self.genomes[mom].copy()
-            ENGINES[self.engine].mutate(child, self.tracker, rng, p)
+            ops.mutate(child, self.tracker, rng, p)
             return child
-        mom = int(ranked[rng.integers(0, pool + 1)])
-        if rng.random() > p.interspecies_mate_rate:
-            dad = int(ranked[rng.integers(0, pool + 1)])
-        else:
+        if kind == MATE_OTHER_SPECIES:
             other = sp
             tries = 0
             while other is sp and tries < 5:
@@ -265,8 +261,7 @@ class SteadyStateRun(PopulationStore, Speciation):
                 other = self.species[min(max(idx, 0), len(self.species) - 1)]
                 tries += 1
             dad = other.members[0]
-        average = not (rng.random() < p.mate_multipoint_prob)
-        ops = ENGINES[self.engine]
+            average = not (rng.random() < p.mate_multipoint_prob)
         child = ops.crossover(self.genomes[mom], self.genomes[dad], rng, average=average)
         gm, gd = self.genomes[mom], self.genomes[dad]
         # δ = 0 exactly iff same innovations and equal mutation numbers (no need to compute δ)

@@ -142,3 +142,27 @@ def test_the_compiled_species_averages_are_the_reference_bit_for_bit():
             speciation_compiled.refresh_species_averages(run)
             assert [sp.average for sp in run.species] == want
         assert len(run.species) > 1
+
+
+def test_the_compiled_parent_choice_is_the_references_draw_for_draw():
+    """Rankings (ties kept in list order), the pool of one, mutation only, in-species mates and the other-species
+    branch, from the same streams: the same choices, and the streams left in the same state."""
+    from ss_taichi.evo import speciation, speciation_compiled  # noqa: PLC0415
+    from ss_taichi.evo.params import NeatParams  # noqa: PLC0415
+
+    rng = np.random.default_rng(4)
+    kinds = set()
+    for case in range(400):
+        n = int(rng.integers(1, 30))
+        members = rng.permutation(60)[:n].tolist()
+        fitness = np.round(rng.normal(size=60), 1)  # many ties
+        p = dataclasses.replace(NeatParams(), interspecies_mate_rate=[0.001, 0.5][case % 2],
+                                mutate_only_prob=[0.25, 0.0, 1.0][case % 3])
+        a, b = np.random.default_rng(case), np.random.default_rng(case)
+        want = speciation.pick_parents(members, fitness, a, p)
+        got = speciation_compiled.pick_parents(members, fitness, b, p)
+        assert np.array_equal(want[0], got[0]) and want[1:] == got[1:], f"case {case}"
+        assert a.random() == b.random()
+        kinds.add(want[1])
+        assert list(want[0]) == sorted(members, key=lambda s: -fitness[s])  # stable: ties keep list order
+    assert kinds == {speciation.MUTATE_ONLY, speciation.MATE, speciation.MATE_OTHER_SPECIES}
