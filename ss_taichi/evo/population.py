@@ -6,9 +6,11 @@ order, each slot's genome, behaviour, quality and score, the evaluation log (fin
 evaluation), and the derived data that make speciation fast.
 
 Speed: genomes never change after birth, so pairwise compatibilities are cached in a ``(C, C)`` matrix (NaN =
-unknown), and dense innovation-indexed gene tables make one-vs-many compatibility (maze-domain.md §7.6) a few array
-operations. A driver of many runs can stack their gene tables and caches in a :class:`DenseStore` and speciate all
-newborns in one call (:func:`ss_taichi.evo.speciation.first_match_many`).
+unknown), and gene tables (each slot's innovations and mutation numbers in one row, padded) make one-vs-many
+compatibility (maze-domain.md §7.6) a few array operations. A driver of many runs can stack their gene tables and
+caches in a :class:`DenseStore` and speciate all newborns in one call
+(:func:`ss_taichi.evo.speciation.first_match_many`). The tables are as wide as the longest genome, not as the
+innovation count, which grows all run long (about 11 innovations per generation of ``ns``).
 """
 
 from __future__ import annotations
@@ -18,7 +20,29 @@ import numpy as np
 from ss_taichi.evo.neat import Genome, compatibility_many
 from ss_taichi.evo.scorers import ScoreBatch
 
-__all__ = ["PopulationStore", "DenseStore", "state_bytes", "worst_slot"]
+__all__ = ["PopulationStore", "DenseStore", "GENE_PAD", "gene_lookup", "state_bytes", "worst_slot"]
+
+#: pads each gene-table row past its genes, so that every row stays sorted (innovation numbers are far smaller)
+GENE_PAD = np.int64(2**32 - 1)
+#: the gene tables' initial width (genes per row), doubled whenever a genome outgrows it
+GENE_WIDTH = 32
+
+
+def gene_lookup(gene_innov: np.ndarray, gene_mut: np.ndarray, rows: np.ndarray, element_row: np.ndarray,
+                element_innov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For each element ``e``: whether row ``rows[element_row[e]]`` of the ``(N, G)`` gene tables holds innovation
+    ``element_innov[e]``, and that gene's mutation number (0.0 where it does not): ``(E,)`` bool, ``(E,)`` float64.
+
+    One binary search over the selected rows laid end to end (row ``i``'s keys are ``i · 2³² + innovation``, and
+    the :data:`GENE_PAD` padding keeps them sorted)."""
+    keys = (gene_innov[rows] + (np.arange(len(rows), dtype=np.int64) << 32)[:, None]).reshape(-1)
+    query = (np.asarray(element_row, np.int64) << 32) + element_innov
+    pos = np.searchsorted(keys, query)
+    np.minimum(pos, keys.size - 1, out=pos)
+    present = keys.take(pos) == query
+    mut = gene_mut[rows].reshape(-1).take(pos)
+    mut[~present] = 0.0
+    return present, mut
 
 
 def worst_slot(fitness: np.ndarray, sp_size: np.ndarray, spid: np.ndarray, alive: np.ndarray,
@@ -39,12 +63,13 @@ def worst_slot(fitness: np.ndarray, sp_size: np.ndarray, spid: np.ndarray, alive
     return int(nan[np.argmin(stamp[nan])])
 
 
-def state_bytes(population: int, offspring_per_step: int = 1, width: int = 256) -> int:
+def state_bytes(population: int, offspring_per_step: int = 1, width: int = GENE_WIDTH) -> int:
     """Lower bound on the bytes one steady-state run holds: its ``(C, C)`` float64 compatibility cache and its
-    ``(C, W)`` dense gene tables (bool + float64) for ``C = population + offspring_per_step`` slots and ``W``
-    innovations (256 at the start, growing), plus about 2 KB per genome."""
+    ``(C, W)`` gene tables (int64 innovations + float64 mutation numbers) for ``C = population +
+    offspring_per_step`` slots and ``W`` genes per row (32 at the start, growing with the longest genome), plus
+    about 2 KB per genome."""
     capacity = int(population) + int(offspring_per_step)
-    return capacity * capacity * 8 + capacity * int(width) * 9 + capacity * 2048
+    return capacity * capacity * 8 + capacity * int(width) * 16 + capacity * 2048
 
 
 class PopulationStore:
@@ -79,18 +104,21 @@ class PopulationStore:
         self._write_dense(s, genome)
         return s
 
-    # Dense per-slot gene tables (innovation-indexed) make one-vs-many compatibility a few array ops.
-    # They are derived data: dropped from pickles and rebuilt on load.
-    def _dense_width(self) -> int:
-        """Innovations the dense tables hold (or will hold when :meth:`_ensure_dense` builds them)."""
-        present = getattr(self, "_present", None)
-        return present.shape[1] if present is not None else max(256, 2 * self.tracker.next_innov)
+    # Gene tables: row s holds slot s's innovations (increasing, padded with GENE_PAD) and mutation numbers, and
+    # _glen[s] its gene count. They are derived data: dropped from pickles and rebuilt on load.
+    def _gene_width(self) -> int:
+        """Genes per row the tables hold (or will hold when :meth:`_ensure_dense` builds them)."""
+        table = getattr(self, "_gene_innov", None)
+        if table is not None:
+            return table.shape[1]
+        longest = max((len(g) for g in self.genomes if g is not None), default=0)
+        return max(GENE_WIDTH, 2 * longest)
 
     def _ensure_dense(self) -> None:
-        if getattr(self, "_present", None) is None:
-            width = self._dense_width()
-            self._present = np.zeros((self.capacity, width), bool)
-            self._mut = np.zeros((self.capacity, width))
+        if getattr(self, "_gene_innov", None) is None:
+            width = self._gene_width()
+            self._gene_innov = np.full((self.capacity, width), GENE_PAD, np.int64)
+            self._gene_mut = np.zeros((self.capacity, width))
             self._glen = np.zeros(self.capacity, np.int64)
             self._empty_writes = 0  # gene-less genomes written (never, in practice): enables the general path
             for s, g in enumerate(self.genomes):
@@ -99,26 +127,27 @@ class PopulationStore:
 
     def _write_dense(self, slot: int, g: Genome) -> None:
         self._ensure_dense()
-        need = int(g.innov[-1]) + 1 if len(g) else 1
-        if need > self._present.shape[1] and getattr(self, "_store", None) is not None:
-            self._store.grow(need)
-        elif need > self._present.shape[1]:
-            width = max(need, 2 * self._present.shape[1])
-            pres = np.zeros((self.capacity, width), bool)
-            pres[:, : self._present.shape[1]] = self._present
+        n = len(g)
+        if n > self._gene_innov.shape[1] and getattr(self, "_store", None) is not None:
+            self._store.grow(n)
+        elif n > self._gene_innov.shape[1]:
+            width = max(n, 2 * self._gene_innov.shape[1])
+            innov = np.full((self.capacity, width), GENE_PAD, np.int64)
+            innov[:, : self._gene_innov.shape[1]] = self._gene_innov
             mut = np.zeros((self.capacity, width))
-            mut[:, : self._mut.shape[1]] = self._mut
-            self._present, self._mut = pres, mut
-        self._present[slot] = False
-        self._present[slot, g.innov] = True
-        self._mut[slot, g.innov] = g.mutnum
-        self._glen[slot] = len(g)
-        if not len(g):
+            mut[:, : self._gene_mut.shape[1]] = self._gene_mut
+            self._gene_innov, self._gene_mut = innov, mut
+        row_innov = self._gene_innov[slot]
+        row_innov[:n] = g.innov
+        row_innov[n:] = GENE_PAD
+        self._gene_mut[slot, :n] = g.mutnum
+        self._glen[slot] = n
+        if not n:
             self._empty_writes += 1
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
-        for k in ("_present", "_mut", "_glen", "_empty_writes", "_store"):
+        for k in ("_gene_innov", "_gene_mut", "_glen", "_empty_writes", "_store", "_present", "_mut"):
             state.pop(k, None)
         return state
 
@@ -130,10 +159,11 @@ class PopulationStore:
         if (n_genes == 0 or p.disjoint_coeff != p.excess_coeff
                 or (self._empty_writes and (self._glen[slots] == 0).any())):
             return compatibility_many(g, [self.genomes[s] for s in slots], p)
-        # flat take() on the (C, W) tables is cheaper than 2-D fancy indexing; ufunc.reduce skips the wrappers
-        flat = (slots * self._present.shape[1])[:, None] + g.innov
-        pres = self._present.reshape(-1).take(flat)
-        diff = self._mut.reshape(-1).take(flat)
+        n, n_genes_a = len(slots), n_genes
+        pres, diff = gene_lookup(self._gene_innov, self._gene_mut, slots, np.repeat(np.arange(n), n_genes_a),
+                                 np.tile(g.innov, n))
+        pres = pres.reshape(n, n_genes_a)
+        diff = diff.reshape(n, n_genes_a)  # ufunc.reduce below skips the wrappers
         diff -= g.mutnum
         np.abs(diff, out=diff)
         diff *= pres
@@ -253,48 +283,51 @@ class PopulationStore:
 class DenseStore:
     """The dense gene tables of several runs in one array each, so that one NumPy call can serve all runs.
 
-    ``present`` ``(R, C, W)`` bool, ``mut`` ``(R, C, W)`` float64, ``glen`` ``(R, C)`` int64; run ``j``'s
-    ``_present`` / ``_mut`` / ``_glen`` are the views ``present[j]`` / ``mut[j]`` / ``glen[j]`` (same contents as
-    its own tables would have; only the storage is shared). The compatibility caches are stacked the same way:
-    ``compat`` ``(R, C, C)``, run ``j``'s ``compat`` is ``compat[j]``. Not pickled: each run pickles its own
-    arrays and the driver re-stacks them on load.
+    ``gene_innov`` ``(R, C, W)`` int64, ``gene_mut`` ``(R, C, W)`` float64, ``glen`` ``(R, C)`` int64; run ``j``'s
+    ``_gene_innov`` / ``_gene_mut`` / ``_glen`` are the views ``gene_innov[j]`` / ``gene_mut[j]`` / ``glen[j]``
+    (same contents as its own tables would have; only the storage is shared; ``gene_innov_rows`` and
+    ``gene_mut_rows`` are the ``(R·C, W)`` views, row ``j·C + s`` for slot ``s`` of run ``j``). The compatibility
+    caches are stacked the same way: ``compat`` ``(R, C, C)``, run ``j``'s ``compat`` is ``compat[j]``. Not pickled:
+    each run pickles its own arrays and the driver re-stacks them on load.
     """
 
     def __init__(self, runs: list[PopulationStore]) -> None:
         self.runs = list(runs)
         self.capacity = cap = self.runs[0].capacity
         # Stacked one run at a time, each run's own arrays freed as it gets its view: the peak memory is the stack
-        # plus one run's arrays, not twice the stack (1,000 runs of population 250: ~1 GB each way).
+        # plus one run's arrays, not twice the stack (1,000 runs of population 250: ~0.5 GB each way).
         self.compat = np.empty((len(self.runs), cap, cap))
         for j, r in enumerate(self.runs):
             self.compat[j] = r.compat
             r.compat = self.compat[j]
         self.compat_flat = self.compat.reshape(-1)
-        self._allocate(max(r._dense_width() for r in self.runs))
+        self._allocate(max(r._gene_width() for r in self.runs))
 
     def _allocate(self, width: int) -> None:
         n, cap = len(self.runs), self.capacity
-        present = np.zeros((n, cap, width), bool)
+        innov = np.full((n, cap, width), GENE_PAD, np.int64)
         mut = np.zeros((n, cap, width))
         glen = np.zeros((n, cap), np.int64)
         for j, r in enumerate(self.runs):
             r._ensure_dense()  # a no-op when the run already has (views of) its tables
-            w = r._present.shape[1]
-            present[j, :, :w] = r._present
-            mut[j, :, :w] = r._mut
+            w = r._gene_innov.shape[1]
+            innov[j, :, :w] = r._gene_innov
+            mut[j, :, :w] = r._gene_mut
             glen[j] = r._glen
-            r._present, r._mut, r._glen = present[j], mut[j], glen[j]  # frees the run's own tables at once
-        self.present, self.mut, self.glen = present, mut, glen
-        self.present_flat, self.mut_flat, self.glen_flat = present.reshape(-1), mut.reshape(-1), glen.reshape(-1)
+            r._gene_innov, r._gene_mut, r._glen = innov[j], mut[j], glen[j]  # frees the run's own tables at once
+        self.gene_innov, self.gene_mut, self.glen = innov, mut, glen
+        self.gene_innov_rows = innov.reshape(n * cap, width)
+        self.gene_mut_rows = mut.reshape(n * cap, width)
+        self.glen_flat = glen.reshape(-1)
         for j, r in enumerate(self.runs):
             r._store, r._store_index = self, j
 
     @property
     def width(self) -> int:
-        return self.present.shape[2]
+        return self.gene_innov.shape[2]
 
     def grow(self, need: int) -> None:
-        """Widen every run's tables to at least ``need`` innovations (doubling)."""
+        """Widen every run's tables to at least ``need`` genes per row (doubling)."""
         self._allocate(max(need, 2 * self.width))
 
     def invalidate(self, runs: list[PopulationStore], slots: list[int]) -> None:

@@ -17,6 +17,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ss_taichi.evo.population import gene_lookup
+
 if TYPE_CHECKING:  # pragma: no cover
     from ss_taichi.evo.neat import Genome
     from ss_taichi.evo.steady_state import SteadyStateRun
@@ -266,7 +268,7 @@ def first_match_many(runs: list[SteadyStateRun], slots: list[int]) -> list[Speci
         return out
     store, p = runs[0]._store, runs[0].neat
     batch = sorted((len(runs[i].genomes[slots[i]]), i) for i in todo)  # by gene count: equal-G newborns adjacent
-    cap, width = store.capacity, store.width
+    cap = store.capacity
     tasks = [i for _, i in batch]
     genes = np.array([g for g, _ in batch], np.int64)  # (T,) gene count of each newborn
     rep_list: list[int] = []
@@ -286,9 +288,8 @@ def first_match_many(runs: list[SteadyStateRun], slots: list[int]) -> list[Speci
     gene_start = np.repeat(np.cumsum(genes) - genes, counts_a)  # first gene (in the concatenation) of its newborn
     gene_idx = np.arange(n_elem) - np.repeat(row_start - gene_start, g_row)
     innov = np.concatenate([g.innov for g in newborns])[gene_idx]
-    flat = np.repeat(rows * width, g_row) + innov
-    pres = store.present_flat.take(flat)
-    diff = store.mut_flat.take(flat)
+    pres, diff = gene_lookup(store.gene_innov_rows, store.gene_mut_rows, rows, np.repeat(np.arange(len(rows)), g_row),
+                             innov)
     diff -= np.concatenate([g.mutnum for g in newborns])[gene_idx]
     np.abs(diff, out=diff)
     diff *= pres

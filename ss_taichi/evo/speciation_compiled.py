@@ -9,7 +9,7 @@ whose genes (the sum of mutation-number differences runs over one genome's genes
 makes its last bit depend on that genome), and in what order entries are overwritten. So later decisions that read
 the cache are the reference's too. ``tests/evo/test_engines.py`` compares whole runs with both.
 
-Compatibility (maze-domain.md §7.6, Table A.1), from genome ``a``'s genes against genome ``b``'s dense tables:
+Compatibility (maze-domain.md §7.6, Table A.1), from genome ``a``'s genes against genome ``b``'s gene-table row:
 ``δ = c_d · (G_a + G_b − 2 M) + c_w · (Σ_matching |mutnum_a − mutnum_b|) / max(M, 1)`` with ``M`` matching genes (the
 fast path of :meth:`~ss_taichi.evo.population.PopulationStore._compat_one_many`, used when ``c_d == c_e``); other
 cases take the reference.
@@ -34,65 +34,52 @@ _jit = numba.njit(cache=True, nogil=True)
 
 
 @_jit
-def _genes(pos, slot, present, mut, glen, built, own_innov, own_mut):
-    """Fill ``own_innov[pos, :glen[slot]]`` / ``own_mut[pos, ...]`` with the genes of the genome in ``slot`` (once per
-    call of the kernel, ``built[pos]``), read from its dense row: the present innovations in increasing order are the
-    genome's genes in its own order (a genome's innovations are strictly increasing)."""
-    if built[pos]:
-        return
-    k = 0
-    row = present[slot]
-    for w in range(row.shape[0]):
-        if row[w]:
-            own_innov[pos, k] = w
-            own_mut[pos, k] = mut[slot, w]
-            k += 1
-    built[pos] = True
-
-
-@_jit
-def _compat_genes(a_innov, a_mut, n_genes, b, present, mut, glen, disjoint, mutdiff, scratch):
-    """δ of a genome with genes ``a_innov[:n_genes]`` / ``a_mut[:n_genes]`` against the genome in slot ``b`` (its
-    dense tables), summed over ``a``'s genes as the reference does."""
+def _compat_genes(a_innov, a_mut, n_genes, b, gene_innov, gene_mut, glen, disjoint, mutdiff, scratch):
+    """δ of a genome with genes ``a_innov[:n_genes]`` / ``a_mut[:n_genes]`` (increasing innovations) against the
+    genome in slot ``b`` (row ``b`` of the gene tables), summed over ``a``'s genes as the reference does: a merge of
+    the two sorted gene lists."""
     n_match = 0
+    row_innov = gene_innov[b]
+    row_mut = gene_mut[b]
+    n_b = glen[b]
+    t = 0
     for i in range(n_genes):
         w = a_innov[i]
-        if present[b, w]:
+        while t < n_b and row_innov[t] < w:
+            t += 1
+        if t < n_b and row_innov[t] == w:
             n_match += 1
-            scratch[i] = abs(mut[b, w] - a_mut[i])
+            scratch[i] = abs(row_mut[t] - a_mut[i])
         else:
             scratch[i] = 0.0
     sum_diff = pairwise_sum(scratch, 0, n_genes)
-    unmatched = n_genes + glen[b] - 2 * n_match
+    unmatched = n_genes + n_b - 2 * n_match
     return disjoint * unmatched + mutdiff * (sum_diff / max(n_match, 1))
 
 
 @_jit
-def _compat(pos_a, slot_a, b, present, mut, glen, built, own_innov, own_mut, disjoint, mutdiff, scratch):
-    """δ of the genome at population position ``pos_a`` (slot ``slot_a``) against the genome in slot ``b``."""
-    _genes(pos_a, slot_a, present, mut, glen, built, own_innov, own_mut)
-    return _compat_genes(own_innov[pos_a], own_mut[pos_a], glen[slot_a], b, present, mut, glen, disjoint, mutdiff,
+def _compat(a, b, gene_innov, gene_mut, glen, disjoint, mutdiff, scratch):
+    """δ of the genome in slot ``a`` against the genome in slot ``b``, summed over ``a``'s genes."""
+    return _compat_genes(gene_innov[a], gene_mut[a], glen[a], b, gene_innov, gene_mut, glen, disjoint, mutdiff,
                          scratch)
 
 
 @_jit
-def _column(order, pos_of, col, present, mut, glen, built, own_innov, own_mut, compat, disjoint, mutdiff, scratch,
-            out):
+def _column(order, col, gene_innov, gene_mut, glen, compat, disjoint, mutdiff, scratch, out):
     """``_compat_column(order, col)``: ``out[j]`` = δ(order[j], col), computing unknown entries from ``col``'s genes
     and caching them both ways."""
-    pc = pos_of[col]
     for j in range(order.shape[0]):
         s = order[j]
         v = compat[s, col]
         if v != v:
-            v = _compat(pc, col, s, present, mut, glen, built, own_innov, own_mut, disjoint, mutdiff, scratch)
+            v = _compat(col, s, gene_innov, gene_mut, glen, disjoint, mutdiff, scratch)
             compat[s, col] = v
             compat[col, s] = v
         out[j] = v
 
 
 @_jit
-def _respeciate_kernel(order, pos_of, present, mut, glen, compat, disjoint, mutdiff, threshold, spid, sp_size, members,
+def _respeciate_kernel(order, gene_innov, gene_mut, glen, compat, disjoint, mutdiff, threshold, spid, sp_size, members,
                        counts, live, n_live, sp_id, last_id):
     """The reference's re-speciation pass on array state, in place.
 
@@ -108,10 +95,6 @@ def _respeciate_kernel(order, pos_of, present, mut, glen, compat, disjoint, mutd
     for j in range(n):
         max_genes = max(max_genes, glen[order[j]])
     scratch = np.empty(max_genes + 1)
-    # each organism's genes, extracted from its dense row when a compatibility is first summed over them
-    built = np.zeros(n, np.bool_)
-    own_innov = np.empty((n, max_genes + 1), np.int64)
-    own_mut = np.empty((n, max_genes + 1))
     ok = np.zeros((n, members.shape[0]), np.bool_)  # ok[j, k]: organism j within the threshold of k's representative
     # the initial (organism x representative) block, filled column- or row-wise like _compat_block
     missing = np.zeros((n, n_live), np.bool_)
@@ -132,11 +115,9 @@ def _respeciate_kernel(order, pos_of, present, mut, glen, compat, disjoint, mutd
             if not miss_cols[c]:
                 continue
             rep = members[live[c], 0]
-            pr = pos_of[rep]
             for j in range(n):
                 if missing[j, c]:
-                    v = _compat(pr, rep, order[j], present, mut, glen, built, own_innov, own_mut, disjoint,
-                                mutdiff, scratch)
+                    v = _compat(rep, order[j], gene_innov, gene_mut, glen, disjoint, mutdiff, scratch)
                     compat[order[j], rep] = v
                     compat[rep, order[j]] = v
                     block[j, c] = v
@@ -148,8 +129,7 @@ def _respeciate_kernel(order, pos_of, present, mut, glen, compat, disjoint, mutd
             for c in range(n_live):
                 if missing[j, c]:
                     rep = members[live[c], 0]
-                    v = _compat(j, s, rep, present, mut, glen, built, own_innov, own_mut, disjoint, mutdiff,
-                                scratch)
+                    v = _compat(s, rep, gene_innov, gene_mut, glen, disjoint, mutdiff, scratch)
                     compat[s, rep] = v
                     compat[rep, s] = v
                     block[j, c] = v
@@ -181,8 +161,7 @@ def _respeciate_kernel(order, pos_of, present, mut, glen, compat, disjoint, mutd
             counts[first] = 0
             live[n_live] = first
             n_live += 1
-            _column(order, pos_of, slot, present, mut, glen, built, own_innov, own_mut, compat, disjoint, mutdiff,
-                    scratch, column)
+            _column(order, slot, gene_innov, gene_mut, glen, compat, disjoint, mutdiff, scratch, column)
             for r in range(n):
                 ok[r, first] = column[r] < threshold
         # leave the old species (keeping its members' order), join the new one at the end
@@ -208,8 +187,8 @@ def _respeciate_kernel(order, pos_of, present, mut, glen, compat, disjoint, mutd
         else:
             touched[old] = True
             if was_rep:  # its next member represents it now
-                _column(order, pos_of, members[old, 0], present, mut, glen, built, own_innov, own_mut, compat,
-                        disjoint, mutdiff, scratch, column)
+                _column(order, members[old, 0], gene_innov, gene_mut, glen, compat, disjoint, mutdiff, scratch,
+                        column)
                 for r in range(n):
                     ok[r, old] = column[r] < threshold
         touched[first] = True
@@ -217,34 +196,25 @@ def _respeciate_kernel(order, pos_of, present, mut, glen, compat, disjoint, mutd
 
 
 @_jit
-def _first_match_kernel(store_index, newborn, rep_start, rep_slot, threshold, present, mut, glen, compat, disjoint,
-                        mutdiff):
+def _first_match_kernel(store_index, newborn, rep_start, rep_slot, threshold, gene_innov, gene_mut, glen, compat,
+                        disjoint, mutdiff):
     """Place the newborns of many runs: task ``t`` is newborn slot ``newborn[t]`` of run ``store_index[t]`` (the
-    index into the stacked ``present`` / ``mut`` ``(R, C, W)``, ``glen`` ``(R, C)`` and ``compat`` ``(R, C, C)``),
-    to be compared with the representatives ``rep_slot[rep_start[t]:rep_start[t + 1]]`` in species-list order.
-    Every compatibility is cached both ways, as the reference caches them. Returns ``(T,)`` the position of the first
-    representative within ``threshold[t]`` (``-1``: none)."""
+    index into the stacked gene tables ``gene_innov`` / ``gene_mut`` ``(R, C, W)``, ``glen`` ``(R, C)`` and
+    ``compat`` ``(R, C, C)``), to be compared with the representatives ``rep_slot[rep_start[t]:rep_start[t + 1]]``
+    in species-list order. Every compatibility is cached both ways, as the reference caches them. Returns ``(T,)``
+    the position of the first representative within ``threshold[t]`` (``-1``: none)."""
     n_tasks = newborn.shape[0]
     first = np.full(n_tasks, -1, np.int64)
     max_genes = 0
     for t in range(n_tasks):
         max_genes = max(max_genes, glen[store_index[t], newborn[t]])
-    a_innov = np.empty(max_genes + 1, np.int64)
-    a_mut = np.empty(max_genes + 1)
     scratch = np.empty(max_genes + 1)
     for t in range(n_tasks):
         run, slot = store_index[t], newborn[t]
-        present_r, mut_r, glen_r, compat_r = present[run], mut[run], glen[run], compat[run]
-        n_genes = 0
-        row = present_r[slot]
-        for w in range(row.shape[0]):  # the newborn's genes, in innovation order, from its dense row
-            if row[w]:
-                a_innov[n_genes] = w
-                a_mut[n_genes] = mut_r[slot, w]
-                n_genes += 1
+        innov_r, mut_r, glen_r, compat_r = gene_innov[run], gene_mut[run], glen[run], compat[run]
         for q in range(rep_start[t], rep_start[t + 1]):
             rep = rep_slot[q]
-            v = _compat_genes(a_innov, a_mut, n_genes, rep, present_r, mut_r, glen_r, disjoint, mutdiff, scratch)
+            v = _compat(slot, rep, innov_r, mut_r, glen_r, disjoint, mutdiff, scratch)
             compat_r[slot, rep] = v
             compat_r[rep, slot] = v
             if first[t] < 0 and v < threshold[t]:
@@ -268,7 +238,7 @@ def first_match_many(runs: list, slots: list[int]) -> list:
     first = _first_match_kernel(
         np.array([runs[i]._store_index for i in tasks], np.int64), np.array([slots[i] for i in tasks], np.int64),
         np.array(starts, np.int64), np.array(reps, np.int64),
-        np.array([runs[i].compat_threshold for i in tasks], np.float64), store.present, store.mut, store.glen,
+        np.array([runs[i].compat_threshold for i in tasks], np.float64), store.gene_innov, store.gene_mut, store.glen,
         store.compat, float(p.disjoint_coeff), float(p.mutdiff_coeff))
     for i, f in zip(tasks, first.tolist()):
         if f >= 0:
@@ -293,8 +263,6 @@ def respeciate(run) -> None:
         Speciation.respeciate(run)
         return
     n = len(order)
-    pos_of = np.full(run.capacity, -1, np.int64)
-    pos_of[order] = np.arange(n)
     species = run.species
     n_old = len(species)
     rows = n_old + n
@@ -312,7 +280,7 @@ def respeciate(run) -> None:
         run.sp_size = np.concatenate([run.sp_size, np.zeros(need - len(run.sp_size))])
     p = run.neat
     n_live, n_species, last_id, touched = _respeciate_kernel(
-        order, pos_of, run._present, run._mut, run._glen, run.compat, float(p.disjoint_coeff), float(p.mutdiff_coeff), float(run.compat_threshold), run.spid, run.sp_size,
+        order, run._gene_innov, run._gene_mut, run._glen, run.compat, float(p.disjoint_coeff), float(p.mutdiff_coeff), float(run.compat_threshold), run.spid, run.sp_size,
         members, counts, live, n_old, sp_id, int(run.last_species_id))
     # back to Species objects: the old ones keep their identity, new ones are made like new_species() makes them
     objects = list(species)

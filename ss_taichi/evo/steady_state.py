@@ -148,7 +148,7 @@ class SteadyStateRun(PopulationStore, Speciation):
         self.last_species_id = 0
         self.sp_size = np.zeros(64)  # species id -> member count (vectorised remove_worst)
         self.compat = np.full((cap, cap), np.nan)
-        self._present = None
+        self._gene_innov = None
         self.compat_threshold = float(self.neat.compat_threshold)
         seed = seed_genome(self.layout)
         self.seed = seed
@@ -183,7 +183,7 @@ class SteadyStateRun(PopulationStore, Speciation):
             self._next_stamp = len(self.order)
         if "_recent" not in state:  # checkpoint of an earlier version (the model then clustered the population)
             self._recent = np.zeros((self.params.population_size, 2))
-        self._present = None
+        self._gene_innov = None
         self._ensure_dense()
 
     def respeciate(self) -> None:

@@ -564,5 +564,6 @@ def test_species_refresh_reestimates_averages_after_bulk_rescore():
 def test_state_bytes_counts_the_compatibility_cache_and_gene_tables():
     from ss_taichi.evo.population import state_bytes
 
-    assert state_bytes(250, 1) == 251 * 251 * 8 + 251 * 256 * 9 + 251 * 2048
+    assert state_bytes(250, 1) == 251 * 251 * 8 + 251 * 32 * 16 + 251 * 2048  # 32 genes per row at the start
+    assert state_bytes(250, 1, width=64) - state_bytes(250, 1) == 251 * 32 * 16
     assert state_bytes(250, 1) < state_bytes(250, 5) < state_bytes(251, 5)
