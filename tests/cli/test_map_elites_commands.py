@@ -108,3 +108,11 @@ def test_without_pyribs_map_elites_is_one_line_naming_the_extra_and_exit_code_2(
     assert main([*SOFT, "--algo", "ns-me", "--out", str(tmp_path / "s")]) == 2
     err = capsys.readouterr().err
     assert "pip install 'ss_taichi[qd]'" in err.splitlines()[-1] and "Traceback" not in err, err
+
+
+def test_maze_map_elites_with_several_workers_is_one_line_and_exit_code_2(tmp_path, capsys):
+    """MAP-Elites has no process-parallel driver: --workers 2 is refused, not silently run in one process."""
+    assert main([*MAZE, "--workers", "2", "--out", str(tmp_path / "m")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--workers" in err[0] and "one process" in err[0]
+    assert not (tmp_path / "m").exists()
