@@ -34,7 +34,7 @@ import numpy as np
 from ss_taichi import pickles
 from ss_taichi.evo.algorithms import build_scorer
 from ss_taichi.evo.engines import ENGINES
-from ss_taichi.evo.neat import Layout, SpecBatch
+from ss_taichi.evo.neat import GenomeBatch, Layout
 from ss_taichi.evo.params import SteadyStateParams
 from ss_taichi.evo.population import DenseStore
 from ss_taichi.evo.steady_state import RunResult, SteadyStateRun
@@ -215,16 +215,16 @@ class LockstepRuns:
     # Each round is split into a propose phase (events, reproduction) and a tell phase (placement, scoring,
     # removal) around the single evaluator call, so that ParallelLockstepRuns can run the phases in workers.
     def _initial_propose(self) -> tuple[list, np.ndarray]:
-        """Spawn the initial populations; returns ``(genome specs, owners)``."""
+        """Spawn the initial populations; returns ``(genomes, owners)``."""
         runs = self.runs
         if runs:  # = r.initial_genomes() for each run, with the speciation of the k-th genomes batched over runs
             for _ in range(self.params.population_size):
                 self._speciate(runs, [r.spawn_slot(invalidate=False) for r in runs])
-        specs, owners = [], []
+        genomes, owners = [], []
         for r in runs:
-            specs += [r.genomes[s].spec() for s in r.order]
+            genomes += [r.genomes[s] for s in r.order]
             owners += [r.run_index] * len(r.order)
-        return specs, np.asarray(owners, np.int64)
+        return genomes, np.asarray(owners, np.int64)
 
     def _initial_tell(self, ev: Evaluation) -> None:
         """Evaluate results of the initial populations → first scoring (maze-domain.md §7.2)."""
@@ -246,7 +246,7 @@ class LockstepRuns:
         self.initialised = True
 
     def _round_propose(self) -> tuple[list, np.ndarray] | None:
-        """Birth events and reproduction for every active run; returns ``(genome specs, owners)`` or None."""
+        """Birth events and reproduction for every active run; returns ``(genomes, owners)`` or None."""
         runs = [r for r in self.runs if r.active]
         if not runs:
             self._pending = None
@@ -256,8 +256,7 @@ class LockstepRuns:
         self._events(runs)
         kids = [r.propose(c) for r, c in zip(runs, counts)]
         self._pending = (runs, counts, kids)
-        specs = [k.genome.spec() for ks in kids for k in ks]
-        return specs, np.repeat(np.asarray([r.run_index for r in runs], np.int64), counts)
+        return [k.genome for ks in kids for k in ks], np.repeat(np.asarray([r.run_index for r in runs], np.int64), counts)
 
     def _round_tell(self, ev: Evaluation) -> None:
         """Insert the evaluated offspring of the pending round, one birth at a time."""
@@ -288,15 +287,15 @@ class LockstepRuns:
                 r.log_generation()
         self.rounds += 1
 
-    def _compile(self, specs: list) -> SpecBatch:
-        lay = self.runs[0].layout if self.runs else Layout()
-        return SpecBatch(lay, specs)
+    def _compile(self, genomes: list) -> GenomeBatch:
+        """The networks of ``genomes`` for the evaluator: packed straight from their gene arrays."""
+        return GenomeBatch(self.runs[0].layout if self.runs else Layout(), genomes)
 
     # ------------------------------------------------------------------------------------------ API
     def initialise(self) -> None:
         """Spawn, evaluate and score the initial populations (maze-domain.md §7.2)."""
-        specs, owners = self._initial_propose()
-        self._initial_tell(self._evaluate(self._compile(specs), owners))
+        genomes, owners = self._initial_propose()
+        self._initial_tell(self._evaluate(self._compile(genomes), owners))
 
     def step(self) -> bool:
         """One lockstep round; returns whether any run is still active."""
@@ -307,8 +306,8 @@ class LockstepRuns:
             out = self._round_propose()
             if out is None:
                 return False
-            specs, owners = out
-            self._round_tell(self._evaluate(self._compile(specs), owners))
+            genomes, owners = out
+            self._round_tell(self._evaluate(self._compile(genomes), owners))
         self.total_seconds += time.perf_counter() - t0
         return self.any_active
 

@@ -44,7 +44,7 @@ from ss_taichi.errors import InputError
 from ss_taichi.evo.algorithms import MAP_ELITES, PYRIBS_HINT, pyribs_available, require_pyribs
 from ss_taichi.evo.engines import ENGINES
 from ss_taichi.evo.lockstep import _as_callable, checked_evaluation, run_rounds
-from ss_taichi.evo.neat import Genome, InnovationTracker, Layout, NeatParams, SpecBatch, seed_genome, spawn_genome
+from ss_taichi.evo.neat import Genome, GenomeBatch, InnovationTracker, Layout, NeatParams, seed_genome, spawn_genome
 from ss_taichi.evo.novelty import knn_mean
 from ss_taichi.evo.steady_state import RunResult
 from ss_taichi.evo.surprise import SurpriseModel, surprise_scores
@@ -482,12 +482,12 @@ class MapElitesRuns:
         if not runs:
             return False
         batches = [r.ask() for r in runs]
-        specs = [g.spec() for b in batches for g in b]
+        genomes = [g for b in batches for g in b]
         owners = np.repeat(np.asarray([r.run_index for r in runs], np.int64), [len(b) for b in batches])
         t = time.perf_counter()
-        ev = _as_callable(self.evaluator)(SpecBatch(self.layout, specs), owners)
+        ev = _as_callable(self.evaluator)(GenomeBatch(self.layout, genomes), owners)
         self.eval_seconds += time.perf_counter() - t
-        ev = checked_evaluation(ev, len(specs))
+        ev = checked_evaluation(ev, len(genomes))
         start = 0
         for r, b in zip(runs, batches):
             sl = slice(start, start + len(b))

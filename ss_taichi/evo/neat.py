@@ -37,6 +37,7 @@ __all__ = [
     "seed_genome",
     "network_from_spec",
     "SpecBatch",
+    "GenomeBatch",
     "spawn_genome",
     "mutate",
     "mutate_weights",
@@ -231,20 +232,57 @@ class SpecBatch(Sequence):
 
     def to_flat(self) -> FlatNetworks:
         specs, chain = self.specs, itertools.chain.from_iterable
-        node_arrays = [_node_arrays(self.layout, tuple(sp[0])) for sp in specs]
-        link_count = np.fromiter((len(sp[1]) for sp in specs), np.int64, len(specs))
-        total = int(link_count.sum())
-        return FlatNetworks(
-            node_count=np.fromiter((a[0].size for a in node_arrays), np.int64, len(specs)),
-            node_id=np.concatenate([a[0] for a in node_arrays]) if specs else np.zeros(0, np.int64),
-            node_kind=np.concatenate([a[1] for a in node_arrays]) if specs else np.zeros(0, np.int64),
-            node_activation=np.concatenate([a[2] for a in node_arrays]) if specs else np.zeros(0, np.int64),
-            link_count=link_count,
-            link_src=np.fromiter(chain(sp[1] for sp in specs), np.int64, total),
-            link_dst=np.fromiter(chain(sp[2] for sp in specs), np.int64, total),
-            link_weight=np.fromiter(chain(sp[3] for sp in specs), np.float64, total),
-            link_enabled=np.fromiter(chain(sp[4] for sp in specs), bool, total),
-        )
+        total = sum(len(sp[1]) for sp in specs)
+        return _flat_networks(
+            self.layout, [sp[0] for sp in specs], np.fromiter((len(sp[1]) for sp in specs), np.int64, len(specs)),
+            np.fromiter(chain(sp[1] for sp in specs), np.int64, total),
+            np.fromiter(chain(sp[2] for sp in specs), np.int64, total),
+            np.fromiter(chain(sp[3] for sp in specs), np.float64, total),
+            np.fromiter(chain(sp[4] for sp in specs), bool, total))
+
+
+class GenomeBatch(Sequence):
+    """A batch of :class:`Genome` phenotypes, read as a sequence of :class:`Network` objects, whose
+    :meth:`to_flat` concatenates the genomes' own gene arrays (no :meth:`Genome.spec` lists in between): the same
+    :class:`~ss_taichi.networks.FlatNetworks` as a :class:`SpecBatch` of the genomes' specs."""
+
+    def __init__(self, layout: Layout, genomes: Sequence[Genome]) -> None:
+        self.layout = layout
+        self.genomes = list(genomes)
+
+    def __len__(self) -> int:
+        return len(self.genomes)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return GenomeBatch(self.layout, self.genomes[i])
+        return network_from_spec(self.layout, self.genomes[i].spec())
+
+    def to_flat(self) -> FlatNetworks:
+        genomes = self.genomes
+
+        def joined(field: str, dtype) -> np.ndarray:
+            parts = [getattr(g, field) for g in genomes]
+            return np.concatenate(parts).astype(dtype, copy=False) if parts else np.zeros(0, dtype)
+
+        return _flat_networks(self.layout, [g.hidden for g in genomes],
+                              np.fromiter((len(g.src) for g in genomes), np.int64, len(genomes)),
+                              joined("src", np.int64), joined("dst", np.int64), joined("weight", np.float64),
+                              joined("enabled", bool))
+
+
+def _flat_networks(layout: Layout, hidden: Sequence, link_count: np.ndarray, src: np.ndarray, dst: np.ndarray,
+                   weight: np.ndarray, enabled: np.ndarray) -> FlatNetworks:
+    """:class:`~ss_taichi.networks.FlatNetworks` of networks with hidden-node sets ``hidden[i]`` and the
+    ``link_count[i]`` links of network ``i`` next in ``src`` / ``dst`` / ``weight`` / ``enabled``."""
+    node_arrays = [_node_arrays(layout, tuple(h)) for h in hidden]
+    none = np.zeros(0, np.int64)
+    return FlatNetworks(
+        node_count=np.fromiter((a[0].size for a in node_arrays), np.int64, len(node_arrays)),
+        node_id=np.concatenate([a[0] for a in node_arrays]) if node_arrays else none,
+        node_kind=np.concatenate([a[1] for a in node_arrays]) if node_arrays else none,
+        node_activation=np.concatenate([a[2] for a in node_arrays]) if node_arrays else none,
+        link_count=link_count, link_src=src, link_dst=dst, link_weight=weight, link_enabled=enabled)
 
 
 @lru_cache(maxsize=4096)

@@ -43,21 +43,26 @@ __all__ = ["ParallelLockstepRuns"]
 PROPOSE = "propose"
 
 
+def _as_specs(proposal):
+    """A driver's ``(genomes, owners)`` proposal as ``(specs, owners)``: what travels to the parent (compact)."""
+    return None if proposal is None else ([g.spec() for g in proposal[0]], proposal[1])
+
+
 def _worker(conn, blob: bytes) -> None:
     driver: LockstepRuns = pickles.loads(blob)
     while True:
         cmd, arg = conn.recv()
         try:
             if cmd == "init_propose":
-                out = driver._initial_propose()
+                out = _as_specs(driver._initial_propose())
             elif cmd == "init_tell":
                 driver._initial_tell(arg)
                 out = driver.any_active
             elif cmd == "propose":
-                out = (driver._round_propose(), driver.progress())
+                out = (_as_specs(driver._round_propose()), driver.progress())
             elif cmd == "tell_propose":  # insert this round's evaluated offspring, then breed the next round's
                 driver._round_tell(arg)
-                out = (driver._round_propose(), driver.progress())
+                out = (_as_specs(driver._round_propose()), driver.progress())
             elif cmd == "results":
                 out = driver.results()
             elif cmd == "evaluations":

@@ -8,6 +8,7 @@ import pytest
 from ss_taichi.evo.neat import (
     WEIGHT_CAP,
     Genome,
+    GenomeBatch,
     InnovationTracker,
     Layout,
     NeatParams,
@@ -219,8 +220,13 @@ def test_spec_batch_packs_like_its_networks(rng):
         for _ in range(int(rng.integers(0, 30))):
             mutate(g, tracker, rng, p)
         genomes.append(g)
-    batch = SpecBatch(Layout(), [g.spec() for g in genomes])
-    assert len(batch) == 25 and batch[3] == genomes[3].to_network()
-    fast, slow = pack_networks(batch), pack_networks([g.to_network() for g in genomes])
-    for name in fast.__dataclass_fields__:
-        assert np.array_equal(getattr(fast, name), getattr(slow, name)), name
+    slow = pack_networks([g.to_network() for g in genomes])
+    for batch in (SpecBatch(Layout(), [g.spec() for g in genomes]), GenomeBatch(Layout(), genomes)):
+        assert len(batch) == 25 and batch[3] == genomes[3].to_network() and len(batch[2:5]) == 3
+        fast = pack_networks(batch)
+        for name in fast.__dataclass_fields__:
+            assert np.array_equal(getattr(fast, name), getattr(slow, name)), (type(batch).__name__, name)
+    flat_s, flat_g = SpecBatch(Layout(), [g.spec() for g in genomes]).to_flat(), GenomeBatch(Layout(), genomes).to_flat()
+    for name in flat_s.__dataclass_fields__:
+        a, b = getattr(flat_s, name), getattr(flat_g, name)
+        assert a.dtype == b.dtype and np.array_equal(a, b), name
