@@ -138,7 +138,7 @@ def _run(args: argparse.Namespace) -> int:
         raise InputError("--max-rounds", "", f"expected a non-negative integer, got {args.max_rounds}")
     stored = start_run_flags(args, "maze", CHECKPOINT, lambda c: c.get("params") or {})
     require_positive(args, "runs", "workers", "checkpoint_every")
-    from ss_taichi.evo.algorithms import MAP_ELITES  # noqa: PLC0415
+    from ss_taichi.evo.algorithms import MAP_ELITES  # noqa: PLC0415  (NumPy, SciPy import cost)
 
     if args.algorithm in MAP_ELITES and args.workers > 1:  # its driver has no process-parallel form
         raise InputError("--workers", "", f"MAP-Elites (--algo {args.algorithm}) runs in one process; expected 1, "
