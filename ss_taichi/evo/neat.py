@@ -210,7 +210,27 @@ def network_from_spec(layout: Layout, spec: tuple) -> Network:
     return Network(_nodes(layout, tuple(hidden)), tuple(map(Connection, src, dst, weight, enabled)))
 
 
-class SpecBatch(Sequence):
+class _PhenotypeBatch(Sequence):
+    """A batch of phenotype descriptions (``items``), read as a sequence of :class:`Network` objects compiled
+    lazily by :meth:`_network`; slices are batches of the same kind."""
+
+    def __init__(self, layout: Layout, items: Sequence) -> None:
+        self.layout = layout
+        self.items = list(items)
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return type(self)(self.layout, self.items[i])
+        return self._network(self.items[i])
+
+    def _network(self, item) -> Network:
+        raise NotImplementedError
+
+
+class SpecBatch(_PhenotypeBatch):
     """A batch of :meth:`Genome.spec` phenotypes, read as a sequence of :class:`Network` objects.
 
     Items are compiled lazily (:func:`network_from_spec`); :meth:`to_flat` gives the batch's
@@ -218,20 +238,11 @@ class SpecBatch(Sequence):
     :func:`~ss_taichi.networks.pack_networks` uses — so the evaluation path builds no objects.
     """
 
-    def __init__(self, layout: Layout, specs: Sequence[tuple]) -> None:
-        self.layout = layout
-        self.specs = list(specs)
-
-    def __len__(self) -> int:
-        return len(self.specs)
-
-    def __getitem__(self, i):
-        if isinstance(i, slice):
-            return SpecBatch(self.layout, self.specs[i])
-        return network_from_spec(self.layout, self.specs[i])
+    def _network(self, item) -> Network:
+        return network_from_spec(self.layout, item)
 
     def to_flat(self) -> FlatNetworks:
-        specs, chain = self.specs, itertools.chain.from_iterable
+        specs, chain = self.items, itertools.chain.from_iterable
         total = sum(len(sp[1]) for sp in specs)
         return _flat_networks(
             self.layout, [sp[0] for sp in specs], np.fromiter((len(sp[1]) for sp in specs), np.int64, len(specs)),
@@ -241,25 +252,16 @@ class SpecBatch(Sequence):
             np.fromiter(chain(sp[4] for sp in specs), bool, total))
 
 
-class GenomeBatch(Sequence):
+class GenomeBatch(_PhenotypeBatch):
     """A batch of :class:`Genome` phenotypes, read as a sequence of :class:`Network` objects, whose
     :meth:`to_flat` concatenates the genomes' own gene arrays (no :meth:`Genome.spec` lists in between): the same
     :class:`~ss_taichi.networks.FlatNetworks` as a :class:`SpecBatch` of the genomes' specs."""
 
-    def __init__(self, layout: Layout, genomes: Sequence[Genome]) -> None:
-        self.layout = layout
-        self.genomes = list(genomes)
-
-    def __len__(self) -> int:
-        return len(self.genomes)
-
-    def __getitem__(self, i):
-        if isinstance(i, slice):
-            return GenomeBatch(self.layout, self.genomes[i])
-        return network_from_spec(self.layout, self.genomes[i].spec())
+    def _network(self, item) -> Network:
+        return network_from_spec(self.layout, item.spec())
 
     def to_flat(self) -> FlatNetworks:
-        genomes = self.genomes
+        genomes = self.items
 
         def joined(field: str, dtype) -> np.ndarray:
             parts = [getattr(g, field) for g in genomes]
