@@ -59,6 +59,16 @@ def test_designed_mazes_are_200_by_200():
         assert xmax - xmin == pytest.approx(190, abs=10) and ymax - ymin == pytest.approx(190, abs=10)
 
 
+def test_retired_very_hard_design_is_kept_beside_the_calibrated_one():
+    """Issue 20: the shipped very_hard is the calibrated vh_trapA; the design before it stays as very_hard_v1."""
+    shipped, retired = resolve_maze("very_hard"), load_maze(REPO / "mazes" / "very_hard_v1.txt")
+    candidate = load_maze(REPO / "docs" / "maze_candidates" / "vh_trapA.txt")
+    np.testing.assert_array_equal(shipped.walls, candidate.walls)
+    assert (shipped.start, shipped.goal) == (retired.start, retired.goal) == ((36.0, 184.0), (31.0, 20.0))
+    assert retired.n_walls == 15 and shipped.n_walls == 18
+    assert shipped.bounds() == retired.bounds()
+
+
 def test_comments_and_round_trip():
     maze = parse_maze("# a comment\n" + GOOD.replace("40 10", "40 10  # goal"), source="x.txt")
     assert maze.n_walls == 2 and maze.goal == (40.0, 10.0)
