@@ -22,7 +22,7 @@ from ss_taichi.evo import (
     population_compiled,
     speciation_compiled,
 )
-from ss_taichi.evo.speciation import Speciation, first_match_many, pick_parents
+from ss_taichi.evo.speciation import Speciation, first_match_many, pick_parents, species_average
 
 __all__ = ["Engine", "ENGINES", "ENGINE_NAMES", "get_engine"]
 
@@ -38,7 +38,8 @@ class Engine:
     (:meth:`~ss_taichi.evo.speciation.Speciation.refresh_species_averages`), the last three for species breeding
     under NSGA-II, and ``knn_means_many(queries, refs, k, metric)`` (:func:`~ss_taichi.evo.novelty.knn_means_many`:
     the novelty scores of every run of a re-scoring), and ``pick_parents(members, fitness, rng, params)``
-    (:func:`~ss_taichi.evo.speciation.pick_parents`: the ranking and the parents of an in-species birth)."""
+    (:func:`~ss_taichi.evo.speciation.pick_parents`: the ranking and the parents of an in-species birth), and
+    ``species_average(fitness, members)`` (:func:`~ss_taichi.evo.speciation.species_average`)."""
 
     name: str
     crossover: Callable
@@ -51,6 +52,7 @@ class Engine:
     refresh_species_averages: Callable
     knn_means_many: Callable
     pick_parents: Callable
+    species_average: Callable
 
 
 ENGINES = {
@@ -58,10 +60,11 @@ ENGINES = {
                        population_compiled.worst_slot, speciation_compiled.first_match_many,
                        nsga2_compiled.crowding_by_front, nsga2_compiled.crowded_fitness,
                        speciation_compiled.refresh_species_averages, novelty_compiled.knn_means_many,
-                       speciation_compiled.pick_parents),
+                       speciation_compiled.pick_parents, speciation_compiled.species_average),
     "reference": Engine("reference", neat.crossover, neat.mutate, Speciation.respeciate, population.worst_slot,
                         first_match_many, nsga2.crowding_by_front, nsga2.crowded_fitness,
-                        Speciation.refresh_species_averages, novelty.knn_means_many, pick_parents),
+                        Speciation.refresh_species_averages, novelty.knn_means_many, pick_parents,
+                        species_average),
 }
 ENGINE_NAMES = tuple(ENGINES)
 

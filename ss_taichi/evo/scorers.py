@@ -94,6 +94,16 @@ class ScoreBatch:
     population_quality: np.ndarray | None = None
 
 
+def live_rows(population: np.ndarray, *columns: np.ndarray):
+    """The rows of ``(C, d)`` ``population`` that are not free slots (a finite first coordinate), and with
+    ``columns`` the same rows of each ``(C,)`` column as well (a tuple). In the steady state every slot is taken
+    when a newborn is scored, and returning the arrays themselves then saves a boolean index (3x the mask's cost)."""
+    live = np.isfinite(population[:, 0])
+    if live.all():
+        return (population, *columns) if columns else population
+    return (population[live], *(c[live] for c in columns)) if columns else population[live]
+
+
 class Scorer(ABC):
     """Base class: batch scoring over runs; ``states`` and ``rngs`` are aligned with ``batches``."""
 
@@ -223,7 +233,7 @@ class NoveltyScorer(Scorer):
     def score(self, states, batches, rngs, *, rescore):
         refs = []
         for st, b in zip(states, batches):
-            pop = b.population[np.isfinite(b.population[:, 0])]
+            pop = live_rows(b.population)
             refs.append(np.concatenate([st.archive.points, pop]) if st.archive.size else pop)
         return self.knn_means_many([b.behaviour for b in batches], refs, self.k, self.archive_params.metric)
 
@@ -572,8 +582,7 @@ class MultiObjectiveScorer(Scorer):
         for st, b in zip(states, batches):
             if b.population_quality is None:
                 raise ValueError("local competition needs ScoreBatch.population_quality")
-            live = np.isfinite(b.population[:, 0])
-            refs, ref_d = b.population[live], b.population_quality[live]
+            refs, ref_d = live_rows(b.population, b.population_quality)
             if self.lc.use_archive and st.novelty.archive.size:
                 arch = st.novelty.archive
                 refs = np.concatenate([refs, arch.points])

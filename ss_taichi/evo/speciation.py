@@ -24,6 +24,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from ss_taichi.evo.steady_state import SteadyStateRun
 
 __all__ = ["Species", "Speciation", "batchable_newborns", "first_match_many", "rank_members", "pick_parents",
+           "species_average",
            "MUTATE_ONLY", "MATE", "MATE_OTHER_SPECIES"]
 
 #: what :func:`pick_parents` chose: mutate ``mom``; cross ``mom`` with ``dad`` of the same species; cross ``mom`` with
@@ -62,6 +63,12 @@ class Species:
                               **state})
 
 
+def species_average(fitness: np.ndarray, members: list[int]) -> float:
+    """The average fitness of a species (maze-domain.md §7.3's ``Species::estimate_average``): NumPy's pairwise sum
+    of ``fitness[members]`` in member order, over their number (``members`` not empty)."""
+    return float(np.add.reduce(fitness.take(members))) / len(members)
+
+
 class Speciation:
     """Species assignment of one run (a mixin of :class:`~ss_taichi.evo.steady_state.SteadyStateRun`; uses the
     :class:`~ss_taichi.evo.population.PopulationStore` attributes and ``species``, ``sp_by_id``, ``spid``,
@@ -69,7 +76,7 @@ class Speciation:
 
     def estimate(self, sp: Species) -> None:
         m = sp.members
-        sp.average = float(np.add.reduce(self.fitness.take(m))) / len(m) if m else 0.0
+        sp.average = species_average(self.fitness, m) if m else 0.0
 
     def refresh_species_averages(self) -> None:
         """Re-estimate every species' average from the current scores (``species_refresh``)."""

@@ -315,6 +315,12 @@ def _averages(fitness, members, counts, out):
         start += n
 
 
+def species_average(fitness: np.ndarray, members: list[int]) -> float:
+    """:func:`~ss_taichi.evo.speciation.species_average`, compiled: the same pairwise sum (about half the cost of
+    NumPy's reduction, whose set-up dominates a dozen values)."""
+    return pairwise_sum(fitness.take(members), 0, len(members)) / len(members)
+
+
 def refresh_species_averages(run) -> None:
     """:meth:`Speciation.refresh_species_averages`, compiled: every species of ``run`` re-estimated in one call."""
     species = run.species

@@ -190,6 +190,11 @@ class SteadyStateRun(PopulationStore, Speciation):
         """:meth:`Speciation.respeciate`, by this run's engine (the same outcome)."""
         ENGINES[self.engine].respeciate(self)
 
+    def estimate(self, sp: Species) -> None:
+        """:meth:`Speciation.estimate`, by this run's engine (the same average, bit for bit)."""
+        m = sp.members
+        sp.average = ENGINES[self.engine].species_average(self.fitness, m) if m else 0.0
+
     # -------------------------------------------------------------------------------- initialisation
     def initial_networks(self) -> list:
         """Spawn and speciate ``P`` randomised seed genomes (§7.2 steps 1–2); return their networks."""

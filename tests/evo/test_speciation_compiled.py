@@ -8,6 +8,7 @@ import sys
 import numpy as np
 from conftest import REPO
 
+from ss_taichi.evo import speciation, speciation_compiled
 from ss_taichi.evo.numpy_sums import pairwise_sum
 
 
@@ -22,6 +23,16 @@ def test_pairwise_sum_is_numpys_reduction_bit_for_bit():
         padded = np.concatenate([rng.standard_normal(start), values, rng.standard_normal(3)])
         assert pairwise_sum(padded, start, n) == np.add.reduce(values), f"n = {n}"
         assert pairwise_sum(padded, start, n) == np.add.reduce(np.stack([values, values]), axis=1)[1]
+
+
+def test_compiled_species_average_is_the_references_bit_for_bit():
+    rng = np.random.default_rng(11)
+    fitness = rng.standard_normal(300) * 10.0 ** rng.integers(-6, 7, 300)
+    for n in [*range(1, 40), 127, 128, 129, 251, 300] * 5:
+        members = [int(i) for i in rng.permutation(300)[:n]]
+        want = speciation.species_average(fitness, members)
+        assert want == float(np.add.reduce(fitness[members])) / n
+        assert speciation_compiled.species_average(fitness, members) == want, f"n = {n}"
 
 
 _RUN = """
