@@ -39,7 +39,8 @@ class Engine:
     under NSGA-II, and ``knn_means_many(queries, refs, k, metric)`` (:func:`~ss_taichi.evo.novelty.knn_means_many`:
     the novelty scores of every run of a re-scoring), and ``pick_parents(members, fitness, rng, params)``
     (:func:`~ss_taichi.evo.speciation.pick_parents`: the ranking and the parents of an in-species birth), and
-    ``species_average(fitness, members)`` (:func:`~ss_taichi.evo.speciation.species_average`)."""
+    ``species_average(fitness, members)`` (:func:`~ss_taichi.evo.speciation.species_average`), and
+    ``crowding_distances(F)`` (:func:`~ss_taichi.evo.nsga2.crowding_distances`: one front's, for the removal)."""
 
     name: str
     crossover: Callable
@@ -53,6 +54,7 @@ class Engine:
     knn_means_many: Callable
     pick_parents: Callable
     species_average: Callable
+    crowding_distances: Callable
 
 
 ENGINES = {
@@ -60,11 +62,12 @@ ENGINES = {
                        population_compiled.worst_slot, speciation_compiled.first_match_many,
                        nsga2_compiled.crowding_by_front, nsga2_compiled.crowded_fitness,
                        speciation_compiled.refresh_species_averages, novelty_compiled.knn_means_many,
-                       speciation_compiled.pick_parents, speciation_compiled.species_average),
+                       speciation_compiled.pick_parents, speciation_compiled.species_average,
+                       nsga2_compiled.crowding_distances),
     "reference": Engine("reference", neat.crossover, neat.mutate, Speciation.respeciate, population.worst_slot,
                         first_match_many, nsga2.crowding_by_front, nsga2.crowded_fitness,
                         Speciation.refresh_species_averages, novelty.knn_means_many, pick_parents,
-                        species_average),
+                        species_average, nsga2.crowding_distances),
 }
 ENGINE_NAMES = tuple(ENGINES)
 

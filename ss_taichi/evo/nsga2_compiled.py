@@ -10,7 +10,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["crowding_by_front", "crowded_fitness"]
+__all__ = ["crowding_by_front", "crowding_distances", "crowded_fitness"]
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")  # NumPy's division: x / nan, inf / inf give nan
 
@@ -125,6 +125,12 @@ def crowding_by_front(F: np.ndarray, rank: np.ndarray) -> np.ndarray:
     if len(rank) == 0:
         return np.zeros(0)
     return front_crowding(-np.ascontiguousarray(F, np.float64), rank, int(rank.max()) + 1)
+
+
+def crowding_distances(F: np.ndarray) -> np.ndarray:
+    """:func:`ss_taichi.evo.nsga2.crowding_distances` (pymoo's ``"cd"`` of one front ``(n, m)``), compiled: the
+    one-front case of :func:`crowding_by_front`, bit for bit pymoo's values without its per-call set-up."""
+    return crowding_by_front(F, np.zeros(len(F), np.int64))
 
 
 def crowded_fitness(rank: np.ndarray, crowding: np.ndarray | None = None) -> np.ndarray:

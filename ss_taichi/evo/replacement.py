@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ss_taichi.evo.nsga2 import binary_tournament, crowding_distances, pareto_ranks
+from ss_taichi.evo.nsga2 import binary_tournament, pareto_ranks
 
 if TYPE_CHECKING:  # pragma: no cover
     from ss_taichi.evo.neat import Genome
@@ -183,8 +183,10 @@ class ParetoReplacement(ReplacementPolicy):
     def _crowding(self, run, st: _ParetoState, order: np.ndarray, r: int) -> tuple[np.ndarray, np.ndarray]:
         got = st.crowd.get(r)
         if got is None:
+            from ss_taichi.evo.engines import ENGINES  # noqa: PLC0415  (deferred: see refresh_fitness)
+
             slots = order[st.rank[order] == r]
-            got = st.crowd[r] = (slots, crowding_distances(run.objectives[slots]))
+            got = st.crowd[r] = (slots, ENGINES[run.engine].crowding_distances(run.objectives[slots]))
         return got
 
     def _tournament(self, run, order: np.ndarray, st: _ParetoState) -> int:

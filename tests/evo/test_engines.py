@@ -122,7 +122,12 @@ def test_the_compiled_nsga2_fitness_is_the_reference_bit_for_bit():
         assert (nsga2_compiled.crowded_fitness(rank, crowding).tobytes()
                 == nsga2.crowded_fitness(rank, crowding).tobytes())
         assert nsga2_compiled.crowded_fitness(rank).tobytes() == nsga2.crowded_fitness(rank).tobytes()
+        front = F[rank == rank[0]]  # one front, as the removal takes it: against pymoo's crowding itself
+        with np.errstate(invalid="ignore", divide="ignore"):  # pymoo divides inf by inf here (a NaN gap counts 0)
+            expect = nsga2.crowding_distances(front)
+        assert nsga2_compiled.crowding_distances(front).tobytes() == expect.tobytes()
     assert nsga2_compiled.crowding_by_front(np.zeros((0, 2)), np.zeros(0, np.int64)).shape == (0,)
+    assert nsga2_compiled.crowding_distances(np.zeros((0, 2))).shape == nsga2.crowding_distances(np.zeros((0, 2))).shape
 
 
 def test_the_compiled_species_averages_are_the_reference_bit_for_bit():
