@@ -129,7 +129,8 @@ def add_parser(subparsers) -> None:
     var.add_argument("--edits", type=parse_int_range, default=(1, 3), metavar="LOW-HIGH",
                      help="edits per variant (default 1-3)")
     var.add_argument("--operators", default="pocket,shift,stretch",
-                     help="comma-separated edits to draw from (default pocket,shift,stretch)")
+                     help="comma-separated edits to draw from: pocket, shift, stretch, open (removes an interior "
+                     "wall); default pocket,shift,stretch")
     var.add_argument("--out", type=Path, required=True, help="output folder (the variants' files, variants.json "
                      "and variants.csv); screen them with mazes calibrate")
     var.add_argument("--png", action="store_true", help="also draw each variant with its A* path")

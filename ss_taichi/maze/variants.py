@@ -1,7 +1,7 @@
 """Variants of a hand-designed maze: the small edits a designer tries, drawn at random and kept when the geometry
 checks of a calibration band pass (issue 20, item 2; docs/maze.md, "Variants of a design").
 
-Three edits, each on the walls inside the maze (the outer walls, those on the walls' bounding box, are never moved,
+Four edits, each on the walls inside the maze (the outer walls, those on the walls' bounding box, are never moved,
 so the outer size stays the design's):
 
 * ``pocket``: a dead end -- a new wall from a point of an existing wall (outer walls included), perpendicular to
@@ -9,7 +9,9 @@ so the outer size stays the design's):
   remain free in front of it (it narrows a passage, never closes one);
 * ``shift``: a wall moved sideways by ``shift`` units (a passage made narrower on one side, wider on the other);
 * ``stretch``: one end of a wall moved along the wall by ``stretch`` units, out (longer) or in (shorter, never
-  below :data:`MIN_WALL`).
+  below :data:`MIN_WALL`);
+* ``open``: a wall removed (two passages joined: a dead end becomes a loop, or a short cut appears, which the A*
+  band then rejects). Opt-in (not in :data:`DEFAULT_OPERATORS`), so that the defaults draw what they drew before it.
 
 New coordinates are rounded to 0.1 units. A variant is kept when :func:`~ss_taichi.maze.calibration.check_geometry`
 accepts it for the band (A* length, the robot's reachability, the outer box) and it differs from the base and
@@ -26,11 +28,13 @@ import numpy as np
 from ss_taichi.maze.calibration import Band, check_geometry
 from ss_taichi.maze.instances import Maze
 
-__all__ = ["OPERATORS", "VariantParams", "Variant", "interior_walls", "edit_maze", "make_variants", "PASSAGE",
+__all__ = ["OPERATORS", "DEFAULT_OPERATORS", "VariantParams", "Variant", "interior_walls", "edit_maze", "make_variants", "PASSAGE",
            "MIN_WALL", "OUTER_MARGIN"]
 
-#: The edits :func:`edit_maze` draws from.
-OPERATORS = ("pocket", "shift", "stretch")
+#: The edits :func:`edit_maze` can draw from.
+OPERATORS = ("pocket", "shift", "stretch", "open")
+#: The edits drawn unless others are named (``open`` came later and is asked for by name).
+DEFAULT_OPERATORS = ("pocket", "shift", "stretch")
 #: Free space (maze units) a pocket leaves in front of it: twice the robot's diameter (the robot has radius 8).
 PASSAGE = 32.0
 #: A shortened wall keeps at least this length.
@@ -52,7 +56,7 @@ class VariantParams:
     """
 
     edits: tuple[int, int] = (1, 3)
-    operators: tuple[str, ...] = OPERATORS
+    operators: tuple[str, ...] = DEFAULT_OPERATORS
     pocket: tuple[float, float] = (15.0, 45.0)
     shift: tuple[float, float] = (4.0, 12.0)
     stretch: tuple[float, float] = (5.0, 25.0)
@@ -185,6 +189,13 @@ def _stretch(walls: np.ndarray, interior: np.ndarray, box: tuple, rng: np.random
     return (out, {"edit": "stretch", "wall": i, "end": end, "by": round(by, 1)}) if _inside(out[i], box) else None
 
 
+def _open(walls: np.ndarray, interior: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, dict, int] | None:
+    if not len(interior):
+        return None
+    i = int(interior[rng.integers(len(interior))])
+    return np.delete(walls, i, axis=0), {"edit": "open", "wall": i, "removed": _round(walls[i])}, i
+
+
 def edit_maze(maze: Maze, rng: np.random.Generator, params: VariantParams = VariantParams()) -> tuple[Maze, list[dict]]:
     """One random variant of ``maze``: ``params.edits`` edits drawn from ``params.operators`` (an edit that does not
     fit, e.g. a pocket with no room, is drawn again, at most 20 times per edit). Returns the maze (its outer walls
@@ -202,8 +213,14 @@ def edit_maze(maze: Maze, rng: np.random.Generator, params: VariantParams = Vari
                 got = _pocket(walls, box, rng, params)
             elif op == "shift":
                 got = _shift(walls, interior, box, rng, params)
-            else:
+            elif op == "stretch":
                 got = _stretch(walls, interior, box, rng, params)
+            else:
+                opened = _open(walls, interior, rng)
+                got = None if opened is None else opened[:2]
+                if opened is not None:  # the walls after the removed one move up a row
+                    gone = opened[2]
+                    interior = np.array([j - (j > gone) for j in interior.tolist() if j != gone], np.int64)
             if got is not None:
                 walls, edit = got
                 edits.append(edit)

@@ -8,6 +8,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import REPO
 
 from ss_taichi.maze.calibration import BANDS, check_geometry
 from ss_taichi.maze.instances import Maze, load_maze, point_segment_distance, resolve_maze
@@ -71,6 +72,34 @@ def test_a_pocket_is_a_perpendicular_spur_that_leaves_a_passage():
         steps = tip + np.arange(0.1, 150.0, 0.05)[:, None] * ahead
         blocked = point_segment_distance(steps, base.walls).min(axis=1) < 0.05
         assert blocked.any() and np.arange(0.1, 150.0, 0.05)[blocked.argmax()] >= PASSAGE - 0.3
+
+
+def test_open_removes_one_interior_wall_as_recorded_and_is_opt_in():
+    assert VariantParams().operators == ("pocket", "shift", "stretch")  # the defaults draw what they drew before
+    base = load_maze(REPO / "docs" / "maze_candidates" / "extremely_hard_perfect7_seed34.txt")
+    interior = set(interior_walls(base).tolist())
+    for seed in range(10):
+        maze, edits = edit_maze(base, np.random.default_rng(seed), VariantParams(edits=(1, 1), operators=("open",)))
+        (edit,) = edits
+        assert edit["edit"] == "open" and edit["wall"] in interior and maze.n_walls == base.n_walls - 1
+        assert np.delete(base.walls, edit["wall"], axis=0).tolist() == maze.walls.astype(np.float32).tolist()
+        assert edit["removed"] == [round(float(v), 1) for v in base.walls[edit["wall"]]]
+    # several edits: each removal names a wall of the maze as it was then, never an outer one
+    for seed in range(10):
+        maze, edits = edit_maze(base, np.random.default_rng(seed), VariantParams(edits=(3, 3), operators=("open",
+                                                                                                          "pocket")))
+        walls = base.walls.astype(np.float64)
+        for edit in edits:
+            if edit["edit"] == "open":
+                assert edit["wall"] >= 4 and _rounded(walls[edit["wall"]]) == edit["removed"]  # 0-3: the outer ring
+                walls = np.delete(walls, edit["wall"], axis=0)
+            else:
+                walls = np.concatenate([walls, [edit["from"] + edit["to"]]])
+        assert _rounded(walls.ravel()) == _rounded(maze.walls.ravel())
+
+
+def _rounded(values) -> list[float]:
+    return [round(float(v), 1) for v in values]
 
 
 def test_variants_keep_the_box_pass_the_band_and_follow_the_seed():
