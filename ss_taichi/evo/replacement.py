@@ -183,7 +183,7 @@ class ParetoReplacement(ReplacementPolicy):
     def _crowding(self, run, st: _ParetoState, order: np.ndarray, r: int) -> tuple[np.ndarray, np.ndarray]:
         got = st.crowd.get(r)
         if got is None:
-            from ss_taichi.evo.engines import ENGINES  # noqa: PLC0415  (deferred: see refresh_fitness)
+            from ss_taichi.evo.engines import ENGINES  # noqa: PLC0415  (Numba, SciPy import cost)
 
             slots = order[st.rank[order] == r]
             got = st.crowd[r] = (slots, ENGINES[run.engine].crowding_distances(run.objectives[slots]))
