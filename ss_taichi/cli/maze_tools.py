@@ -335,7 +335,9 @@ def _calibrate(args: argparse.Namespace) -> int:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     for c in report["candidates"]:
-        parts = [f"{r['algorithm'].upper()} {r['successes']}/{r['done']}" for r in c["results"] if r.get("done")]
+        parts = [f"{r['algorithm'].upper()} {r['successes']}/{r['done']}"
+                 + (f", band distance {r['band_distance']:.2f}" if r.get("status") == "done"
+                    and r.get("band_distance") is not None else "") for r in c["results"] if r.get("done")]
         print(f"{c['name']}: {c['verdict']}" + (f" ({', '.join(parts)})" if parts else ""))
     print(f"tables in {args.out}/calibration.md and calibration.json")
     return 0 if all(c["verdict"] != "incomplete" for c in report["candidates"]) else 1

@@ -309,6 +309,16 @@ def calibration_markdown(report: dict) -> str:
              f"{band.ns_successes[0]}-{band.ns_successes[1]} with a budget-counted mean (unsolved runs at the budget) "
              f"of {_k(band.ns_mean[0])}-{_k(band.ns_mean[1])}. Other algorithms are reported, never judged.", "",
              "Rule: " + rule_text(band, report["runs"]), ""]
+    ranked = sorted((r["band_distance"], c["name"], r) for c in report["candidates"] for r in c["results"]
+                    if r.get("status") == "done" and r.get("band_distance") is not None)
+    if ranked:
+        lines += ["## Nearest the band", "",
+                  "Novelty search's point estimates against the band's centre: the larger of the success rate's and "
+                  "the budget-counted mean's distances from it, each in half-widths of its band (0 = the centre, "
+                  "1 = an edge; `band_distance`). Confirm the nearest first.", "",
+                  "| candidate | NS solved | budget-counted mean | band distance |", "| --- | --- | --- | --- |"]
+        lines += [f"| {name} | {r['successes']}/{r['done']} | {_k(r['mean'])} | {d:.2f} |" for d, name, r in ranked]
+        lines.append("")
     for c in report["candidates"]:
         g = c["geometry"]
         lines += [f"## {c['name']}: {c['verdict']}", "", f"File `{c['file']}`.", ""]

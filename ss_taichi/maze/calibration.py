@@ -34,7 +34,7 @@ from ss_taichi.maze.astar import DEFAULT_CLEARANCE, shortest_path
 from ss_taichi.maze.instances import ROBOT_RADIUS, Maze, resolve_maze
 from ss_taichi.statistics import mean_with_ci
 
-__all__ = ["Band", "BANDS", "TARGETS", "PASS", "FAIL", "CONSISTENT", "INCONSISTENT", "clopper_pearson",
+__all__ = ["Band", "BANDS", "TARGETS", "PASS", "FAIL", "CONSISTENT", "INCONSISTENT", "band_distance", "clopper_pearson",
            "check_geometry", "judge", "overall", "BOX_TOLERANCE", "ROBOT_CLEARANCE"]
 
 PASS, FAIL, CONSISTENT, INCONSISTENT = "PASS", "FAIL", "consistent", "inconsistent"
@@ -128,13 +128,25 @@ def _meets(interval: tuple[float, float], band: tuple[float, float]) -> bool:
     return interval[0] <= band[1] and band[0] <= interval[1]
 
 
+def band_distance(successes: int, runs: int, mean: float, band: Band) -> float:
+    """How far novelty search's point estimates lie from the centre of ``band``, for ranking screened designs:
+    the larger of the success rate's and the budget-counted mean's distances from their band's centre, each in
+    half-widths of that band (0: the centre of both; 1: the edge of one, the other no farther out). A screen's
+    verdicts cannot tell designs apart (a 5-run interval meets most bands); this says which to confirm first."""
+    lo, hi = (v / band.runs for v in band.ns_successes)
+    rate = abs(successes / runs - (lo + hi) / 2) / ((hi - lo) / 2)
+    m_lo, m_hi = band.ns_mean
+    return max(rate, abs(mean - (m_lo + m_hi) / 2) / ((m_hi - m_lo) / 2))
+
+
 def judge(algorithm: str, evaluations_to_solve: Sequence[int | None], budget: int, band: Band) -> dict:
     """Statistics and verdicts of one algorithm's runs (``None`` = unsolved) against ``band`` (module docstring).
 
     Returns ``runs``, ``successes``, the budget-counted mean and its 95 % half-width (``mean``, ``ci``), the solved
     runs' mean and half-width (``solved_mean``, ``solved_ci``), and per criterion its band and verdict
     (``successes_band``/``successes_verdict``, ``mean_band``/``mean_verdict``; ``None`` where the algorithm has no
-    such criterion), ``rule`` (``exact`` or ``screen``) and ``verdict`` (the worst of its criteria).
+    such criterion), ``rule`` (``exact`` or ``screen``), ``verdict`` (the worst of its criteria) and, for novelty
+    search, ``band_distance`` (:func:`band_distance`; ``None`` otherwise).
     """
     runs = len(evaluations_to_solve)
     solved = [int(e) for e in evaluations_to_solve if e is not None]
@@ -146,7 +158,7 @@ def judge(algorithm: str, evaluations_to_solve: Sequence[int | None], budget: in
     out = {"algorithm": algorithm, "runs": runs, "successes": k, "budget": int(budget), "mean": mean, "ci": ci,
            "solved_mean": solved_mean, "solved_ci": solved_ci, "rule": "exact" if exact else "screen",
            "successes_band": None, "successes_verdict": None, "successes_interval": None,
-           "mean_band": None, "mean_verdict": None, "verdict": None}
+           "mean_band": None, "mean_verdict": None, "verdict": None, "band_distance": None}
     if runs == 0 or not band.criteria(algorithm):
         return out
     good, bad = (PASS, FAIL) if exact else (CONSISTENT, INCONSISTENT)
@@ -161,6 +173,7 @@ def judge(algorithm: str, evaluations_to_solve: Sequence[int | None], budget: in
         ok = lo <= k <= hi if exact else _meets(interval, (lo / band.runs, hi / band.runs))
         out["successes_verdict"] = good if ok else bad
         out["mean_band"] = list(band.ns_mean)
+        out["band_distance"] = band_distance(k, runs, mean, band)
         if exact or not math.isfinite(ci):
             ok = band.ns_mean[0] <= mean <= band.ns_mean[1]
         else:

@@ -22,6 +22,7 @@ from ss_taichi.maze.calibration import (
     FAIL,
     INCONSISTENT,
     PASS,
+    band_distance,
     check_geometry,
     clopper_pearson,
     judge,
@@ -86,6 +87,19 @@ def test_baselines_must_solve_nothing_and_other_algorithms_are_not_judged():
 
 
 # ------------------------------------------------------------------------------------------ the screening rule
+def test_band_distance_ranks_designs_by_their_point_estimates():
+    # extremely hard: rate band 6/20-14/20 (centre 0.5, half-width 0.2), means 155k-200k (centre 177.5k, 22.5k)
+    assert band_distance(10, 20, 177_500.0, EH) == 0.0
+    assert band_distance(14, 20, 177_500.0, EH) == pytest.approx(1.0)  # the rate band's edge
+    assert band_distance(10, 20, 155_000.0, EH) == pytest.approx(1.0)  # the mean band's edge
+    assert band_distance(4, 5, 144_100.0, EH) == pytest.approx(1.5)  # the rate is the farther: 0.3 / 0.2
+    assert band_distance(20, 20, 50_000.0, EH) == pytest.approx(127_500 / 22_500)  # the mean is the farther
+    j = judge("ns", runs([50_000] * 6, 14), BUDGET, EH)
+    assert j["band_distance"] == band_distance(6, 20, 190_000.0, EH) == pytest.approx(1.0)
+    assert judge("os", runs([], 20), BUDGET, EH)["band_distance"] is None
+    assert judge("ss", runs([50_000], 19), BUDGET, EH)["band_distance"] is None
+
+
 def test_clopper_pearson_against_the_closed_forms():
     # 0 of n: upper = 1 - (alpha/2)^(1/n); n of n: lower = (alpha/2)^(1/n)
     assert clopper_pearson(0, 5) == (0.0, pytest.approx(1 - 0.025 ** 0.2))
@@ -225,6 +239,9 @@ def test_a_killed_calibration_resumes_to_the_uninterrupted_result(tmp_path, taic
     assert [r["done"] for r in confirm["candidates"][0]["results"]] == [3, 3, 3]
     md = (tmp_path / "fresh" / "calibration.md").read_text()
     assert "screening rule" in md and "| RS | " in md and math.isfinite(confirm["candidates"][0]["results"][0]["mean"])
+    ns = confirm["candidates"][0]["results"][0]
+    assert ns["band_distance"] == band_distance(ns["successes"], 3, ns["mean"], EH)
+    assert f"| {CANDIDATE.stem} | {ns['successes']}/3 | " in md.split("## Nearest the band")[1]
 
 
 def test_an_edited_candidate_is_refused_by_the_store(tmp_path, taichi_cpu, capsys):
