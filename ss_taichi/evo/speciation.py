@@ -24,8 +24,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from ss_taichi.evo.steady_state import SteadyStateRun
 
 __all__ = ["Species", "Speciation", "batchable_newborns", "first_match_many", "rank_members", "pick_parents",
-           "species_average",
-           "MUTATE_ONLY", "MATE", "MATE_OTHER_SPECIES"]
+           "species_average", "MUTATE_ONLY", "MATE", "MATE_OTHER_SPECIES"]
 
 #: what :func:`pick_parents` chose: mutate ``mom``; cross ``mom`` with ``dad`` of the same species; cross ``mom`` with
 #: another species' representative (the caller draws it: a normal variate, rarely needed)
@@ -76,7 +75,11 @@ class Speciation:
 
     def estimate(self, sp: Species) -> None:
         m = sp.members
-        sp.average = species_average(self.fitness, m) if m else 0.0
+        sp.average = self._species_average(self.fitness, m) if m else 0.0
+
+    def _species_average(self, fitness: np.ndarray, members: list[int]) -> float:
+        """:func:`species_average` (a steady-state run computes it with its engine's twin)."""
+        return species_average(fitness, members)
 
     def refresh_species_averages(self) -> None:
         """Re-estimate every species' average from the current scores (``species_refresh``)."""

@@ -190,10 +190,9 @@ class SteadyStateRun(PopulationStore, Speciation):
         """:meth:`Speciation.respeciate`, by this run's engine (the same outcome)."""
         ENGINES[self.engine].respeciate(self)
 
-    def estimate(self, sp: Species) -> None:
-        """:meth:`Speciation.estimate`, by this run's engine (the same average, bit for bit)."""
-        m = sp.members
-        sp.average = ENGINES[self.engine].species_average(self.fitness, m) if m else 0.0
+    def _species_average(self, fitness: np.ndarray, members: list[int]) -> float:
+        """:meth:`Speciation.estimate`'s average, by this run's engine (the same value, bit for bit)."""
+        return ENGINES[self.engine].species_average(fitness, members)
 
     # -------------------------------------------------------------------------------- initialisation
     def initial_networks(self) -> list:

@@ -34,8 +34,8 @@ from ss_taichi.maze.astar import DEFAULT_CLEARANCE, shortest_path
 from ss_taichi.maze.instances import ROBOT_RADIUS, Maze, resolve_maze
 from ss_taichi.statistics import mean_with_ci
 
-__all__ = ["Band", "BANDS", "TARGETS", "PASS", "FAIL", "CONSISTENT", "INCONSISTENT", "band_distance", "clopper_pearson",
-           "check_geometry", "judge", "overall", "BOX_TOLERANCE", "ROBOT_CLEARANCE"]
+__all__ = ["Band", "BANDS", "TARGETS", "PASS", "FAIL", "CONSISTENT", "INCONSISTENT", "band_distance",
+           "clopper_pearson", "check_geometry", "judge", "overall", "BOX_TOLERANCE", "ROBOT_CLEARANCE"]
 
 PASS, FAIL, CONSISTENT, INCONSISTENT = "PASS", "FAIL", "consistent", "inconsistent"
 #: Clearance of the robot's centre from every wall (its radius plus half a unit), for the reachability check and

@@ -28,8 +28,8 @@ import numpy as np
 from ss_taichi.maze.calibration import Band, check_geometry
 from ss_taichi.maze.instances import Maze
 
-__all__ = ["OPERATORS", "DEFAULT_OPERATORS", "VariantParams", "Variant", "interior_walls", "edit_maze", "make_variants", "PASSAGE",
-           "MIN_WALL", "OUTER_MARGIN"]
+__all__ = ["OPERATORS", "DEFAULT_OPERATORS", "VariantParams", "Variant", "interior_walls", "edit_maze",
+           "make_variants", "PASSAGE", "MIN_WALL", "OUTER_MARGIN"]
 
 #: The edits :func:`edit_maze` can draw from.
 OPERATORS = ("pocket", "shift", "stretch", "open")
@@ -189,11 +189,11 @@ def _stretch(walls: np.ndarray, interior: np.ndarray, box: tuple, rng: np.random
     return (out, {"edit": "stretch", "wall": i, "end": end, "by": round(by, 1)}) if _inside(out[i], box) else None
 
 
-def _open(walls: np.ndarray, interior: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, dict, int] | None:
+def _open(walls: np.ndarray, interior: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, dict] | None:
     if not len(interior):
         return None
     i = int(interior[rng.integers(len(interior))])
-    return np.delete(walls, i, axis=0), {"edit": "open", "wall": i, "removed": _round(walls[i])}, i
+    return np.delete(walls, i, axis=0), {"edit": "open", "wall": i, "removed": _round(walls[i])}
 
 
 def edit_maze(maze: Maze, rng: np.random.Generator, params: VariantParams = VariantParams()) -> tuple[Maze, list[dict]]:
@@ -216,10 +216,9 @@ def edit_maze(maze: Maze, rng: np.random.Generator, params: VariantParams = Vari
             elif op == "stretch":
                 got = _stretch(walls, interior, box, rng, params)
             else:
-                opened = _open(walls, interior, rng)
-                got = None if opened is None else opened[:2]
-                if opened is not None:  # the walls after the removed one move up a row
-                    gone = opened[2]
+                got = _open(walls, interior, rng)
+                if got is not None:  # the walls after the removed one move up a row
+                    gone = got[1]["wall"]
                     interior = np.array([j - (j > gone) for j in interior.tolist() if j != gone], np.int64)
             if got is not None:
                 walls, edit = got
