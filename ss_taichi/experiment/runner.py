@@ -123,12 +123,14 @@ class _Batch:
 
 def run_batch(batch: Batch, on_record: Callable[[RunRecord], None], on_progress: Callable[[int], None] | None = None,
               *, backend: str = "local", checkpoint: Callable[[bytes, int], None] | None = None,
-              checkpoint_every: float = 300.0, resume: bytes | None = None) -> None:
+              checkpoint_every: float = 300.0, resume: bytes | None = None,
+              on_resume: Callable[[int], None] | None = None) -> None:
     """Run one batch; ``on_record(record)`` as each run finishes, ``on_progress(evaluations so far)`` per round
     (maze: lockstep round; soft: generation).
 
     With ``checkpoint``, ``checkpoint(state, evaluations)`` is called every ``checkpoint_every`` seconds with the
-    pickled driver state; ``resume`` (such a state) continues the batch from it instead of starting afresh.
+    pickled driver state; ``resume`` (such a state) continues the batch from it instead of starting afresh, and
+    ``on_resume(evaluations)`` then hears, before any work, how many evaluations the state already holds.
     Runs are deterministic, so a continued batch ends with the results of an uninterrupted one."""
     cell = batch.cell
     if cell.domain not in DOMAINS:
@@ -136,6 +138,8 @@ def run_batch(batch: Batch, on_record: Callable[[RunRecord], None], on_progress:
     driver = _Batch(batch, resume)
     if sorted(driver.run_indices) != sorted(batch.run_indices):
         raise ValueError(f"checkpoint of {cell.key} holds other runs than the batch {batch.run_indices}")
+    if resume is not None and on_resume is not None:
+        on_resume(driver.evaluations)
     started = time.time()
     last = time.monotonic()
     written: set[int] = set()
@@ -192,6 +196,17 @@ class Progress:
                         unit_scale=True, dynamic_ncols=True, mininterval=0.5, file=sys.stderr, smoothing=0.05)
         self.lock = threading.Lock()
         self._show()
+
+    def batch_resumed(self, token, evaluations: int) -> None:
+        """Batch ``token`` continues from a checkpoint holding ``evaluations``: done before, so counted like the
+        stored runs (in the bar, not in its rate, ETA or the summary's evaluations per second)."""
+        with self.lock:
+            self.live[token] = evaluations
+            self.initial += evaluations
+            if not self.bar.disable:  # a disabled tqdm keeps no counts
+                self.bar.initial += evaluations
+                self.bar.n = self.bar.last_print_n = self.base + sum(self.live.values())  # tqdm's rate starts here
+            self._show()
 
     def batch_progress(self, token, evaluations: int) -> None:
         with self.lock:
@@ -299,7 +314,7 @@ def _run_local(batches: list[Batch], record, bar: Progress, arch: str, threads: 
         state = store.load_checkpoint(key, runs)
         run_batch(b, record, lambda ev, k=k: bar.batch_progress(k, ev), backend="local",
                   checkpoint=lambda blob, ev: store.save_checkpoint(key, runs, blob, ev),
-                  checkpoint_every=checkpoint_every, resume=state)
+                  checkpoint_every=checkpoint_every, resume=state, on_resume=lambda ev, k=k: bar.batch_resumed(k, ev))
         store.drop_checkpoint(key, runs)
         bar.batch_finished(k)
 

@@ -403,9 +403,11 @@ def test_an_interrupted_batch_continues_from_its_checkpoint(straight, tmp_path):
         assert store.checkpoints(cell.key) == [((1, 3), saves[-1])] and 0 < saves[-1] < 2 * cell.max_evaluations
         batches = plan_batches(exp.cells, store, 2)
         assert batches[0].run_indices == (1, 3) and batches[1].run_indices == (0, 2)
-        run_experiment(exp, tmp_path / "cp", batch_runs=2, progress=False)
+        summary = run_experiment(exp, tmp_path / "cp", batch_runs=2, progress=False)
         assert store.checkpoints(cell.key) == []
         assert snapshots_equal(reference, result_snapshot(store))
+        # the checkpoint's evaluations were done before: not this call's work
+        assert summary["evaluations"] == sum(r["evaluations"] for r in store.runs()) - saves[-1]
 
 
 def test_sigterm_checkpoints_the_running_batch_and_exits_130(taichi_cpu, tmp_path):
@@ -569,6 +571,30 @@ def test_an_interrupted_soft_batch_continues_from_its_checkpoint(soft_straight, 
 ])
 def test_bad_soft_experiment_files_are_one_line_errors_naming_the_key(tmp_path, capsys, change, key):
     test_bad_experiment_files_are_one_line_errors_naming_the_key(tmp_path, capsys, change, key, base=SOFT)
+
+
+def test_a_resumed_batch_counts_in_the_bar_but_not_in_its_rate(capsys):
+    from types import SimpleNamespace
+
+    from ss_taichi.experiment.runner import Progress
+
+    class EmptyStore:
+        def runs(self):
+            return []
+
+    cell = SimpleNamespace(key="m", domain="maze", runs=1, max_evaluations=1000)
+    progress = Progress(EmptyStore(), [cell], disable=False, desc="x")
+    progress.batch_resumed(0, 500)  # a checkpoint of 500 evaluations
+    tq = progress.bar
+    assert tq.n == 500 and tq.initial == 500 and progress.initial == 500
+    tq.start_t -= 10.0  # 10 s later, 10 more evaluations
+    tq.last_print_t -= 10.0
+    progress.batch_progress(0, 510)
+    assert tq.n == 510
+    assert tq.format_dict["rate"] < 2.0  # ~1 evaluation/s; the jump to 500 would read as ~50/s
+    progress.batch_finished(0)
+    assert progress.base - progress.initial == 10
+    progress.close()
 
 
 def test_progress_bar_shows_solutions_for_mazes_and_best_fitness_for_soft_robots():
