@@ -7,12 +7,18 @@ search state took (the growth of the process's peak resident memory while the dr
 ``--grown FILE`` times the same loop late in long runs, where genomes have grown: the runs start from the
 checkpoint ``FILE`` (made on first use by running ``--grow-generations`` generations, untimed, with a progress bar,
 and kept for the next benchmark) and are timed for ``--generations`` more.
+
+``--kernel-times`` also times every call of the compiled engine's kernels (:data:`ENGINE_KERNELS`, each call from
+Python wrapped in a clock; ~0.3 µs per call of its own): the part of the bookkeeping that is compiled work, which an
+engine without any Python per birth would still spend (issue 18's sizing).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
+import importlib
 import os
 import resource
 import time
@@ -31,7 +37,22 @@ from ss_taichi.cli.common import (
 from ss_taichi.errors import InputError
 from ss_taichi.files import atomic_write
 
-__all__ = ["add_parser"]
+__all__ = ["ENGINE_KERNELS", "add_parser"]
+
+#: The compiled engine's kernels as ``(module, function)``: the functions its Python wrappers call (``--kernel-times``).
+ENGINE_KERNELS = (
+    ("ss_taichi.evo.speciation_compiled", "_respeciate_kernel"),
+    ("ss_taichi.evo.speciation_compiled", "_first_match_kernel"),
+    ("ss_taichi.evo.speciation_compiled", "_pick_parents_kernel"),
+    ("ss_taichi.evo.speciation_compiled", "_averages"),
+    ("ss_taichi.evo.novelty_compiled", "_knn_means_kernel"),
+    ("ss_taichi.evo.neat_compiled", "_crossover_kernel"),
+    ("ss_taichi.evo.neat_compiled", "_nonstructural_kernel"),
+    ("ss_taichi.evo.neat_compiled", "_add_link_search"),
+    ("ss_taichi.evo.population_compiled", "_worst_slot"),
+    ("ss_taichi.evo.nsga2_compiled", "front_crowding"),
+    ("ss_taichi.evo.nsga2_compiled", "front_fitness"),
+)
 
 
 def add_parser(subparsers) -> None:
@@ -52,6 +73,8 @@ def add_parser(subparsers) -> None:
                              "--grow-generations generations first, untimed, and kept)")
     parser.add_argument("--grow-generations", type=int, default=300,
                         help="generations that make the --grown checkpoint (default 300)")
+    parser.add_argument("--kernel-times", action="store_true",
+                        help="also time the compiled engine's kernels (the compiled part of the bookkeeping)")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     add_arch_flag(parser)
     add_engine_flag(parser)
@@ -65,8 +88,9 @@ def _run(args: argparse.Namespace) -> int:
     from ss_taichi.maze.domain import MazeDomain  # noqa: PLC0415  (NumPy, Numba, SciPy import cost)
 
     require_positive(args, "runs", "generations", "workers", "grow_generations")
-    if args.grown is not None and args.workers > 1:
-        raise InputError("--grown", "", "times the in-process driver only; use --workers 1")
+    for flag, on in (("--grown", args.grown is not None), ("--kernel-times", args.kernel_times)):
+        if on and args.workers > 1:
+            raise InputError(flag, "", "times the in-process driver only; use --workers 1")
     domain = MazeDomain()
     maze = domain.resolve(args.maze)
     params = domain.default_params(maze.name, args.algorithm)
@@ -92,9 +116,12 @@ def _run(args: argparse.Namespace) -> int:
                                           workers=args.workers), None
     driver.use_engine(args.engine)
     evaluations_before, simulation_before, rounds_before = driver.evaluations, driver.eval_seconds, driver.rounds
+    births_before = sum(r.births for r in driver.runs) if args.workers == 1 else 0
+    kernels: dict[str, list] = {}
     began, cpu = time.perf_counter(), time.process_time()
     try:
-        driver.run()
+        with _timed_kernels(kernels) if args.kernel_times else contextlib.nullcontext():
+            driver.run()
         evaluations = driver.evaluations - evaluations_before
     finally:
         if args.workers > 1:
@@ -113,6 +140,11 @@ def _run(args: argparse.Namespace) -> int:
         "grown_from": None if start is None else {"checkpoint": str(args.grown), **start},
         "parent_process_cpu_seconds": cpu, "cpu_count": os.cpu_count(),
     }
+    if args.kernel_times:
+        births = sum(r.births for r in driver.runs) - births_before
+        result["births"] = births
+        result["kernel_seconds"] = {name: seconds for name, (seconds, _) in kernels.items()}
+        result["kernel_calls"] = {name: calls for name, (_, calls) in kernels.items()}
     if args.json:
         print_json(result)
     else:
@@ -125,7 +157,47 @@ def _run(args: argparse.Namespace) -> int:
               f"simulation {simulation:.1f} s, NEAT bookkeeping and scoring "
               f"{result['bookkeeping_seconds']:.1f} s)"
               + (f"; search state {state_growth / 2**20:,.0f} MiB" if state_growth is not None else ""))
+        if args.kernel_times:
+            _print_kernel_times(kernels, result["births"], result["bookkeeping_seconds"])
     return 0
+
+
+@contextlib.contextmanager
+def _timed_kernels(totals: dict[str, list]):
+    """Wrap every :data:`ENGINE_KERNELS` function in a clock while the block runs: ``totals[name]`` becomes
+    ``[seconds, calls]`` (only calls from Python are seen, which is every call the engine's wrappers make)."""
+    originals = []
+    for module_name, name in ENGINE_KERNELS:
+        module = importlib.import_module(module_name)
+        kernel = getattr(module, name)
+        entry = totals.setdefault(name, [0.0, 0])
+
+        def timed(*args, _kernel=kernel, _entry=entry):
+            began = time.perf_counter()
+            try:
+                return _kernel(*args)
+            finally:
+                _entry[0] += time.perf_counter() - began
+                _entry[1] += 1
+
+        originals.append((module, name, kernel))
+        setattr(module, name, timed)
+    try:
+        yield totals
+    finally:
+        for module, name, kernel in originals:
+            setattr(module, name, kernel)
+
+
+def _print_kernel_times(kernels: dict[str, list], births: int, bookkeeping: float) -> None:
+    total = sum(seconds for seconds, _ in kernels.values())
+    per = max(births, 1)
+    print(f"compiled kernels: {total:.2f} s of the {bookkeeping:.1f} s of bookkeeping ({1e6 * total / per:.1f} µs "
+          f"per birth, {births:,} births)")
+    for name, (seconds, calls) in sorted(kernels.items(), key=lambda item: -item[1][0]):
+        if calls:
+            print(f"  {name:24s} {seconds:6.2f} s {calls:8,} calls {1e6 * seconds / calls:8.1f} µs/call "
+                  f"{1e6 * seconds / per:6.1f} µs/birth")
 
 
 def _grown_driver(args: argparse.Namespace, domain, maze: str, params, evaluator) -> tuple:

@@ -83,6 +83,22 @@ def test_bench_search_json():
     assert result["evaluations_per_second"] > 0 and result["simulation_seconds"] > 0
 
 
+def test_bench_search_kernel_times_count_one_parents_choice_and_one_removal_per_birth():
+    proc = run("ss_taichi.bench", "search", "--algo", "ns", "--runs", "2", "--generations", "2", "--fake-evaluator",
+               "--kernel-times", "--json")
+    result = json.loads(proc.stdout)
+    assert result["births"] == 2 * 250  # the second generation's births, one per evaluation
+    calls, seconds = result["kernel_calls"], result["kernel_seconds"]
+    assert calls["_pick_parents_kernel"] == calls["_worst_slot"] == result["births"]
+    assert calls["_crossover_kernel"] > 0 and calls["_respeciate_kernel"] > 0
+    assert 0 < sum(seconds.values()) < result["bookkeeping_seconds"]
+    text = run("ss_taichi.bench", "search", "--algo", "ns", "--runs", "2", "--generations", "2", "--fake-evaluator",
+               "--kernel-times").stdout
+    assert "compiled kernels:" in text and "_pick_parents_kernel" in text
+    proc = run("ss_taichi.bench", "search", "--kernel-times", "--workers", "2", check=False)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "--kernel-times" in proc.stderr
+
+
 def test_bench_search_grown_grows_its_checkpoint_once_and_times_the_generations_after_it(tmp_path):
     ckpt = tmp_path / "grown.ckpt"
     argv = ["ss_taichi.bench", "search", "--algo", "os", "--runs", "2", "--generations", "1", "--fake-evaluator",
