@@ -35,6 +35,52 @@ def test_compiled_species_average_is_the_references_bit_for_bit():
         assert speciation_compiled.species_average(fitness, members) == want, f"n = {n}"
 
 
+def _reference_delta(a, b, innov, mut, glen, disjoint, mutdiff):
+    """δ(a, b) as the reference computes it: NumPy, the differences at ``a``'s gene positions, NumPy's sum."""
+    ia, ib = innov[a, : glen[a]], innov[b, : glen[b]]
+    at = np.minimum(np.searchsorted(ib, ia), max(len(ib) - 1, 0))
+    match = (ib[at] == ia) if len(ib) else np.zeros(len(ia), bool)
+    diff = np.zeros(len(ia))
+    diff[match] = np.abs(mut[b, at[match]] - mut[a, : glen[a]][match])
+    n_match = int(match.sum())
+    return disjoint * (len(ia) + len(ib) - 2 * n_match) + mutdiff * (np.add.reduce(diff) / max(n_match, 1))
+
+
+def test_table_driven_compatibility_is_the_references_bit_for_bit():
+    """δ(a, b) from ``a``'s genes entered in an innovation table equals the reference's, for genomes sharing many,
+    few or no innovations, empty ones, and ``b`` genes beyond the table."""
+    from ss_taichi.evo.population import GENE_PAD
+
+    rng = np.random.default_rng(8)
+    slots, width = 60, 90
+    innov = np.full((slots, width), GENE_PAD, np.int64)
+    mut = np.zeros((slots, width))
+    glen = np.zeros(slots, np.int64)
+    for c in range(slots):
+        n = 0 if c % 17 == 0 else int(rng.integers(1, width))
+        pool = np.arange(1, 40 + 3 * c)  # later slots reach innovations earlier ones lack
+        n = min(n, len(pool))
+        innov[c, :n] = np.sort(rng.choice(pool, n, replace=False))
+        mut[c, :n] = rng.standard_normal(n) * 10.0 ** rng.integers(-4, 4, n)
+        glen[c] = n
+    scratch = np.empty(width + 1)
+    rows = np.arange(slots, dtype=np.int64)
+    table = speciation_compiled._innovation_table(innov, glen, rows[: slots // 2])  # too small for later slots' genes
+    checked = 0
+    for a in range(slots // 2):
+        speciation_compiled._enter(table, innov[a], glen[a], True)
+        for b in range(slots):
+            for disjoint, mutdiff in ((1.0, 0.4), (2.0, 3.0)):
+                want = _reference_delta(a, b, innov, mut, glen, disjoint, mutdiff)
+                got = speciation_compiled._compat_from(table, mut[a], glen[a], innov[b], mut[b], glen[b], disjoint,
+                                                       mutdiff, scratch)
+                assert got == want, (a, b)
+                checked += 1
+        speciation_compiled._enter(table, innov[a], glen[a], False)
+        assert (table == -1).all()  # left empty for the next genome
+    assert checked == 2 * (slots // 2) * slots
+
+
 _RUN = """
 import dataclasses
 from ss_taichi.evo.lockstep import LockstepRuns, WeightHashEvaluator
