@@ -75,6 +75,13 @@ def _crossover_kernel(m_innov, m_src, m_dst, m_w, m_mut, m_en, m_rec,
     mutnum = np.empty(cap)
     enabled = np.empty(cap, np.bool_)
     recurrent = np.empty(cap, np.bool_)
+    # the child's links so far, in a hash set (the same test as a scan of them, without its n² cost on long genomes);
+    # node ids of 2**31 and more do not fit its keys, and take the scan
+    hashed = _fits_link_keys(m_src, m_dst) and _fits_link_keys(d_src, d_dst)
+    size = 16
+    while size < 2 * cap:
+        size *= 2
+    seen = np.full(size if hashed else 1, -1, np.int64)
     n = 0
     i = j = k = 0
     while i < nm or j < nd:
@@ -110,22 +117,63 @@ def _crossover_kernel(m_innov, m_src, m_dst, m_w, m_mut, m_en, m_rec,
             g_innov, g_src, g_dst, g_w, g_mut, g_en, g_rec = d_innov[b], d_src[b], d_dst[b], d_w[b], d_mut[b], \
                 d_en[b], d_rec[b]
         # drop a duplicate link: same (src, dst, recurrent), or the reversed pair of two non-recurrent links
-        duplicate = False
-        for q in range(n):
-            if src[q] == g_src and dst[q] == g_dst and recurrent[q] == g_rec:
-                duplicate = True
-                break
-            if not g_rec and not recurrent[q] and src[q] == g_dst and dst[q] == g_src:
-                duplicate = True
-                break
+        if hashed:
+            duplicate = _seen(seen, _link_key(g_src, g_dst, g_rec)) or (
+                not g_rec and _seen(seen, _link_key(g_dst, g_src, False)))
+        else:
+            duplicate = False
+            for q in range(n):
+                if src[q] == g_src and dst[q] == g_dst and recurrent[q] == g_rec:
+                    duplicate = True
+                    break
+                if not g_rec and not recurrent[q] and src[q] == g_dst and dst[q] == g_src:
+                    duplicate = True
+                    break
         if duplicate:
             continue
+        if hashed:
+            _remember(seen, _link_key(g_src, g_dst, g_rec))
         innov[n], src[n], dst[n], weight[n], mutnum[n], enabled[n], recurrent[n] = \
             g_innov, g_src, g_dst, g_w, g_mut, g_en, g_rec
         n += 1
     hidden = _hidden_nodes(src[:n], dst[:n], n_sensors, output_ids)
     return (innov[:n].copy(), src[:n].copy(), dst[:n].copy(), weight[:n].copy(), mutnum[:n].copy(),
             enabled[:n].copy(), recurrent[:n].copy(), hidden)
+
+
+@_jit
+def _fits_link_keys(src, dst):
+    """Every node id of the links ``src -> dst`` below 2**31 (so :func:`_link_key` packs them)."""
+    for q in range(src.shape[0]):
+        if src[q] >= 2**31 or dst[q] >= 2**31:
+            return False
+    return True
+
+
+@_jit
+def _link_key(src, dst, recurrent):
+    """``(src, dst, recurrent)`` of a link as one non-negative int64 (node ids below 2**31)."""
+    return ((src << 31) | dst) * 2 + (1 if recurrent else 0)
+
+
+@_jit
+def _slot(table, key):
+    """Where ``key`` is, or the empty entry where it would go, in the open-addressing ``table`` (size a power of 2)."""
+    mask = table.shape[0] - 1
+    at = ((key ^ (key >> 29)) * 0x2545F491) & mask
+    while table[at] != -1 and table[at] != key:
+        at = (at + 1) & mask
+    return at
+
+
+@_jit
+def _seen(table, key):
+    return table[_slot(table, key)] == key
+
+
+@_jit
+def _remember(table, key):
+    table[_slot(table, key)] = key
 
 
 @_jit

@@ -61,6 +61,31 @@ def test_crossover_matches_reference(layout, params):
     assert differing > 100, "most pairs should have different genes (the merge path)"
 
 
+@pytest.mark.parametrize("hidden", [Layout().first_free_node, 2**31 + 5], ids=["small ids", "ids past 2**31"])
+def test_crossover_drops_duplicate_and_reversed_links_as_the_reference_does(hidden):
+    """Parents holding the same links under other innovation numbers: an exact duplicate, the reverse of a
+    feed-forward link, a repeated self-loop are dropped, the reverse of a recurrent link is kept -- by the compiled
+    link set as by the reference's scan (and, for node ids its keys cannot hold, by the compiled scan)."""
+    lay = Layout()
+    out = lay.output_ids[0]
+    mom, dad = seed_genome(lay), seed_genome(lay)
+    for g in (mom, dad):
+        g.hidden = tuple(sorted((*g.hidden, hidden)))
+    mom.insert_genes([900, 901, 902], [2, hidden, hidden], [hidden, out, hidden], [0.5, -0.4, 0.2], [0.5, -0.4, 0.2],
+                     [True, True, True], [False, False, True])
+    dad.insert_genes([905, 906, 907, 908], [hidden, 2, hidden, out], [2, hidden, hidden, hidden],
+                     [0.1, 0.9, -0.3, 0.7], [0.1, 0.9, -0.3, 0.7], [True, False, True, True],
+                     [False, False, True, True])
+    for t in range(40):
+        average = bool(t % 2)
+        ref_rng, new_rng = np.random.default_rng([t, 2]), np.random.default_rng([t, 2])
+        want = neat.crossover(mom, dad, ref_rng, average=average)
+        got = neat_compiled.crossover(mom, dad, new_rng, average=average)
+        assert got == want and got.hidden == want.hidden, f"case {t}"
+        assert _same_stream(ref_rng, new_rng)
+        assert 905 not in want.innov and 906 not in want.innov and 907 not in want.innov and 908 in want.innov
+
+
 @pytest.mark.parametrize("layout, params", LAYOUTS, ids=["maze", "cppn"])
 def test_mutate_matches_reference(layout, params):
     pop, tracker = _grown_population(layout, params, seed=5)
