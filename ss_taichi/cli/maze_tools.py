@@ -113,6 +113,9 @@ def add_parser(subparsers) -> None:
                      help="delete stored results of a candidate whose file changed since they ran, and rerun it "
                      "(without it such a store is refused)")
     cal.add_argument("--no-progress", action="store_true", help="no progress bar")
+    cal.add_argument("--keep-going", action="store_true",
+                     help="run every algorithm of every candidate (default: the algorithms run in order, and a "
+                     "candidate whose cell fails its band is not run with the later ones)")
     cal.add_argument("--tables-only", action="store_true",
                      help="run nothing: write calibration.md/json from what the store holds (e.g. while the "
                      "calibration runs in another process)")
@@ -326,7 +329,7 @@ def _calibrate(args: argparse.Namespace) -> int:
                            algorithms=algorithms, seed=args.seed, overrides=parse_overrides(args.overrides),
                            arch=args.arch, threads=args.threads, checkpoint_every=args.checkpoint_every,
                            discard_changed=args.discard_changed, progress=not args.no_progress,
-                           run=not args.tables_only, log=_log)
+                           run=not args.tables_only, keep_going=args.keep_going, log=_log)
     except KeyboardInterrupt:
         print(f"interrupted: finished runs and the running batch's checkpoint are stored in {args.out}; repeat the "
               "command to resume", file=sys.stderr)

@@ -10,7 +10,8 @@ digests refuse results of a candidate file edited since. ``python -m ss_taichi.r
 DIR/calibration_<target>.toml --out DIR`` runs the same cells.
 
 A screen (default: 5 novelty-search runs) and a confirmation (default: 20 runs of NS, OS and RS) share the store:
-run ``i`` of a cell has the same seed at every run count, so the confirmation reuses the screen's runs.
+run ``i`` of a cell has the same seed at every run count, so the confirmation reuses the screen's runs. The
+algorithms run in order, and a candidate out of a band is not run with the later ones (``keep_going`` runs them).
 
 Outputs: ``DIR/calibration.md`` and ``DIR/calibration.json`` (per candidate: the geometry checks, per algorithm
 solved x/N, the budget-counted and the solved-only mean with 95 % intervals, the verdicts), ``DIR/<name>.png``
@@ -36,7 +37,17 @@ from ss_taichi.experiment.runner import STOP, instance_digest, run_experiment
 from ss_taichi.experiment.store import STORE_NAME, Store
 from ss_taichi.files import atomic_write
 from ss_taichi.maze.astar import shortest_path
-from ss_taichi.maze.calibration import BANDS, BOX_TOLERANCE, TARGETS, Band, check_geometry, judge, overall
+from ss_taichi.maze.calibration import (
+    BANDS,
+    BOX_TOLERANCE,
+    FAIL,
+    INCONSISTENT,
+    TARGETS,
+    Band,
+    check_geometry,
+    judge,
+    overall,
+)
 from ss_taichi.maze.instances import load_maze
 from ss_taichi.maze.params import defaults_for
 from ss_taichi.maze.plot import save_maze_png, save_positions_png
@@ -107,9 +118,14 @@ def calibrate(files: Sequence[str | Path], target: str, out: Path, *, stage: str
               algorithms: Sequence[str] | None = None, seed: int = 2026, overrides: dict | None = None,
               arch: str = "cpu", threads: int | None = None, checkpoint_every: float = 300.0,
               discard_changed: bool = False, progress: bool = True, pictures: bool = True, run: bool = True,
-              log: Callable[[str], None] = print) -> dict:
+              keep_going: bool = False, log: Callable[[str], None] = print) -> dict:
     """Run (or continue) a calibration of the maze files ``files`` as ``target`` into ``out``; returns the report
-    (``calibration.json``'s content). Bad input (a missing or malformed file, an unknown target, stage or
+    (``calibration.json``'s content).
+
+    The algorithms run one after another in the order given (a confirmation: NS, then OS, then RS), and a candidate
+    whose finished cell fails its band (``FAIL``, or ``inconsistent`` in a screen) is not run with the algorithms
+    after it: its verdict cannot change, and OS and RS are the long cells (every run to the budget). ``keep_going``
+    runs every algorithm of every candidate. Bad input (a missing or malformed file, an unknown target, stage or
     algorithm, a bad override) raises :class:`InputError` before anything runs; Ctrl-C / SIGTERM
     (:func:`~ss_taichi.experiment.runner.request_stop`) raise ``KeyboardInterrupt`` after the tables of what has
     finished are written. ``run=False`` only writes the tables of what the store holds (e.g. while another
@@ -156,13 +172,39 @@ def calibrate(files: Sequence[str | Path], target: str, out: Path, *, stage: str
             _refuse_changed(exp.cells, out)
         try:
             if run:
-                run_experiment(exp, out, arch=arch, threads=threads, progress=progress,
-                               checkpoint_every=checkpoint_every, discard_changed=discard_changed)
+                failed: set[str] = set()   # candidates out of a band: their later algorithms are not run
+                for algorithm in algorithms:
+                    todo = [c for c in exp.cells if c.algorithm == algorithm and c.instance not in failed]
+                    if todo:
+                        run_experiment(dataclasses.replace(exp, cells=todo), out, arch=arch, threads=threads,
+                                       progress=progress, checkpoint_every=checkpoint_every,
+                                       discard_changed=discard_changed)
+                    if not keep_going:
+                        failed |= _failed_by(out, mazes, files, geometry, cells, band, stage, runs, algorithms,
+                                             seed, overrides, algorithm, failed, log)
         except KeyboardInterrupt:  # the tables of what has finished, then stop (a refused store writes none)
             _write_report(out, mazes, files, geometry, cells, band, stage, runs, algorithms, seed, overrides, pictures)
             raise
     return _write_report(out, mazes, files, geometry, cells, band, stage, runs, algorithms, seed, overrides,
                          pictures)
+
+
+def _failed_by(out: Path, mazes, files, geometry: dict, cells, band: Band, stage: str, runs: int,
+               algorithms: Sequence[str], seed: int, overrides: dict, algorithm: str, failed: set[str],
+               log: Callable[[str], None]) -> set[str]:
+    """The candidates (not yet in ``failed``) whose finished ``algorithm`` cell failed its band, each said in a line;
+    writes the tables so far."""
+    report = _write_report(out, mazes, files, geometry, cells, band, stage, runs, algorithms, seed, overrides, False)
+    out_of_band = set()
+    for c in report["candidates"]:
+        r = next(x for x in c["results"] if x["algorithm"] == algorithm)
+        if c["name"] not in failed and r.get("status") == "done" and r.get("verdict") in (FAIL, INCONSISTENT):
+            out_of_band.add(c["name"])
+            later = [a.upper() for a in algorithms[algorithms.index(algorithm) + 1:]]
+            if later:
+                log(f"{c['name']}: {algorithm.upper()} {r['verdict']} ({r['successes']}/{r['done']} solved), so "
+                    f"{', '.join(later)} not run for it (--keep-going runs them)")
+    return out_of_band
 
 
 def _refuse_changed(cells, out: Path) -> None:
@@ -232,9 +274,11 @@ def _write_report(out: Path, mazes, files, geometry: dict, cells, band: Band, st
                 j["status"] = "done"
             j.update(done=len(mine), runs=runs, cell=key, seed=cell.seed)
             results.append(j)
+        done = [r for r in results if r.get("status") == "done"]
+        settled = len(done) == len(results) or not g["ok"] or any(r.get("verdict") in (FAIL, INCONSISTENT)
+                                                                  for r in done)  # a failed band settles it
         entry = {"name": maze.name, "file": str(file), "geometry": g, "results": results,
-                 "verdict": overall(g, [r for r in results if r.get("status") == "done"], band)
-                 if all(r.get("status") == "done" for r in results) or not g["ok"] else "incomplete"}
+                 "verdict": overall(g, done, band) if settled else "incomplete"}
         if pictures:
             entry["pictures"] = _pictures(out, maze, band, cells, arrays if cells and rows else {})
         candidates.append(entry)

@@ -196,7 +196,7 @@ def _results(report: dict) -> list:
 
 def test_a_killed_calibration_resumes_to_the_uninterrupted_result(tmp_path, taichi_cpu, monkeypatch):
     args = dict(stage="screen", runs=2, algorithms=["ns", "os"], seed=11, overrides=TINY, progress=False,
-                pictures=False, log=lambda line: None)
+                pictures=False, keep_going=True, log=lambda line: None)
     fresh = calibrate([CANDIDATE], "extremely_hard", tmp_path / "fresh", **args)
     assert all(r["done"] == 2 for r in fresh["candidates"][0]["results"])
 
@@ -242,6 +242,24 @@ def test_a_killed_calibration_resumes_to_the_uninterrupted_result(tmp_path, taic
     ns = confirm["candidates"][0]["results"][0]
     assert ns["band_distance"] == band_distance(ns["successes"], 3, ns["mean"], EH)
     assert f"| {CANDIDATE.stem} | {ns['successes']}/3 | " in md.split("## Nearest the band")[1]
+
+
+def test_a_candidate_out_of_a_band_is_not_run_with_the_later_algorithms(tmp_path, taichi_cpu):
+    """NS runs first; its cell fails the band (a tiny budget: the mean is far below it), so OS is not run for the
+    candidate, and its verdict is settled; with keep_going OS runs as well."""
+    said = []
+    args = dict(stage="screen", runs=2, algorithms=["ns", "os"], seed=11, overrides=TINY, progress=False,
+                pictures=False)
+    report = calibrate([CANDIDATE], "extremely_hard", tmp_path / "cal", **args, log=said.append)
+    ns, os_ = report["candidates"][0]["results"]
+    assert ns["status"] == "done" and ns["verdict"] == INCONSISTENT
+    assert os_["done"] == 0 and report["candidates"][0]["verdict"] == INCONSISTENT
+    assert said == [f"{CANDIDATE.stem}: NS inconsistent (0/2 solved), so OS not run for it (--keep-going runs them)"]
+    with Store(tmp_path / "cal") as store:
+        assert store.runs(cell=f"maze/{CANDIDATE.stem}/os/as_extremely_hard") == []
+    again = calibrate([CANDIDATE], "extremely_hard", tmp_path / "cal", **args, keep_going=True, log=said.append)
+    assert [r["done"] for r in again["candidates"][0]["results"]] == [2, 2]
+    assert again["candidates"][0]["results"][0] == ns   # NS's runs were reused, not rerun
 
 
 def test_an_edited_candidate_is_refused_by_the_store(tmp_path, taichi_cpu, capsys):
