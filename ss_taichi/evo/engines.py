@@ -40,7 +40,10 @@ class Engine:
     the novelty scores of every run of a re-scoring), and ``pick_parents(members, fitness, rng, params)``
     (:func:`~ss_taichi.evo.speciation.pick_parents`: the ranking and the parents of an in-species birth), and
     ``species_average(fitness, members)`` (:func:`~ss_taichi.evo.speciation.species_average`), and
-    ``crowding_distances(F)`` (:func:`~ss_taichi.evo.nsga2.crowding_distances`: one front's, for the removal)."""
+    ``crowding_distances(F)`` (:func:`~ss_taichi.evo.nsga2.crowding_distances`: one front's, for the removal), and
+    ``mate(mom, dad, tracker, rng, params, *, average, identical)`` and ``mutated_copy(mom, tracker, rng, params)``
+    (:func:`~ss_taichi.evo.neat.mate`, :func:`~ss_taichi.evo.neat.mutated_copy`: a steady-state birth's offspring
+    once its parents are chosen)."""
 
     name: str
     crossover: Callable
@@ -55,6 +58,8 @@ class Engine:
     pick_parents: Callable
     species_average: Callable
     crowding_distances: Callable
+    mate: Callable
+    mutated_copy: Callable
 
 
 ENGINES = {
@@ -63,11 +68,11 @@ ENGINES = {
                        nsga2_compiled.crowding_by_front, nsga2_compiled.crowded_fitness,
                        speciation_compiled.refresh_species_averages, novelty_compiled.knn_means_many,
                        speciation_compiled.pick_parents, speciation_compiled.species_average,
-                       nsga2_compiled.crowding_distances),
+                       nsga2_compiled.crowding_distances, neat_compiled.mate, neat_compiled.mutated_copy),
     "reference": Engine("reference", neat.crossover, neat.mutate, Speciation.respeciate, population.worst_slot,
                         first_match_many, nsga2.crowding_by_front, nsga2.crowded_fitness,
                         Speciation.refresh_species_averages, novelty.knn_means_many, pick_parents,
-                        species_average, nsga2.crowding_distances),
+                        species_average, nsga2.crowding_distances, neat.mate, neat.mutated_copy),
 }
 ENGINE_NAMES = tuple(ENGINES)
 

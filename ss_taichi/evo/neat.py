@@ -47,6 +47,8 @@ __all__ = [
     "mutate_toggle_enable",
     "mutate_gene_reenable",
     "crossover",
+    "mate",
+    "mutated_copy",
     "compatibility",
     "compatibility_many",
     "WEIGHT_CAP",
@@ -615,6 +617,28 @@ def crossover(mom: Genome, dad: Genome, rng: np.random.Generator, *, average: bo
     cols = list(zip(*out)) if out else [[]] * 7
     hidden = {x for x in (*cols[1], *cols[2]) if x > fixed and x not in outs}
     return Genome(cols[0], cols[1], cols[2], cols[3], cols[4], cols[5], cols[6], hidden, lay)
+
+
+def mate(mom: Genome, dad: Genome, tracker: InnovationTracker, rng: np.random.Generator, p: NeatParams, *,
+         average: bool, identical: bool = False) -> Genome:
+    """The child of ``mom`` and ``dad`` as rtNEAT makes it after choosing to mate (``Species::reproduce_one``,
+    maze-domain.md §7.4): :func:`crossover`, then :func:`mutate` unless the ``mate_only_prob`` draw says mating only,
+    except that a child of identical parents (``identical``: one organism, or the same genes and mutation numbers)
+    is always mutated. The draw is made either way."""
+    child = crossover(mom, dad, rng, average=average)
+    # δ = 0 exactly iff same innovations and equal mutation numbers (no need to compute δ)
+    same = identical or (mom.innov.shape == dad.innov.shape and bool((mom.innov == dad.innov).all())
+                         and bool((mom.mutnum == dad.mutnum).all()))
+    if rng.random() > p.mate_only_prob or same:
+        mutate(child, tracker, rng, p)
+    return child
+
+
+def mutated_copy(mom: Genome, tracker: InnovationTracker, rng: np.random.Generator, p: NeatParams) -> Genome:
+    """A copy of ``mom``, mutated (:func:`mutate`): rtNEAT's mutation-only offspring."""
+    child = mom.copy()
+    mutate(child, tracker, rng, p)
+    return child
 
 
 def _pick(c: tuple, off: bool) -> tuple:

@@ -11,8 +11,10 @@ Why Numba and not a Taichi kernel for the births: docs/architecture.md, "The bir
 microseconds of branchy work on ~20–100 genes; a Taichi launch costs tens of microseconds and its random numbers
 are not the run's NumPy stream). Functions are compiled on first use and cached on disk (``cache=True``).
 
-:func:`crossover` and :func:`mutate` have the signatures of their reference twins; :mod:`ss_taichi.evo.engines`
-names the engines.
+:func:`crossover`, :func:`mutate`, :func:`mate` and :func:`mutated_copy` have the signatures of their reference
+twins; :mod:`ss_taichi.evo.engines` names the engines. :func:`mate` and :func:`mutated_copy` make a whole offspring
+in one compiled call (the crossover or copy, the mate-only draw and the mutation's compiled part), returning to
+Python only for the innovation memory of a structural mutation.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from ss_taichi.evo import neat
 from ss_taichi.evo.neat import WEIGHT_CAP, Genome, InnovationTracker, NeatParams
 from ss_taichi.evo.pcg64 import integers, next_double, random_array, stream_state, uniform_array
 
-__all__ = ["crossover", "mutate"]
+__all__ = ["crossover", "mutate", "mate", "mutated_copy"]
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -346,3 +348,107 @@ def mutate(genome: Genome, tracker: InnovationTracker, rng: np.random.Generator,
         _nonstructural_kernel(genome.weight, genome.mutnum, genome.enabled, genome.src, st.words, st.buffer,
                               p.mutate_link_weights_prob, p.weight_mut_power, p.mutate_toggle_enable_prob,
                               p.mutate_gene_reenable_prob)
+
+
+# --------------------------------------------------------------------------- whole offspring in one call
+#: what the compiled part of a mutation left for Python (the innovation memory): nothing, a node split, a found link
+_DONE, _ADD_NODE, _ADD_LINK = 0, 1, 2
+
+
+@_jit
+def _node_ids(n_sensors, output_ids, hidden):
+    """:meth:`Genome.node_ids` as ``(N,)`` int64: the sensors, the outputs and the hidden nodes, sorted."""
+    n_out, n_hid = output_ids.shape[0], hidden.shape[0]
+    nodes = np.empty(n_sensors + n_out + n_hid, np.int64)
+    for i in range(n_sensors):
+        nodes[i] = i + 1
+    for i in range(n_out):
+        nodes[n_sensors + i] = output_ids[i]
+    for i in range(n_hid):
+        nodes[n_sensors + n_out + i] = hidden[i]
+    return np.sort(nodes)
+
+
+@_jit
+def _mutation_step(src, dst, weight, mutnum, enabled, recurrent, hidden, words, buffer, n_sensors, output_ids,
+                   outputs_recurrent, add_node_prob, add_link_prob, newlink_tries, recur_only_prob, weights_prob, power,
+                   toggle_prob, reenable_prob):
+    """:func:`mutate` on a genome's arrays up to the innovation memory: the draws of its branches in the same order,
+    the non-structural branch in place. Returns ``(outcome, n1, n2, do_recur)``: ``_ADD_NODE`` (Python splits a
+    link), ``_ADD_LINK`` with the link ``n1 -> n2`` found (Python numbers it), or ``_DONE``."""
+    if next_double(words) < add_node_prob:
+        return _ADD_NODE, 0, 0, False
+    if next_double(words) < add_link_prob:
+        found, n1, n2, do_recur = _add_link_search(src, dst, enabled, recurrent, _node_ids(n_sensors, output_ids, hidden),
+                                                   n_sensors, output_ids, outputs_recurrent, words, buffer,
+                                                   newlink_tries, recur_only_prob)
+        return (_ADD_LINK if found else _DONE), n1, n2, do_recur
+    _nonstructural_kernel(weight, mutnum, enabled, src, words, buffer, weights_prob, power, toggle_prob, reenable_prob)
+    return _DONE, 0, 0, False
+
+
+@_jit
+def _mate_kernel(m_innov, m_src, m_dst, m_w, m_mut, m_en, m_rec, d_innov, d_src, d_dst, d_w, d_mut, d_en, d_rec,
+                 words, buffer, average, identical, n_sensors, output_ids, mate_only_prob, outputs_recurrent,
+                 add_node_prob, add_link_prob, newlink_tries, recur_only_prob, weights_prob, power, toggle_prob,
+                 reenable_prob):
+    """:func:`ss_taichi.evo.neat.mate` up to the innovation memory: the child's genes (as :func:`_crossover_kernel`
+    returns them) and the mutation's outcome (:func:`_mutation_step`)."""
+    innov, src, dst, weight, mutnum, enabled, recurrent, hidden = _crossover_kernel(
+        m_innov, m_src, m_dst, m_w, m_mut, m_en, m_rec, d_innov, d_src, d_dst, d_w, d_mut, d_en, d_rec, words,
+        average, n_sensors, output_ids)
+    same = identical
+    if not same and m_innov.shape[0] == d_innov.shape[0]:
+        same = True
+        for i in range(m_innov.shape[0]):
+            if m_innov[i] != d_innov[i] or m_mut[i] != d_mut[i]:
+                same = False
+                break
+    outcome, n1, n2, do_recur = _DONE, 0, 0, False
+    if next_double(words) > mate_only_prob or same:  # the draw first, as the reference's ``or`` makes it
+        outcome, n1, n2, do_recur = _mutation_step(
+            src, dst, weight, mutnum, enabled, recurrent, hidden, words, buffer, n_sensors, output_ids,
+            outputs_recurrent, add_node_prob, add_link_prob, newlink_tries, recur_only_prob, weights_prob, power,
+            toggle_prob, reenable_prob)
+    return innov, src, dst, weight, mutnum, enabled, recurrent, hidden, outcome, n1, n2, do_recur
+
+
+def _finish(child: Genome, outcome: int, n1: int, n2: int, do_recur: bool, tracker: InnovationTracker,
+            rng: np.random.Generator, p: NeatParams) -> Genome:
+    """The innovation-memory part of a structural mutation the compiled part chose, in Python (its dicts)."""
+    if outcome == _ADD_NODE:
+        neat.mutate_add_node(child, tracker, rng, p.add_node_tries)
+    elif outcome == _ADD_LINK:
+        neat.add_found_link(child, tracker, rng, int(n1), int(n2), bool(do_recur))
+    return child
+
+
+def _mutation_args(p: NeatParams) -> tuple:
+    return (bool(p.outputs_recurrent), float(p.mutate_add_node_prob), float(p.mutate_add_link_prob),
+            int(p.newlink_tries), float(p.recur_only_prob), float(p.mutate_link_weights_prob),
+            float(p.weight_mut_power), float(p.mutate_toggle_enable_prob), float(p.mutate_gene_reenable_prob))
+
+
+def mate(mom: Genome, dad: Genome, tracker: InnovationTracker, rng: np.random.Generator, p: NeatParams, *,
+         average: bool, identical: bool = False) -> Genome:
+    """:func:`ss_taichi.evo.neat.mate`, compiled (the same child, the same draws)."""
+    lay = mom.layout
+    st = stream_state(rng)
+    innov, src, dst, weight, mutnum, enabled, recurrent, hidden, outcome, n1, n2, do_recur = _mate_kernel(
+        mom.innov, mom.src, mom.dst, mom.weight, mom.mutnum, mom.enabled, mom.recurrent,
+        dad.innov, dad.src, dad.dst, dad.weight, dad.mutnum, dad.enabled, dad.recurrent,
+        st.words, st.buffer, bool(average), bool(identical), lay.n_sensors, _output_ids(lay), float(p.mate_only_prob),
+        *_mutation_args(p))
+    child = _genome(innov, src, dst, weight, mutnum, enabled, recurrent, tuple(hidden.tolist()), lay)
+    return _finish(child, outcome, n1, n2, do_recur, tracker, rng, p)
+
+
+def mutated_copy(mom: Genome, tracker: InnovationTracker, rng: np.random.Generator, p: NeatParams) -> Genome:
+    """:func:`ss_taichi.evo.neat.mutated_copy`, compiled (the same child, the same draws)."""
+    child = mom.copy()
+    lay = mom.layout
+    st = stream_state(rng)
+    outcome, n1, n2, do_recur = _mutation_step(
+        child.src, child.dst, child.weight, child.mutnum, child.enabled, child.recurrent,
+        np.asarray(child.hidden, np.int64), st.words, st.buffer, lay.n_sensors, _output_ids(lay), *_mutation_args(p))
+    return _finish(child, outcome, n1, n2, do_recur, tracker, rng, p)

@@ -253,9 +253,7 @@ class SteadyStateRun(PopulationStore, Speciation):
         ranked, kind, mom, dad, average = ops.pick_parents(sp.members, self.fitness, rng, p)
         sp.members = ranked.tolist()  # Species::rank: the fittest member represents the species from now on
         if kind == MUTATE_ONLY:
-            child = self.genomes[mom].copy()
-            ops.mutate(child, self.tracker, rng, p)
-            return child
+            return ops.mutated_copy(self.genomes[mom], self.tracker, rng, p)
         if kind == MATE_OTHER_SPECIES:
             other = sp
             tries = 0
@@ -266,14 +264,8 @@ class SteadyStateRun(PopulationStore, Speciation):
                 tries += 1
             dad = other.members[0]
             average = not (rng.random() < p.mate_multipoint_prob)
-        child = ops.crossover(self.genomes[mom], self.genomes[dad], rng, average=average)
-        gm, gd = self.genomes[mom], self.genomes[dad]
-        # δ = 0 exactly iff same innovations and equal mutation numbers (no need to compute δ)
-        same = mom == dad or (gm.innov.shape == gd.innov.shape and bool((gm.innov == gd.innov).all())
-                              and bool((gm.mutnum == gd.mutnum).all()))
-        if rng.random() > p.mate_only_prob or same:
-            ops.mutate(child, self.tracker, rng, p)
-        return child
+        return ops.mate(self.genomes[mom], self.genomes[dad], self.tracker, rng, p, average=average,
+                        identical=mom == dad)
 
     def propose(self, count: int) -> list[Child]:
         """Produce ``count`` offspring from the current state (§7.3 steps 3–4)."""
@@ -295,16 +287,9 @@ class SteadyStateRun(PopulationStore, Speciation):
         gm, gd = self.genomes[mom], self.genomes[dad]
         ops = ENGINES[self.engine]
         if mom == dad or rng.random() < p.mutate_only_prob:
-            child = gm.copy()
-            ops.mutate(child, self.tracker, rng, p)
-            return child
+            return ops.mutated_copy(gm, self.tracker, rng, p)
         average = not (rng.random() < p.mate_multipoint_prob)
-        child = ops.crossover(gm, gd, rng, average=average)
-        same = (gm.innov.shape == gd.innov.shape and bool((gm.innov == gd.innov).all())
-                and bool((gm.mutnum == gd.mutnum).all()))
-        if rng.random() > p.mate_only_prob or same:
-            ops.mutate(child, self.tracker, rng, p)
-        return child
+        return ops.mate(gm, gd, self.tracker, rng, p, average=average)
 
     def place(self, child: Child) -> int:
         """Add the offspring to the population and to the first compatible species (or a new one)."""

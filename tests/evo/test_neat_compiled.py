@@ -112,6 +112,38 @@ def test_mutate_matches_reference(layout, params):
     assert kinds == {"structural", "weights", "enable"}
 
 
+@pytest.mark.parametrize("layout, params", LAYOUTS, ids=["maze", "cppn"])
+def test_whole_offspring_match_reference(layout, params):
+    """mate (crossover, the mate-only draw, mutation) and mutated_copy in one compiled call each: the same child,
+    tracker and draws as the reference; identical parents are always mutated."""
+    params = dataclasses.replace(params, mate_only_prob=0.4)  # often mating only, so both sides of the draw run
+    pop, tracker = _grown_population(layout, params, seed=6)
+    seen = {"mated only": 0, "mutated": 0, "structural": 0}
+    for t in range(500):
+        pick = np.random.default_rng([t, 3])
+        mom = pop[int(pick.integers(len(pop)))]
+        dad = mom if t % 7 == 0 else pop[int(pick.integers(len(pop)))]
+        parents = (mom.copy(), dad.copy())
+        ref_tracker, new_tracker = copy.deepcopy(tracker), copy.deepcopy(tracker)
+        ref_rng, new_rng = np.random.default_rng([t, 4]), np.random.default_rng([t, 4])
+        if t % 3 == 0:
+            want = neat.mutated_copy(mom, ref_tracker, ref_rng, params)
+            got = neat_compiled.mutated_copy(mom, new_tracker, new_rng, params)
+        else:
+            average, identical = bool(t % 2), t % 7 == 0
+            want = neat.mate(mom, dad, ref_tracker, ref_rng, params, average=average, identical=identical)
+            got = neat_compiled.mate(mom, dad, new_tracker, new_rng, params, average=average, identical=identical)
+            plain = neat.crossover(mom, dad, np.random.default_rng([t, 4]), average=average)
+            seen["mated only" if want == plain else "mutated"] += 1
+        assert got == want and got.hidden == want.hidden, f"case {t}"
+        assert (new_tracker.next_innov, new_tracker.next_node, new_tracker.links, new_tracker.splits) == \
+            (ref_tracker.next_innov, ref_tracker.next_node, ref_tracker.links, ref_tracker.splits), f"case {t}"
+        assert _same_stream(ref_rng, new_rng), f"case {t}: a different number of draws"
+        assert (mom, dad) == parents  # the parents are left alone
+        seen["structural"] += ref_tracker.next_innov != tracker.next_innov
+    assert min(seen.values()) > 10, seen
+
+
 def test_mutate_leaves_the_parent_alone():
     pop, tracker = _grown_population(Layout(), GROWING, seed=7, births=50)
     parent = pop[0]
