@@ -147,9 +147,7 @@ class GenerationalNEAT:
         return counts
 
     def _mutated(self, genome: Genome) -> Genome:
-        child = genome.copy()
-        ENGINES[self.engine].mutate(child, self.tracker, self.rng, self.neat)
-        return child
+        return ENGINES[self.engine].mutated_copy(genome, self.tracker, self.rng, self.neat)
 
     def _offspring(self, parents: list[Genome], others: list[Genome]) -> Genome:
         p, rng = self.neat, self.rng
