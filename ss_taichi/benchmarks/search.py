@@ -39,16 +39,16 @@ from ss_taichi.files import atomic_write
 
 __all__ = ["ENGINE_KERNELS", "add_parser"]
 
-#: The compiled engine's kernels as ``(module, function)``: the functions its Python wrappers call (``--kernel-times``).
+#: The compiled engine's kernels as ``(module, function)``: the functions the steady-state loop's Python wrappers call
+#: (``--kernel-times``; none of them is called from compiled code, which a wrapper in its place would break).
 ENGINE_KERNELS = (
     ("ss_taichi.evo.speciation_compiled", "_respeciate_kernel"),
     ("ss_taichi.evo.speciation_compiled", "_first_match_kernel"),
     ("ss_taichi.evo.speciation_compiled", "_pick_parents_kernel"),
     ("ss_taichi.evo.speciation_compiled", "_averages"),
     ("ss_taichi.evo.novelty_compiled", "_knn_means_kernel"),
-    ("ss_taichi.evo.neat_compiled", "_crossover_kernel"),
-    ("ss_taichi.evo.neat_compiled", "_nonstructural_kernel"),
-    ("ss_taichi.evo.neat_compiled", "_add_link_search"),
+    ("ss_taichi.evo.neat_compiled", "_mate_kernel"),
+    ("ss_taichi.evo.neat_compiled", "_mutated_copy_kernel"),
     ("ss_taichi.evo.population_compiled", "_worst_slot"),
     ("ss_taichi.evo.nsga2_compiled", "front_crowding"),
     ("ss_taichi.evo.nsga2_compiled", "front_fitness"),

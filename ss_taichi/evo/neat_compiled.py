@@ -413,6 +413,17 @@ def _mate_kernel(m_innov, m_src, m_dst, m_w, m_mut, m_en, m_rec, d_innov, d_src,
     return innov, src, dst, weight, mutnum, enabled, recurrent, hidden, outcome, n1, n2, do_recur
 
 
+@_jit
+def _mutated_copy_kernel(src, dst, weight, mutnum, enabled, recurrent, hidden, words, buffer, n_sensors, output_ids,
+                         outputs_recurrent, add_node_prob, add_link_prob, newlink_tries, recur_only_prob, weights_prob,
+                         power, toggle_prob, reenable_prob):
+    """:func:`_mutation_step` on a copy's arrays, as :func:`mutated_copy` calls it (the one entry from Python, so that
+    ``bench search --kernel-times`` can time it without touching what compiled code calls)."""
+    return _mutation_step(src, dst, weight, mutnum, enabled, recurrent, hidden, words, buffer, n_sensors, output_ids,
+                          outputs_recurrent, add_node_prob, add_link_prob, newlink_tries, recur_only_prob, weights_prob,
+                          power, toggle_prob, reenable_prob)
+
+
 def _finish(child: Genome, outcome: int, n1: int, n2: int, do_recur: bool, tracker: InnovationTracker,
             rng: np.random.Generator, p: NeatParams) -> Genome:
     """The innovation-memory part of a structural mutation the compiled part chose, in Python (its dicts)."""
@@ -448,7 +459,7 @@ def mutated_copy(mom: Genome, tracker: InnovationTracker, rng: np.random.Generat
     child = mom.copy()
     lay = mom.layout
     st = stream_state(rng)
-    outcome, n1, n2, do_recur = _mutation_step(
+    outcome, n1, n2, do_recur = _mutated_copy_kernel(
         child.src, child.dst, child.weight, child.mutnum, child.enabled, child.recurrent,
         np.asarray(child.hidden, np.int64), st.words, st.buffer, lay.n_sensors, _output_ids(lay), *_mutation_args(p))
     return _finish(child, outcome, n1, n2, do_recur, tracker, rng, p)

@@ -90,7 +90,8 @@ def test_bench_search_kernel_times_count_one_parents_choice_and_one_removal_per_
     assert result["births"] == 2 * 250  # the second generation's births, one per evaluation
     calls, seconds = result["kernel_calls"], result["kernel_seconds"]
     assert calls["_pick_parents_kernel"] == calls["_worst_slot"] == result["births"]
-    assert calls["_crossover_kernel"] > 0 and calls["_respeciate_kernel"] > 0
+    assert calls["_mate_kernel"] + calls["_mutated_copy_kernel"] == result["births"]  # one offspring call a birth
+    assert calls["_respeciate_kernel"] > 0
     assert 0 < sum(seconds.values()) < result["bookkeeping_seconds"]
     text = run("ss_taichi.bench", "search", "--algo", "ns", "--runs", "2", "--generations", "2", "--fake-evaluator",
                "--kernel-times").stdout
