@@ -163,6 +163,11 @@ def calibrate(files: Sequence[str | Path], target: str, out: Path, *, stage: str
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cells = []
+
+    def tables(pictures: bool) -> dict:   # calibration.md/json of what the store holds for the cells so far
+        return _write_report(out, mazes, files, geometry, cells, band, stage, runs, algorithms, seed, overrides,
+                             pictures)
+
     if runnable:
         toml = out / f"calibration_{target}.toml"
         atomic_write(toml, _experiment_text(runnable, target, algorithms, runs, seed, overrides).encode())
@@ -180,27 +185,23 @@ def calibrate(files: Sequence[str | Path], target: str, out: Path, *, stage: str
                                        progress=progress, checkpoint_every=checkpoint_every,
                                        discard_changed=discard_changed)
                     if not keep_going:
-                        failed |= _failed_by(out, mazes, files, geometry, cells, band, stage, runs, algorithms,
-                                             seed, overrides, algorithm, failed, log)
+                        failed |= _out_of_band(tables(False), algorithm, algorithms, failed, log)
         except KeyboardInterrupt:  # the tables of what has finished, then stop (a refused store writes none)
-            _write_report(out, mazes, files, geometry, cells, band, stage, runs, algorithms, seed, overrides, pictures)
+            tables(pictures)
             raise
-    return _write_report(out, mazes, files, geometry, cells, band, stage, runs, algorithms, seed, overrides,
-                         pictures)
+    return tables(pictures)
 
 
-def _failed_by(out: Path, mazes, files, geometry: dict, cells, band: Band, stage: str, runs: int,
-               algorithms: Sequence[str], seed: int, overrides: dict, algorithm: str, failed: set[str],
-               log: Callable[[str], None]) -> set[str]:
-    """The candidates (not yet in ``failed``) whose finished ``algorithm`` cell failed its band, each said in a line;
-    writes the tables so far."""
-    report = _write_report(out, mazes, files, geometry, cells, band, stage, runs, algorithms, seed, overrides, False)
+def _out_of_band(report: dict, algorithm: str, algorithms: Sequence[str], failed: set[str],
+                 log: Callable[[str], None]) -> set[str]:
+    """The candidates of ``report`` (not yet in ``failed``) whose finished ``algorithm`` cell failed its band, each
+    said in a line."""
     out_of_band = set()
+    later = [a.upper() for a in algorithms[algorithms.index(algorithm) + 1:]]
     for c in report["candidates"]:
         r = next(x for x in c["results"] if x["algorithm"] == algorithm)
         if c["name"] not in failed and r.get("status") == "done" and r.get("verdict") in (FAIL, INCONSISTENT):
             out_of_band.add(c["name"])
-            later = [a.upper() for a in algorithms[algorithms.index(algorithm) + 1:]]
             if later:
                 log(f"{c['name']}: {algorithm.upper()} {r['verdict']} ({r['successes']}/{r['done']} solved), so "
                     f"{', '.join(later)} not run for it (--keep-going runs them)")
