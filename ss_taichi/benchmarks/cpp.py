@@ -11,6 +11,12 @@ Building on today's g++ needs ``-fpermissive -std=gnu++98`` and one fix: ``Speci
 ``false`` as an ``Organism*`` (species.cpp), which is rewritten to ``0`` in the scratch copy. The C++ seeds its
 generator from the clock and pid, so its runs differ from one call to the next; its evaluations count the initial
 population (250) and every offspring up to the solver (``Maze solved by indiv# N``).
+
+With ``--budget N`` each run is also an outcome: it is stopped once it has evaluated ``N`` individuals without a
+solver and counted unsolved at the budget, the thesis' measure (docs/results.md), so that the original code's
+evaluations to solve can be set beside ours on the same maze. The C++ prints its offspring count every 50
+generations; when it reads ``c`` it has evaluated ``250 + c``, so a run is stopped at the first such line with
+``250 + c >= N``, after every solver within the budget would have been printed.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ import re
 import resource
 import subprocess
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -34,6 +41,9 @@ SOURCES = ("neat", "network", "nnode", "link", "trait", "gene", "genome", "innov
            "population", "experiments", "noveltyexp", "neatmain", "noveltyset")
 MAZE_FILES = {"medium": "medium_maze.txt", "hard": "hard_maze.txt"}
 _SOLVED = re.compile(rb"Maze solved by indiv# (\d+)")
+_OFFSPRING_COUNT = re.compile(rb"\d+")  # the generation marker: a line holding only the offspring count
+#: the C++ experiment's population (maze.ne ``pop_size``): evaluated before the first offspring
+CPP_POPULATION = 250
 
 
 def add_parser(subparsers) -> None:
@@ -45,6 +55,9 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--runs", type=at_least_one, default=3, help="C++ runs to solution (default 3)")
     parser.add_argument("--timeout", type=float, default=1800.0,
                         help="seconds after which one C++ run is stopped and left out (default 1800)")
+    parser.add_argument("--budget", type=at_least_one, default=None,
+                        help="stop a run after this many evaluations without a solver and count it unsolved at the "
+                             "budget (default: every run to its solution)")
     parser.add_argument("--compare", action="store_true",
                         help="then time `bench search --algo ns --runs 50 --generations 3 --threads 1` (ours)")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -95,39 +108,76 @@ def _compile(cmd: list[str], cwd: Path) -> None:
         raise RuntimeError(f"building the C++ failed ({' '.join(cmd[:6])} ...): {last}")
 
 
-def time_runs(executable: Path, maze_file: str, runs: int, timeout: float) -> dict:
+def time_runs(executable: Path, maze_file: str, runs: int, timeout: float, budget: int | None = None) -> dict:
     """Run the C++ maze novelty search ``runs`` times one after another; returns evaluations, CPU seconds (the
-    children's user + system time) and wall seconds of the runs that finished, and how many were stopped."""
-    evaluations = finished = stopped = 0
+    children's user + system time) and wall seconds of the runs that solved, how many were stopped (by the
+    ``timeout`` in seconds, by the ``budget`` of evaluations, or after 2,000 generations without a solver) and, per
+    run that was not timed out, ``evaluations_to_solve``: the solver's evaluation count or ``None`` (unsolved
+    within the budget)."""
+    evaluations = finished = stopped = timed_out = 0
     cpu = wall = 0.0
+    per_run: list[int | None] = []
     for i in range(runs):
         out_dir = executable.parent / f"run{i}"
         out_dir.mkdir(exist_ok=True)
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         began = time.perf_counter()
-        log = executable.parent / f"run{i}.log"
-        with open(log, "wb") as sink:
-            proc = subprocess.Popen([str(executable), "maze.ne", f"{out_dir}/", maze_file, "2"],
-                                    cwd=executable.parent, stdout=sink, stderr=subprocess.STDOUT,
-                                    stdin=subprocess.DEVNULL)
-            try:
-                proc.wait(timeout=timeout)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-                stopped += 1
-                continue
+        solver, timed = _one_run([str(executable), "maze.ne", f"{out_dir}/", maze_file, "2"], executable.parent,
+                                 executable.parent / f"run{i}.log", timeout, budget)
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
-        solved = _SOLVED.findall(log.read_bytes())
-        if not solved:
-            stopped += 1  # 2,000 generations without a solver (not seen on medium)
+        if timed:
+            timed_out += 1
+        else:
+            per_run.append(solver)
+        if solver is None:
+            stopped += 1
             continue
-        evaluations += int(solved[-1])
+        evaluations += solver
         cpu += (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
         wall += time.perf_counter() - began
         finished += 1
-    return {"runs": finished, "stopped": stopped, "evaluations": evaluations, "cpu_seconds": cpu,
-            "wall_seconds": wall, "evaluations_per_cpu_second": evaluations / cpu if cpu else float("nan")}
+    return {"runs": finished, "stopped": stopped, "timed_out": timed_out, "evaluations": evaluations,
+            "cpu_seconds": cpu, "wall_seconds": wall,
+            "evaluations_per_cpu_second": evaluations / cpu if cpu else float("nan"), "budget": budget,
+            "evaluations_to_solve": per_run}
+
+
+def _one_run(command: list[str], cwd: Path, log: Path, timeout: float, budget: int | None) -> tuple[int | None, bool]:
+    """One C++ run, its output copied to ``log``. Returns the solver's evaluation count (``None``: stopped at the
+    ``budget``, a solver past it, or no solver in the C++'s 2,000 generations) and whether the ``timeout`` in
+    seconds stopped it first (then the count is ``None`` and says nothing of the outcome)."""
+    proc = subprocess.Popen(command, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            stdin=subprocess.DEVNULL)
+    fired = threading.Event()
+
+    def stop() -> None:
+        fired.set()
+        proc.kill()
+
+    timer = threading.Timer(timeout, stop)  # also stops a run that has gone quiet
+    timer.start()
+    solver = None
+    try:
+        with open(log, "wb") as sink:
+            for line in proc.stdout:
+                sink.write(line)
+                found = _SOLVED.search(line)
+                if found:  # the C++ ends its run here; reading on lets it finish (its CPU time is the rate's)
+                    solver = int(found.group(1))
+                    continue
+                count = _OFFSPRING_COUNT.fullmatch(line.strip())
+                if budget is not None and count and CPP_POPULATION + int(count.group(0)) >= budget:
+                    break
+    finally:
+        timer.cancel()
+        proc.kill()
+        proc.wait()
+        proc.stdout.close()
+    if fired.is_set() and solver is None:
+        return None, True
+    if solver is not None and budget is not None and solver > budget:
+        return None, False
+    return solver, False
 
 
 def _ours() -> dict:
@@ -149,7 +199,7 @@ def _run(args: argparse.Namespace) -> int:
         raise InputError("--source", "", f"{args.source} does not exist")
     with tempfile.TemporaryDirectory(prefix="ns-cpp-") as scratch:
         executable = build(args.source, Path(scratch))
-        cpp = time_runs(executable, MAZE_FILES[args.maze], args.runs, args.timeout)
+        cpp = time_runs(executable, MAZE_FILES[args.maze], args.runs, args.timeout, args.budget)
     result = {"benchmark": "cpp", "maze": args.maze, "cpp": cpp}
     if args.compare:
         ours = _ours()
@@ -163,6 +213,8 @@ def _run(args: argparse.Namespace) -> int:
     print(f"C++ novelty search on {args.maze}: {cpp['evaluations_per_cpu_second']:,.0f} evaluations per CPU-second "
           f"({cpp['evaluations']:,} evaluations in {cpp['cpu_seconds']:.1f} CPU-s, {cpp['runs']} runs to solution"
           + (f", {cpp['stopped']} stopped" if cpp["stopped"] else "") + ")")
+    if args.budget is not None:
+        print(_outcome_line(cpp))
     if args.compare:
         o = result["ours"]
         print(f"ours (bench search --algo ns --runs 50 --generations 3 --threads 1): "
@@ -170,3 +222,22 @@ def _run(args: argparse.Namespace) -> int:
               f"{o['simulation_seconds']:.1f} s, bookkeeping and scoring {o['bookkeeping_seconds']:.1f} s); "
               f"ratio {result['ratio']:.2f}x")
     return 0
+
+
+def _outcome_line(cpp: dict) -> str:
+    """The runs as the thesis reports them: solved x/N; mean evaluations, unsolved runs counted at the budget, and
+    over solved runs only (each ± its 95 % CI)."""
+    from ss_taichi.statistics import mean_with_ci  # noqa: PLC0415  (NumPy import cost)
+
+    per_run, budget = cpp["evaluations_to_solve"], cpp["budget"]
+    solved = [e for e in per_run if e is not None]
+    counted = mean_with_ci([budget if e is None else e for e in per_run])
+    only = mean_with_ci(solved)
+    text = f"{len(solved)}/{len(per_run)} solved within {budget:,} evaluations"
+    if per_run:
+        text += f"; unsolved runs counted at the budget {counted[0]:,.0f} ± {counted[1]:,.0f}"
+    if solved:
+        text += f"; solved runs only {only[0]:,.0f} ± {only[1]:,.0f}"
+    if cpp["timed_out"]:
+        text += f" ({cpp['timed_out']} timed out, left out)"
+    return text
