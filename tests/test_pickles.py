@@ -53,8 +53,9 @@ def test_an_old_run_directory_resumes_to_the_old_results(taichi_cpu, tmp_path, n
 
 def test_an_old_experiment_store_resumes_to_the_old_results(taichi_cpu, tmp_path):
     """The store's cells were recorded before ``surprise_initial_update`` and ``moea_breeding`` existed (they
-    clustered the initial population twice, and nss-lc bred by tournament): the experiment file without them is
-    refused, and resumes once it pins the old values."""
+    clustered the initial population twice, and nss-lc bred by tournament) and with ``outputs_recurrent = true``
+    (the default until decision 48): the experiment file without them is refused, and resumes once it pins the old
+    values."""
     out = tmp_path / "experiment"
     shutil.copytree(FIXTURES / "experiment", out)
     with Store(out) as store:
@@ -63,7 +64,8 @@ def test_an_old_experiment_store_resumes_to_the_old_results(taichi_cpu, tmp_path
     assert main(["experiment", str(FIXTURES / "experiment.toml"), *args]) == 2  # other parameters than stored
     pinned = tmp_path / "experiment.toml"  # its last table is [params]
     pinned.write_text((FIXTURES / "experiment.toml").read_text()
-                      + '    surprise_initial_update = "twice"\n    moea_breeding = "tournament"\n')
+                      + '    surprise_initial_update = "twice"\n    moea_breeding = "tournament"\n'
+                      + '    "neat.outputs_recurrent" = true\n')
     assert main(["experiment", str(pinned), *args]) == 0
     expected = pickle.loads((FIXTURES / "experiment_expected.pkl").read_bytes())
     with Store(out) as store:

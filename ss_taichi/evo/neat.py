@@ -24,6 +24,7 @@ import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -112,8 +113,15 @@ class NeatParams:
     spawn_weight_range: float = 1.0
     #: Births after which the innovation memory is cleared; 0 = never (the real-time loop never clears it).
     innovation_reset_births: int = 0
-    #: Links touching an output count as recurrent (the maze code's rule); False for feed-forward CPPNs.
-    outputs_recurrent: bool = True
+    #: Links touching an output count as recurrent, the rule the maze code's comment states ("CONSIDER connections
+    #: out of outputs recurrent"). Its test compares a node's NEURON / SENSOR type with OUTPUT, a value of another
+    #: enum, so in the C++ it never fires: False (the default) is what the original does (docs/algorithms.md
+    #: decision 48); True applies the rule as intended. CPPNs need False.
+    outputs_recurrent: bool = False
+
+    #: Fields whose default changed, at their default before (:func:`~ss_taichi.evo.params.as_recorded_before`: a
+    #: run directory recorded with that value resumes with it, as its checkpoint does).
+    EARLIER_DEFAULTS: ClassVar[dict[str, Any]] = {"outputs_recurrent": True}
 
 
 class Genome:
@@ -473,14 +481,14 @@ def _is_recur(incoming: dict[int, list[int]], potin: int, potout: int) -> bool:
 
 
 def mutate_add_link(genome: Genome, tracker: InnovationTracker, rng: np.random.Generator,
-                    tries: int = 40, recur_only_prob: float = 0.2, outputs_recurrent: bool = True) -> bool:
+                    tries: int = 40, recur_only_prob: float = 0.2, outputs_recurrent: bool = False) -> bool:
     """Add a link (maze-domain.md §7.4 step 2, the original ``mutate_add_link``).
 
     With probability ``recur_only_prob`` look for a recurrent link (each try a self-loop w.p. 0.5), otherwise a
-    feed-forward one. Links touching an output count as recurrent, as in the original (``outputs_recurrent``;
-    with False only a real cycle makes a link recurrent, as a feed-forward CPPN needs). A novel link gets weight
-    U[-1, 1] (mutnum = weight); a link matching a remembered innovation reuses its number and weight
-    (mutnum 0), as the original does.
+    feed-forward one. A link is recurrent when it closes a cycle, as in the original, whose rule that links
+    touching an output count as recurrent never fires (decision 48); ``outputs_recurrent`` applies that rule. A
+    novel link gets weight U[-1, 1] (mutnum = weight); a link matching a remembered innovation reuses its number
+    and weight (mutnum 0), as the original does.
     """
     nodes = genome.node_ids()
     n_nodes = len(nodes)

@@ -398,11 +398,23 @@ def apply_overrides(params, overrides: Mapping[str, Any] | argparse.Namespace | 
 
 
 def as_recorded_before(params, recorded: Mapping[str, Any]):
-    """``params`` with each field of ``BEFORE_IT_EXISTED`` that ``recorded`` lacks set to its value from before it
-    existed; ``recorded``: the JSON of parameters of the same class that an earlier version wrote (a run directory's
-    ``config.json``). Resuming such a run, its checkpoint's parameters read these values (:meth:`__setstate__`)."""
-    missing = {k: v for k, v in getattr(type(params), "BEFORE_IT_EXISTED", {}).items() if k not in recorded}
-    return dataclasses.replace(params, **missing) if missing else params
+    """``params`` as the run that ``recorded`` describes was started: each field of ``BEFORE_IT_EXISTED`` that
+    ``recorded`` lacks set to its value from before it existed, and each field of ``EARLIER_DEFAULTS`` that
+    ``recorded`` holds at its earlier default set to it (a run started before the default changed), in ``params``
+    and in its nested parameter classes (``neat``). ``recorded``: the JSON of parameters of the same class that an
+    earlier version wrote (a run directory's ``config.json``). Resuming such a run, its checkpoint's parameters
+    read these values (:meth:`__setstate__`, or the pickled field)."""
+    cls = type(params)
+    changes = {k: v for k, v in getattr(cls, "BEFORE_IT_EXISTED", {}).items() if k not in recorded}
+    changes.update({k: v for k, v in getattr(cls, "EARLIER_DEFAULTS", {}).items()
+                    if k in recorded and recorded[k] == json.loads(json.dumps(v))})
+    for item in dataclasses.fields(params):
+        value = getattr(params, item.name)
+        if dataclasses.is_dataclass(value) and isinstance(recorded.get(item.name), Mapping):
+            nested = as_recorded_before(value, recorded[item.name])
+            if nested is not value:
+                changes[item.name] = nested
+    return dataclasses.replace(params, **changes) if changes else params
 
 
 def completed_record(params, recorded: Mapping[str, Any]) -> dict:

@@ -507,6 +507,27 @@ def test_a_record_from_before_a_field_existed_is_completed_with_its_old_behaviou
     assert as_recorded_before(p, as_json) is p
 
 
+def test_a_record_at_an_earlier_default_resumes_with_it():
+    """A field whose default changed (``EARLIER_DEFAULTS``, here NEAT's ``outputs_recurrent``, decision 48): a record
+    holding the earlier default gives parameters with it, nested classes included; one holding the new default,
+    or lacking the field, changes nothing."""
+    import json
+
+    from ss_taichi.evo.params import as_recorded_before, completed_record
+
+    p = params("ns")
+    assert p.neat.outputs_recurrent is False
+    record = json.loads(json.dumps(dataclasses.asdict(p)))
+    record["neat"]["outputs_recurrent"] = True
+    old = as_recorded_before(p, record)
+    assert old.neat.outputs_recurrent is True and dataclasses.replace(old.neat, outputs_recurrent=False) == p.neat
+    assert completed_record(old, record) == json.loads(json.dumps(dataclasses.asdict(old)))
+    record["neat"]["outputs_recurrent"] = False
+    assert as_recorded_before(p, record) is p
+    del record["neat"]["outputs_recurrent"]
+    assert as_recorded_before(p, record) is p
+
+
 def test_surprise_rescore_is_validated():
     with pytest.raises(InputError, match="surprise-rescore"):
         params("ss", surprise_rescore="never")

@@ -77,7 +77,55 @@ def digests(case: str, algo: str, **extra) -> list[tuple]:
 # Regenerated again 2026-12-20 when moea_breeding="species" became the default (decision 30): every row of the six
 # multi-objective algorithms changed, the 21 rows of os, rs, ns, ss, ss-r, ss-np and nss did not; with
 # moea_breeding="tournament" all 18 earlier multi-objective digests were reproduced bit for bit (GOLDEN_TOURNAMENT).
+# Regenerated again 2026-12-24 when outputs_recurrent=False became the default (decision 48): every row changed; with
+# outputs_recurrent=True all 39 earlier digests were reproduced bit for bit (GOLDEN_OUTPUTS_RECURRENT keeps 13).
 GOLDEN: dict[tuple[str, str], list[tuple]] = {
+    ('small', 'os'): [(360, 69, 18, 'd4baeb583473307933a4'), (360, 248, 20, '269330210cb4c353d3ca'), (360, 54, 16, '9683e707a7d52e933f2f')],
+    ('small', 'rs'): [(360, None, 17, '25f15354236896160885'), (360, None, 18, '123b24894388aaf67f79'), (360, None, 19, 'a139a12abdb44cc31b6b')],
+    ('small', 'ns'): [(360, None, 16, '3dbe38393afa34746cc9'), (360, None, 16, 'ee2f324be88a22946fe7'), (360, None, 17, 'c62784ef38c33dd4ad68')],
+    ('small', 'ss'): [(360, None, 18, '4eba83a2f38001489101'), (360, None, 18, 'a5eaca35f12aa4b2f688'), (360, None, 16, 'ebc79e1defb00d3a512f')],
+    ('small', 'ss-r'): [(360, None, 16, 'ae45b95b09fcdcfb56ff'), (360, None, 18, '8743bb65516dac52a67a'), (282, 282, 14, '652651a3716c2c7e1d2f')],
+    ('small', 'ss-np'): [(360, None, 18, '8ea331a3612e643831c3'), (360, None, 17, 'c7022223cb17955aecd0'), (360, None, 16, '17f49a988cb988c5e061')],
+    ('small', 'nss'): [(360, None, 18, '566244fbeb600310bde3'), (48, 48, 1, '38201cc60a888f293d34'), (156, 156, 9, 'a72636e760b0ba522c4a')],
+    ('full', 'os'): [(750, None, 16, '6ca1cedd371491ffcfac'), (750, 716, 17, 'd9d05d100005b31ca112')],
+    ('full', 'rs'): [(750, None, 17, 'c4251237e6fcb0edd808'), (750, None, 19, '6271c19464f122ed8aa8')],
+    ('full', 'ns'): [(750, None, 15, '377c411cfbf1793e3489'), (750, None, 17, 'b1378e2c470006806803')],
+    ('full', 'ss'): [(750, None, 18, '7088249d3d667a65dd49'), (750, None, 16, 'd7b56184a3c9876f3fe7')],
+    ('full', 'ss-r'): [(750, None, 16, 'e4d4729e1f91c1099a0e'), (750, None, 18, '14c5fbc23a31e97f9eab')],
+    ('full', 'ss-np'): [(750, None, 18, 'a2f03437b1c244e30934'), (750, None, 17, 'bd0e84c5399f46e65cc9')],
+    ('full', 'nss'): [(750, None, 14, '360c6fa0d05a13800f69'), (750, None, 19, '5263ba9a2f4b3b647124')],
+    ('batch', 'os'): [(240, 218, 10, '6233f323b6522bc152ef'), (240, None, 9, 'a4ae1e7a03bbd4c1ad90')],
+    ('batch', 'rs'): [(240, None, 9, '3b08f847c44af2dc0a51'), (240, None, 6, '499e085d80ac7707f9c1')],
+    ('batch', 'ns'): [(240, None, 11, 'f89cbd2d5a835b2fe477'), (240, None, 14, '827d52cc558b6f896b65')],
+    ('batch', 'ss'): [(240, None, 11, 'd0d05e1f1e9de988f0e2'), (240, None, 9, 'fce909fa024a52b26d43')],
+    ('batch', 'ss-r'): [(240, None, 13, '831ee0deae965f5554e1'), (240, None, 10, 'b1637611c5b7b4a7e5ba')],
+    ('batch', 'ss-np'): [(240, None, 12, '455685e8f8070b495f20'), (240, None, 9, 'c925211498d62b305308')],
+    ('batch', 'nss'): [(240, None, 11, 'baf8b51f32c25981da3b'), (240, None, 9, '5f6f950f6bf410267c2d')],
+    # multi-objective algorithms (issue 4)
+    ('small', 'ns-ss'): [(360, None, 16, '246ec46663712800e29c'), (360, None, 12, '3316b5a6be54b042d632'), (86, 86, 3, '5d23e6b3edcec79b1492')],
+    ('small', 'ns-lc'): [(129, 129, 7, '70caa0af967000e33baf'), (360, None, 15, '04b518036af69ffdbacb'), (360, None, 19, '333349f5c9cae98cf386')],
+    ('small', 'ss-lc'): [(233, 233, 7, '5ab78bb4d84fb893add5'), (37, 37, 2, '51d85b27b4c3e0ff3e84'), (360, None, 7, 'b1f9af0c3d1c0ebb04fd')],
+    ('small', 'nss-lc'): [(36, 36, 1, '3b2dc8a77fc6bdc2da6d'), (360, None, 13, '26aa14f7d20dba395dea'), (360, None, 13, 'b360751b6567daa9637e')],
+    ('small', 'ns-ss-lc'): [(95, 95, 5, '19d9d6f25494084a6b16'), (130, 130, 5, '31c3da9d1055e0700806'), (129, 129, 4, '62af8c073ea91b209151')],
+    ('small', 'ssa-lc'): [(129, 129, 6, '68c601ba1e13db6079c2'), (360, None, 10, '24d725a2e592b5a7ff03'), (151, 151, 8, 'bd8007861c08b1704f83')],
+    ('full', 'ns-ss'): [(750, None, 17, '833f603d26ac40ec6124'), (750, None, 18, 'ba6c16e8edfdc0f158a2')],
+    ('full', 'ns-lc'): [(750, None, 16, 'eb86139d93df6eefbb65'), (750, None, 15, '8439286a2b55ccb5f8e6')],
+    ('full', 'ss-lc'): [(750, None, 16, 'f168c786bbf93403b7cd'), (750, None, 19, '798df484c9807e64121d')],
+    ('full', 'nss-lc'): [(750, None, 18, '0b8528783f98ed991cc2'), (750, None, 15, '203a156cde25f3de4a8e')],
+    ('full', 'ns-ss-lc'): [(750, None, 18, '06ecfb9ab8fcf05760b3'), (750, None, 16, 'cb09552abb1357883377')],
+    ('full', 'ssa-lc'): [(750, None, 16, '619f71baa684741cc16b'), (750, None, 17, 'bb7ad6dd14ccf7f136ce')],
+    ('batch', 'ns-ss'): [(240, None, 8, 'c42e11d5c426cb63860f'), (240, None, 9, 'be48b9285dfae1cf3248')],
+    ('batch', 'ns-lc'): [(240, None, 7, '8c11b774a3985ba235fd'), (240, None, 9, '1832b51c41e8a7ef0cec')],
+    ('batch', 'ss-lc'): [(240, None, 9, 'ce5af2a466a64ab3541c'), (240, None, 8, 'e5c461f454aa3cf03f2a')],
+    ('batch', 'nss-lc'): [(240, None, 7, '37ea9194700b785d882c'), (240, None, 8, '7b48ba5421d0cf58294f')],
+    ('batch', 'ns-ss-lc'): [(240, None, 10, 'a6616f37386176cf3bb5'), (240, None, 9, '070a0dc0da9988610fdc')],
+    ('batch', 'ssa-lc'): [(240, None, 9, 'f7d116722459bbd8a4db'), (240, None, 8, 'c1745c14bf9b22361c1a')],
+}
+
+
+#: The 'small' rows of the table before 2026-12-24 (decision 48), which outputs_recurrent=True (the behaviour until
+#: then) keeps bit for bit; every row of every algorithm changed with the default.
+GOLDEN_OUTPUTS_RECURRENT: dict[tuple[str, str], list[tuple]] = {
     ('small', 'os'): [(360, 86, 17, 'e84b64c52905351ce195'), (360, 98, 17, 'ce5e85733069f6200043'), (360, 88, 17, '56730141f2d8c27aee49')],
     ('small', 'rs'): [(360, None, 14, 'd95f169b21522a61ebc2'), (360, None, 16, 'f6cd1b60b0c8b28a2e20'), (360, None, 18, '050ba9c75f8c22193740')],
     ('small', 'ns'): [(80, 80, 3, 'e41f06d3e9479f4a8c9a'), (52, 52, 1, 'a4bf1cfed5d776d810db'), (360, None, 16, '58f45bd319a24195fd19')],
@@ -85,44 +133,22 @@ GOLDEN: dict[tuple[str, str], list[tuple]] = {
     ('small', 'ss-r'): [(360, None, 19, '3e351d26818255270c51'), (360, None, 22, 'af36b9ff8cef3ecc1ddc'), (360, None, 15, '9ccf190f47520bce90cc')],
     ('small', 'ss-np'): [(360, None, 17, '36af2b558379216f7c0f'), (360, None, 17, 'd7c45c9b008129a497b7'), (360, None, 16, '1d8cfbd5995073e5d79c')],
     ('small', 'nss'): [(360, None, 15, '070329248d0a445c83aa'), (344, 344, 18, '23d961cad857a7807364'), (360, None, 16, 'b8a099e05b1044cf1509')],
-    ('full', 'os'): [(750, None, 19, 'ecea9b3d866d4d722f1b'), (750, None, 14, '8a77c8d7cd43b55250be')],
-    ('full', 'rs'): [(750, None, 17, '682410f2132c383455f6'), (750, None, 18, '13b7113501ef70d89c14')],
-    ('full', 'ns'): [(750, None, 15, '2f54152df8d0a1253835'), (750, None, 18, '33a7ffb0cf6d47aa3ac1')],
-    ('full', 'ss'): [(750, None, 15, '9e96ab43cef17bae0756'), (750, None, 17, '9c59247d79f705d29027')],
-    ('full', 'ss-r'): [(750, None, 16, '49059a586d1ef12b725f'), (750, None, 16, '2e6beae461b3560a924c')],
-    ('full', 'ss-np'): [(750, None, 16, '516402ad63fecde53812'), (750, None, 20, '2019295a1be47eed068c')],
-    ('full', 'nss'): [(750, None, 20, '7d970dbb49ffd572a1e8'), (750, None, 15, '9c060a992f82226af993')],
-    ('batch', 'os'): [(240, 156, 5, '0ab5e9e0c5b1411fcf22'), (240, 206, 6, '299fa8bbe3b18979b072')],
-    ('batch', 'rs'): [(240, None, 6, '0ee0a7dd7d73af8f1466'), (240, None, 6, 'e80e8314d278e0b078c9')],
-    ('batch', 'ns'): [(240, None, 10, '46f100775619ed0f3081'), (240, None, 9, '9424ddea1f7aacdbd597')],
-    ('batch', 'ss'): [(240, None, 7, '664c353cc7d0f5f4fab0'), (240, None, 8, '2d8874d5afabb797d37b')],
-    ('batch', 'ss-r'): [(240, None, 10, 'f2c3fd7266d630083413'), (240, None, 11, '3420de9ad6c05aa5f3d2')],
-    ('batch', 'ss-np'): [(240, None, 11, 'f9cf44af30fc9591203a'), (240, None, 7, '2a818b044ddaf6814599')],
-    ('batch', 'nss'): [(151, 151, 4, '0a66cba63df14fc81478'), (240, None, 11, '1292d3aad1d9caa71e1b')],
-    # multi-objective algorithms (issue 4), regenerated 2026-12-20 for moea_breeding="species" (decision 30)
     ('small', 'ns-ss'): [(360, None, 16, 'fe5a9dd5fd231d2ee6e5'), (221, 221, 8, 'dddf2130f8784c0eb806'), (161, 161, 3, 'dc02f406395a2ba6a7a7')],
     ('small', 'ns-lc'): [(360, None, 14, 'fc7db2c3d9d4637b025d'), (251, 251, 10, '149dda985d717ce887a3'), (360, None, 13, '4a562394d3fa3a85550d')],
     ('small', 'ss-lc'): [(68, 68, 2, 'a3804ddcdb63f3c76cc0'), (204, 204, 8, 'f8cca7e95194f02c058c'), (44, 44, 1, 'd9cac125e0a81977fb3f')],
     ('small', 'nss-lc'): [(36, 36, 1, '3b2dc8a77fc6bdc2da6d'), (174, 174, 7, '53c829934a47481d264b'), (33, 33, 1, '2e6d28a79bd8973779d0')],
     ('small', 'ns-ss-lc'): [(73, 73, 3, 'edee22835e3b168b938d'), (360, None, 15, 'b42c3345fc148227e752'), (360, None, 14, '1ba6a2477906a6389a2d')],
     ('small', 'ssa-lc'): [(68, 68, 3, 'cadd40281547a192d186'), (360, None, 8, '97515fb797732619c294'), (360, None, 7, 'a865b61df5512da3d764')],
-    ('full', 'ns-ss'): [(750, None, 18, '2fdba694986ab00cf372'), (750, None, 17, '06bb974bbc99facc4aeb')],
-    ('full', 'ns-lc'): [(750, None, 16, 'fe31639ce0c474a07660'), (750, None, 17, '4b1d8097b3041c02a6c8')],
-    ('full', 'ss-lc'): [(750, None, 15, '2dd742427d58647a6c2b'), (750, None, 17, '524a437726e42be89ac7')],
-    ('full', 'nss-lc'): [(750, None, 10, 'b129b3a394f68e33e3c8'), (750, None, 16, '42b9290b8bcee7dd0fe7')],
-    ('full', 'ns-ss-lc'): [(750, None, 15, '22691231bb8d0879b406'), (750, None, 17, '5efc1c7f1e1fceda6661')],
-    ('full', 'ssa-lc'): [(750, None, 19, 'f88179a7319c2d6be69a'), (750, None, 16, 'e65225372e44666ef2af')],
-    ('batch', 'ns-ss'): [(240, None, 9, '02b04ab85f0d0f2865be'), (240, None, 8, 'b5da992d0a28ffb53a49')],
-    ('batch', 'ns-lc'): [(240, None, 11, 'f075ba1973b322863069'), (240, None, 6, 'f3fc1be97f4dd82004bf')],
-    ('batch', 'ss-lc'): [(240, None, 5, '1f6c26dc5b97dd09cbb9'), (240, None, 5, 'ce1eaf86ed81d496e9cf')],
-    ('batch', 'nss-lc'): [(240, None, 10, 'a0837177d850646be698'), (240, None, 8, 'c6df8f3feaa86ccf5909')],
-    ('batch', 'ns-ss-lc'): [(228, 228, 8, '3e5ab44b1f965f9f32d2'), (240, None, 5, '10fe1c9f2b140ac3761b')],
-    ('batch', 'ssa-lc'): [(240, None, 5, 'd4329d430420646f1523'), (240, None, 7, 'dc01b7719894492f3802')],
 }
 
 
+#: The add-link rule of the tables recorded before 2026-12-24 (decision 48).
+OUTPUTS_RECURRENT = {"neat.outputs_recurrent": True}
+
+
 #: Digests of the table before 2026-12-20, which surprise_initial_update="twice" (the behaviour until then) keeps;
-#: recorded with tournament breeding, which the multi-objective rows pin (moea_breeding="tournament", decision 30).
+#: recorded with tournament breeding, which the multi-objective rows pin (moea_breeding="tournament", decision 30),
+#: and with outputs_recurrent=True (decision 48).
 GOLDEN_TWICE: dict[tuple[str, str], list[tuple]] = {
     ('small', 'ss'): [(140, 140, 6, 'bab662c14c4c61ea89ea'), (360, None, 16, '05f63981df491bc6ffca'), (360, None, 17, '0a61a38508648ae65b15')],
     ('small', 'nss'): [(360, None, 16, '326d82c0a1129a35c8d1'), (360, None, 17, '38b647ac7283ff0de37f'), (311, 311, 17, 'a43051e0a0397b1d09e8')],
@@ -132,7 +158,7 @@ GOLDEN_TWICE: dict[tuple[str, str], list[tuple]] = {
 
 
 #: Digests of the multi-objective rows before 2026-12-20 (decision 30), which moea_breeding="tournament" (the
-#: behaviour until then) keeps.
+#: behaviour until then) keeps, with outputs_recurrent=True (decision 48).
 GOLDEN_TOURNAMENT: dict[tuple[str, str], list[tuple]] = {
     ('small', 'ns-ss'): [(102, 102, 7, '16049d707770a39021cf'), (360, None, 16, 'd28a115222cb8fe064f5'), (196, 196, 9, '836d427d19d251c06f4c')],
     ('small', 'ns-lc'): [(277, 277, 17, 'cf503f5c621dc41da3c3'), (133, 133, 3, '2a75bec4a08210751290'), (360, None, 15, '205d79015b16f3e7dc42')],
@@ -162,13 +188,18 @@ def test_golden(case, algo):
 
 @pytest.mark.parametrize("case,algo", sorted(GOLDEN_TWICE))
 def test_golden_with_the_initial_population_clustered_twice(case, algo):
-    got = digests(case, algo, surprise_initial_update="twice", moea_breeding="tournament")
+    got = digests(case, algo, surprise_initial_update="twice", moea_breeding="tournament", **OUTPUTS_RECURRENT)
     assert got == GOLDEN_TWICE[(case, algo)]
 
 
 @pytest.mark.parametrize("case,algo", sorted(GOLDEN_TOURNAMENT))
 def test_golden_with_tournament_breeding(case, algo):
-    assert digests(case, algo, moea_breeding="tournament") == GOLDEN_TOURNAMENT[(case, algo)]
+    assert digests(case, algo, moea_breeding="tournament", **OUTPUTS_RECURRENT) == GOLDEN_TOURNAMENT[(case, algo)]
+
+
+@pytest.mark.parametrize("case,algo", sorted(GOLDEN_OUTPUTS_RECURRENT))
+def test_golden_with_the_outputs_recurrent_rule(case, algo):
+    assert digests(case, algo, **OUTPUTS_RECURRENT) == GOLDEN_OUTPUTS_RECURRENT[(case, algo)]
 
 
 #: Values other than the defaults for every field ``inert_fields`` lists, valid for the small case.

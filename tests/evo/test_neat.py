@@ -149,17 +149,33 @@ def test_add_link_reuses_innovation_and_weight(rng):
     assert b2.innov.tolist() == a.innov.tolist()
 
 
-def test_add_link_feed_forward_never_targets_outputs(rng):
+def test_add_link_feed_forward_never_targets_outputs_under_the_outputs_rule(rng):
     tracker = InnovationTracker.for_seed(seed_genome())
     g = spawn_genome(seed_genome(), rng)
     for _ in range(30):
         mutate_add_node(g, tracker, rng)
     for _ in range(100):
-        mutate_add_link(g, tracker, rng, tries=40, recur_only_prob=0.0)
+        mutate_add_link(g, tracker, rng, tries=40, recur_only_prob=0.0, outputs_recurrent=True)
     added = [i for i in range(len(g)) if g.innov[i] in {v[0] for v in tracker.links.values()}]
     assert added, "no feed-forward link was added"
     assert not np.isin(g.dst[added], [13, 14]).any()  # links touching outputs count as recurrent
     assert not g.recurrent[added].any()
+
+
+def test_add_link_from_the_seed_wires_sensors_to_outputs_as_the_original_does(rng):
+    """The original's rule that links touching an output are recurrent never fires (decision 48): from the seed
+    genome (every sensor wired to the hidden node) the feed-forward search adds sensor-to-output links, not
+    recurrent; under the rule it finds no candidate at all."""
+    seed = seed_genome()
+    for outputs_recurrent, expect_links in ((False, True), (True, False)):
+        tracker = InnovationTracker.for_seed(seed)
+        g = spawn_genome(seed, rng)
+        for _ in range(20):
+            mutate_add_link(g, tracker, rng, tries=40, recur_only_prob=0.0, outputs_recurrent=outputs_recurrent)
+        added = np.arange(len(seed), len(g))
+        assert (len(added) > 0) == expect_links
+        if expect_links:
+            assert np.isin(g.dst[added], [13, 14]).all() and not g.recurrent[added].any()
 
 
 def test_toggle_keeps_sole_outgoing_link(rng):

@@ -36,11 +36,12 @@ def _same_stream(a: np.random.Generator, b: np.random.Generator) -> bool:
     return bool(a.random() == b.random())
 
 
-LAYOUTS = [(Layout(), GROWING), (Layout(n_inputs=4, n_outputs=4), dataclasses.replace(GROWING,
-                                                                                       outputs_recurrent=False))]
+LAYOUTS = [(Layout(), GROWING), (Layout(), dataclasses.replace(GROWING, outputs_recurrent=True)),
+           (Layout(n_inputs=4, n_outputs=4), dataclasses.replace(GROWING, outputs_recurrent=False))]
+LAYOUT_IDS = ["maze", "maze-outputs-recurrent", "cppn"]
 
 
-@pytest.mark.parametrize("layout, params", LAYOUTS, ids=["maze", "cppn"])
+@pytest.mark.parametrize("layout, params", LAYOUTS, ids=LAYOUT_IDS)
 def test_crossover_matches_reference(layout, params):
     pop, _ = _grown_population(layout, params, seed=3)
     sizes = {len(g) for g in pop}
@@ -86,7 +87,7 @@ def test_crossover_drops_duplicate_and_reversed_links_as_the_reference_does(hidd
         assert 905 not in want.innov and 906 not in want.innov and 907 not in want.innov and 908 in want.innov
 
 
-@pytest.mark.parametrize("layout, params", LAYOUTS, ids=["maze", "cppn"])
+@pytest.mark.parametrize("layout, params", LAYOUTS, ids=LAYOUT_IDS)
 def test_mutate_matches_reference(layout, params):
     pop, tracker = _grown_population(layout, params, seed=5)
     kinds = set()
@@ -112,7 +113,7 @@ def test_mutate_matches_reference(layout, params):
     assert kinds == {"structural", "weights", "enable"}
 
 
-@pytest.mark.parametrize("layout, params", LAYOUTS, ids=["maze", "cppn"])
+@pytest.mark.parametrize("layout, params", LAYOUTS, ids=LAYOUT_IDS)
 def test_whole_offspring_match_reference(layout, params):
     """mate (crossover, the mate-only draw, mutation) and mutated_copy in one compiled call each: the same child,
     tracker and draws as the reference; identical parents are always mutated."""

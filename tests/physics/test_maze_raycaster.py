@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import zlib
+
 import numpy as np
 import pytest
 from conftest import FULL
@@ -36,7 +38,7 @@ CORRIDOR = np.array([(0, 0, 300, 0), (300, 0, 300, 40), (300, 40, 0, 40), (0, 40
 def test_kernel_matches_numpy_reference_on_random_networks(taichi_cpu, name, layout):
     maze = resolve_maze(name)
     steps = episode_steps_for(maze)
-    nets = random_batch(hash((name, layout)) % 2**32, N_RANDOM)
+    nets = random_batch(zlib.crc32(f"{name}/{layout}".encode()), N_RANDOM)  # str hash() differs per process
     packed = pack_networks(nets)
     rollout = simulate(packed, pack_mazes([maze], [steps]), sensor_layout=layout, record_trajectory=True)
     ref_traj, ref_reached, ref_step = reference_rollout(packed, maze, steps, layout)
