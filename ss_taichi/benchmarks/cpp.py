@@ -17,6 +17,12 @@ solver and counted unsolved at the budget, the thesis' measure (docs/results.md)
 evaluations to solve can be set beside ours on the same maze. The C++ prints its offspring count every 50
 generations; when it reads ``c`` it has evaluated ``250 + c``, so a run is stopped at the first such line with
 ``250 + c >= N``, after every solver within the budget would have been printed.
+
+With ``--check-simulator G`` it also runs ``G`` genomes made by our operators (seeded; hidden nodes, recurrent
+links, self-loops, direct links) through the original's own ``mazesim()`` (a small driver that includes
+noveltyexp.cpp, linked against the other objects) and through our kernel, 400 steps, weights rounded as the C++
+rounds them, and reports how far apart the final positions are and whether any goal flag differs
+(docs/cpp_comparison.md).
 """
 
 from __future__ import annotations
@@ -30,11 +36,12 @@ import threading
 import time
 from pathlib import Path
 
-from ss_taichi import bench
+from ss_taichi import bench, runtime
 from ss_taichi.cli.common import at_least_one, print_json
 from ss_taichi.errors import InputError
 
-__all__ = ["add_parser", "build", "time_runs"]
+__all__ = ["add_parser", "build", "build_simulator_driver", "check_simulator", "compare_positions", "neat_genome_text",
+           "time_runs"]
 
 #: The sources of the ``rtneat`` target of the C++ Makefile.
 SOURCES = ("neat", "network", "nnode", "link", "trait", "gene", "genome", "innovation", "organism", "species",
@@ -58,6 +65,9 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--budget", type=at_least_one, default=None,
                         help="stop a run after this many evaluations without a solver and count it unsolved at the "
                              "budget (default: every run to its solution)")
+    parser.add_argument("--check-simulator", type=at_least_one, default=None, metavar="G",
+                        help="also run G genomes of ours through the original's mazesim() and our kernel and "
+                             "compare their final positions")
     parser.add_argument("--compare", action="store_true",
                         help="then time `bench search --algo ns --runs 50 --generations 3 --threads 1` (ours)")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -180,6 +190,129 @@ def _one_run(command: list[str], cwd: Path, log: Path, timeout: float, budget: i
     return solver, False
 
 
+#: The simulator check's driver: the original ``mazesim()`` on every genome of a NEAT genome file (argument 2) in
+#: the maze of argument 1, one line ``id x y reached`` each. Including noveltyexp.cpp gives it the experiment's
+#: globals (``env``, ``param``) and its static helpers.
+SIMULATOR_DRIVER = r"""#include "noveltyexp.cpp"
+#include <cstdio>
+int main(int argc, char **argv) {
+  NEAT::load_neat_params("maze.ne", false);
+  env = new Environment(argv[1]);
+  param = -1;
+  ifstream genomes(argv[2]);
+  char word[64];
+  int id;
+  while (genomes >> word) {
+    if (strcmp(word, "genomestart") != 0) continue;
+    genomes >> id;
+    Genome *g = new Genome(id, genomes);
+    Network *net = g->genesis(id);
+    vector<vector<float> > trajectory;
+    data_record rec;
+    mazesim(net, trajectory, &rec);
+    printf("%d %.9g %.9g %d\n", id, rec.ToRec[1], rec.ToRec[2], (int)rec.ToRec[3]);
+    delete net;
+    delete g;
+  }
+  return 0;
+}
+"""
+
+
+def build_simulator_driver(built: Path) -> Path:
+    """Compile :data:`SIMULATOR_DRIVER` in ``built`` (a directory :func:`build` filled) against the C++ objects
+    other than the experiment's own (which it includes) and ``main``'s; returns the executable's path."""
+    (built / "simcheck.cpp").write_text(SIMULATOR_DRIVER)
+    objects = [f"{s}.o" for s in SOURCES if s not in ("noveltyexp", "neatmain")]
+    _compile(["g++", "-O3", "-fpermissive", "-std=gnu++98", "-w", "simcheck.cpp", *objects, "-o", "simcheck",
+              "-lm"], built)
+    return built / "simcheck"
+
+
+def neat_genome_text(genome, layout, genome_id: int) -> str:
+    """``genome`` in the original's genome file format (mazestartgenes): one trait, a ``node id trait type
+    placement`` line per node (type 1 sensor / 0 neuron; placement 3 bias, 1 input, 2 output, 0 hidden) and a
+    ``gene trait src dst weight recurrent innovation mutation-number enabled`` line per gene."""
+    lines = [f"genomestart {genome_id}", "trait 1 0.1 0 0 0 0 0 0 0"]
+    outputs = set(layout.output_ids)
+    for node in genome.node_ids():
+        node = int(node)
+        kind = "1 3" if node == 1 else "1 1" if node <= layout.n_sensors else "0 2" if node in outputs else "0 0"
+        lines.append(f"node {node} 0 {kind}")
+    for j in range(len(genome)):
+        lines.append(f"gene 1 {int(genome.src[j])} {int(genome.dst[j])} {float(genome.weight[j])!r} "
+                     f"{int(genome.recurrent[j])} {int(genome.innov[j])} {float(genome.mutnum[j])!r} "
+                     f"{int(genome.enabled[j])}")
+    lines.append(f"genomeend {genome_id}")
+    return "\n".join(lines) + "\n"
+
+
+def check_genomes(count: int, seed: int = 12345) -> list:
+    """``count`` genomes made by our operators from the maze seed genome: every fourth a fresh spawn, the others
+    grown by 5-39 structural or weight mutations (with and without the outputs-are-recurrent rule, so that
+    recurrent-labelled links occur), every fourth of them with weights tripled (clamped to ±3)."""
+    import numpy as np  # noqa: PLC0415  (NumPy import cost)
+
+    from ss_taichi.evo import neat  # noqa: PLC0415  (NumPy import cost)
+
+    rng = np.random.default_rng(seed)
+    start = neat.seed_genome(neat.Layout())
+    tracker = neat.InnovationTracker.for_seed(start)
+    genomes = []
+    for i in range(count):
+        g = neat.spawn_genome(start, rng, 1.0)
+        kind = i % 4
+        if kind:
+            for _ in range(int(rng.integers(5, 40))):
+                r = rng.random()
+                if r < 0.25:
+                    neat.mutate_add_node(g, tracker, rng, 20)
+                elif r < 0.7:
+                    neat.mutate_add_link(g, tracker, rng, 40, 0.2 if kind == 1 else 0.5, kind == 2)
+                else:
+                    neat.mutate_weights(g, rng, 0.8 if kind < 3 else 2.0)
+        if kind == 3:
+            g.weight = np.clip(g.weight * 3, -3, 3)
+        genomes.append(g)
+    return genomes
+
+
+def compare_positions(cpp_lines: list[str], positions, reached) -> dict:
+    """The check's figures from the driver's ``id x y reached`` lines (ids 1..G in order) and ours (``(G, 2)``
+    final positions, ``(G,)`` goal flags)."""
+    import numpy as np  # noqa: PLC0415  (NumPy import cost)
+
+    table = np.array([[float(v) for v in line.split()] for line in cpp_lines if line.strip()], np.float64)
+    positions = np.asarray(positions, np.float64)
+    if table.shape != (len(positions), 4) or not np.array_equal(table[:, 0], np.arange(1, len(positions) + 1)):
+        raise RuntimeError(f"the simulator driver answered {len(table)} genomes of {len(positions)}")
+    distance = np.hypot(*(positions - table[:, 1:3]).T)
+    return {"genomes": len(positions), "within_0.001": int((distance <= 1e-3).sum()),
+            "within_0.04": int((distance <= 0.04).sum()), "max_distance": float(distance.max()),
+            "goal_flags_differing": int((np.asarray(reached, bool) != (table[:, 3] > 0)).sum())}
+
+
+def check_simulator(driver: Path, maze: str, count: int) -> dict:
+    """Run :func:`check_genomes` through the original's ``mazesim()`` (``driver``, :func:`build_simulator_driver`)
+    and through our kernel on ``maze``, 400 steps, weights rounded; returns :func:`compare_positions`'s figures."""
+    from ss_taichi.evo.neat import Layout  # noqa: PLC0415  (NumPy import cost)
+    from ss_taichi.maze.evaluate import MazeEvaluator  # noqa: PLC0415  (NumPy import cost)
+    from ss_taichi.maze.instances import resolve_maze  # noqa: PLC0415  (NumPy import cost)
+
+    genomes = check_genomes(count)
+    layout = Layout()
+    genome_file = driver.parent / "simcheck_genomes.txt"
+    genome_file.write_text("".join(neat_genome_text(g, layout, k) for k, g in enumerate(genomes, 1)))
+    proc = subprocess.run([str(driver), MAZE_FILES[maze], genome_file.name], cwd=driver.parent, capture_output=True,
+                          text=True, stdin=subprocess.DEVNULL)
+    if proc.returncode:
+        raise RuntimeError(f"the simulator driver failed: {(proc.stderr.strip().splitlines() or ['?'])[-1]}")
+    runtime.init("cpu", threads=1)
+    rollout = MazeEvaluator([resolve_maze(maze)], [400], round_weights=True).evaluate(
+        [g.to_network() for g in genomes])
+    return compare_positions(proc.stdout.splitlines(), rollout.position, rollout.reached_goal)
+
+
 def _ours() -> dict:
     """``bench search --algo ns --runs 50 --generations 3 --threads 1`` in this process, as a dict."""
     import contextlib  # noqa: PLC0415
@@ -199,8 +332,12 @@ def _run(args: argparse.Namespace) -> int:
         raise InputError("--source", "", f"{args.source} does not exist")
     with tempfile.TemporaryDirectory(prefix="ns-cpp-") as scratch:
         executable = build(args.source, Path(scratch))
+        check = (check_simulator(build_simulator_driver(Path(scratch)), args.maze, args.check_simulator)
+                 if args.check_simulator else None)
         cpp = time_runs(executable, MAZE_FILES[args.maze], args.runs, args.timeout, args.budget)
     result = {"benchmark": "cpp", "maze": args.maze, "cpp": cpp}
+    if check is not None:
+        result["simulator_check"] = check
     if args.compare:
         ours = _ours()
         result["ours"] = {k: ours[k] for k in ("evaluations", "seconds", "parent_process_cpu_seconds",
@@ -215,6 +352,10 @@ def _run(args: argparse.Namespace) -> int:
           + (f", {cpp['stopped']} stopped" if cpp["stopped"] else "") + ")")
     if args.budget is not None:
         print(_outcome_line(cpp))
+    if check is not None:
+        print(f"simulator check on {args.maze}: {check['genomes']} genomes, {check['within_0.001']} end within "
+              f"0.001 units of the C++, {check['within_0.04']} within 0.04; largest distance "
+              f"{check['max_distance']:.3g}; goal flags differing: {check['goal_flags_differing']}")
     if args.compare:
         o = result["ours"]
         print(f"ours (bench search --algo ns --runs 50 --generations 3 --threads 1): "

@@ -73,3 +73,41 @@ def test_a_timed_out_run_is_left_out_of_the_outcome(stand_in):
     assert out["evaluations_to_solve"] == [5000]
     assert (out["timed_out"], out["stopped"]) == (1, 1)
     assert _outcome_line(out).endswith("(1 timed out, left out)")
+
+
+def test_a_genome_is_written_in_the_originals_genome_file_format():
+    """The seed genome as the original's mazestartgenes lists it: bias 1, inputs 2-11 (sensors), hidden 12,
+    outputs 13-14; a gene line per link (trait, source, target, weight, recurrent, innovation, mutation number,
+    enabled)."""
+    import numpy as np
+
+    from ss_taichi.benchmarks.cpp import neat_genome_text
+    from ss_taichi.evo.neat import Layout, seed_genome
+
+    g = seed_genome(Layout())
+    g.weight = np.linspace(-1.0, 1.0, len(g))
+    g.recurrent[-1] = True
+    g.enabled[0] = False
+    lines = neat_genome_text(g, Layout(), 7).splitlines()
+    assert lines[:2] == ["genomestart 7", "trait 1 0.1 0 0 0 0 0 0 0"] and lines[-1] == "genomeend 7"
+    nodes = [line.split() for line in lines if line.startswith("node")]
+    assert nodes == ([["node", "1", "0", "1", "3"]] + [["node", str(i), "0", "1", "1"] for i in range(2, 12)]
+                     + [["node", "12", "0", "0", "0"], ["node", "13", "0", "0", "2"], ["node", "14", "0", "0", "2"]])
+    genes = [line.split()[1:] for line in lines if line.startswith("gene")]
+    assert len(genes) == len(g) == 13
+    for j, (trait, src, dst, weight, recurrent, innov, mutnum, enabled) in enumerate(genes):
+        assert (int(trait), int(src), int(dst), int(innov)) == (1, g.src[j], g.dst[j], g.innov[j])
+        assert float(weight) == g.weight[j] and float(mutnum) == g.mutnum[j]
+        assert (int(recurrent), int(enabled)) == (int(g.recurrent[j]), int(g.enabled[j]))
+    assert genes[0][7] == "0" and genes[-1][4] == "1"
+
+
+def test_the_simulator_check_compares_positions_and_goal_flags():
+    from ss_taichi.benchmarks.cpp import compare_positions
+
+    cpp = ["1 10 20 0", "2 30.0005 40 1", "3 50 60 0", ""]
+    out = compare_positions(cpp, [[10, 20], [30, 40], [50.03, 60]], [False, True, True])
+    assert out["genomes"] == 3 and out["within_0.001"] == 2 and out["within_0.04"] == 3
+    assert out["max_distance"] == pytest.approx(0.03) and out["goal_flags_differing"] == 1
+    with pytest.raises(RuntimeError, match="answered 2 genomes of 3"):
+        compare_positions(cpp[:2], [[10, 20], [30, 40], [50, 60]], [False, True, False])
