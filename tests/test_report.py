@@ -47,6 +47,21 @@ def test_tukey_separates_clearly_different_groups():
     assert p["x", "z"] < 1e-6 and p["y", "z"] < 1e-6 and p["x", "y"] > 0.05
 
 
+def test_difference_tests_hand_computed():
+    # Fisher: 2 of 2 solved against 0 of 2; the hypergeometric tables as extreme are a = 2 and a = 0, 1/6 each
+    d = A.difference_tests([_row(10), _row(20)], [_row(None), _row(None)])
+    assert d["fisher_p"] == pytest.approx(1 / 3)
+    # Mann-Whitney: 1, 2, 3 all below 4, 5, 6: U = 0, the one arrangement of 20 in each tail
+    d = A.difference_tests([_row(1), _row(2), _row(3)], [_row(6), _row(4), _row(5)])
+    assert d["mann_whitney_p"] == pytest.approx(2 / 20) and d["fisher_p"] == 1.0
+    # unsolved runs rank at the budget: 3 solved runs against 3 unsolved ones are the same U = 0 arrangement
+    assert A.difference_tests([_row(1), _row(2), _row(3)], [_row(None, 7), _row(None, 8), _row(None, 9)])[
+        "mann_whitney_p"] == pytest.approx(2 / 20)
+    same = A.difference_tests([_row(None), _row(None)], [_row(None)])
+    assert same == {"fisher_p": 1.0, "mann_whitney_p": 1.0}
+    assert all(math.isnan(v) for v in A.difference_tests([], [_row(5)]).values())
+
+
 def test_report_of_a_tiny_experiment(taichi_cpu, tmp_path):
     exp = tmp_path / "e.toml"
     exp.write_text('name = "r"\nseed = 3\nruns = 3\nalgorithms = ["ns", "os"]\n[maze]\nmazes = ["medium"]\n'
@@ -63,6 +78,32 @@ def test_report_of_a_tiny_experiment(taichi_cpu, tmp_path):
     assert "Percentage of the 1 maze with runs of every algorithm" in index
     assert report_main([str(tmp_path / "nothing"), "--out", str(rep)]) == 2
     assert "thesis" not in (rep / "efficiency.md").read_text()  # "r" is not a thesis experiment
+    assert "p (Fisher, successes)" in (rep / "tukey.md").read_text()
+
+
+def test_compare_cells_of_stores(taichi_cpu, tmp_path, capsys):
+    exp = tmp_path / "e.toml"
+    exp.write_text('name = "r"\nseed = 3\nruns = 3\nalgorithms = ["ns", "os"]\n[maze]\nmazes = ["medium"]\n'
+                   "[params]\npopulation_size = 20\ngenerations = 2\nepisode_steps = 50\n")
+    d = tmp_path / "d"
+    assert main(["experiment", str(exp), "--out", str(d), "--no-progress"]) == 0
+    capsys.readouterr()
+    ns, os_ = f"{d}:maze/medium/ns/default", f"{d}:maze/medium/os/default"
+    assert report_main(["compare", ns, os_, ns]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert len(lines) == 5 and "against the first" in lines[0]
+    assert lines[2].endswith("| — |") and "/3 |" in lines[2]
+    # a cell against itself: same successes, same ranks
+    assert lines[4].endswith("| Fisher p = 1, MW p = 1 |")
+    assert report_main(["compare", ns, "--runs", "2"]) == 0
+    assert "/2 |" in capsys.readouterr().out
+    for bad, says in (([f"{d}:maze/medium/ss/default"], "no cell 'maze/medium/ss/default' in this store"),
+                      ([f"{tmp_path}:maze/medium/ns/default"], "no results.sqlite here"),
+                      (["maze-medium-ns"], "expected DIR:CELL"),
+                      ([ns, "--runs", "0"], "expected a positive number of runs")):
+        assert report_main(["compare", *bad]) == 2
+        err = capsys.readouterr().err
+        assert says in err and len(err.strip().splitlines()) == 1
 
 
 def test_efficiency_table_quotes_the_thesis_for_its_experiments(taichi_cpu, tmp_path):

@@ -6,6 +6,8 @@
 * tournament: percentage of instances where the row algorithm has strictly more successes than the column one,
   with the column averages as last row and the row averages as last column (Tables 4.3, 5.2, 6.3);
 * Tukey's HSD between algorithms (``scipy.stats.tukey_hsd``) on evaluations to solve (unsolved at the budget);
+* the two tests quoted for every claimed difference between two cells: Fisher's exact test on the successes and
+  the two-sided Mann-Whitney U test on the evaluations to solve, unsolved at the budget (:func:`difference_tests`);
 * entropy of final positions, Table 4.1: ``H = -(1/log C) sum_i (v_i/V) log(v_i/V)`` over ``C`` grid cells.
 """
 
@@ -19,7 +21,7 @@ import numpy as np
 
 from ss_taichi.statistics import mean_with_ci
 
-__all__ = ["efficiency", "robustness_curve", "tournament", "tukey", "position_entropy", "visit_grid",
+__all__ = ["efficiency", "robustness_curve", "tournament", "tukey", "difference_tests", "position_entropy", "visit_grid",
            "complexity", "ALGORITHM_LABELS", "label"]
 
 #: Names as the thesis prints them.
@@ -96,6 +98,26 @@ def tukey(groups: dict[str, np.ndarray]) -> list[dict]:
             out.append({"a": names[i], "b": names[j], "diff": float(data[i].mean() - data[j].mean()),
                         "low": float(ci.low[i, j]), "high": float(ci.high[i, j]), "p": float(res.pvalue[i, j])})
     return out
+
+
+def difference_tests(rows_a: Sequence[dict], rows_b: Sequence[dict]) -> dict:
+    """Two-sided p-values of the difference between two cells' runs: ``fisher_p``, Fisher's exact test on the
+    2 x 2 table of solved / unsolved runs, and ``mann_whitney_p``, the Mann-Whitney U test on the evaluations to
+    solve with unsolved runs at the budget (:func:`at_budget`). ``nan`` where a side has no runs; 1 where every
+    value on both sides is the same (no difference to rank)."""
+    if not rows_a or not rows_b:
+        return {"fisher_p": math.nan, "mann_whitney_p": math.nan}
+    from scipy import stats  # noqa: PLC0415
+
+    solved_a = sum(r["evaluations_to_solve"] is not None for r in rows_a)
+    solved_b = sum(r["evaluations_to_solve"] is not None for r in rows_b)
+    table = [[solved_a, len(rows_a) - solved_a], [solved_b, len(rows_b) - solved_b]]
+    a, b = at_budget(rows_a), at_budget(rows_b)
+    if np.ptp(np.concatenate([a, b])) == 0:
+        mann_whitney = 1.0
+    else:
+        mann_whitney = float(stats.mannwhitneyu(a, b, alternative="two-sided").pvalue)
+    return {"fisher_p": float(stats.fisher_exact(table)[1]), "mann_whitney_p": mann_whitney}
 
 
 def visit_grid(positions: np.ndarray, bounds: tuple[float, float, float, float], cell: float) -> np.ndarray:

@@ -10,6 +10,9 @@ fitness over generations and best fitness over resolution (Fig. 4.12-4.13), robu
 (Fig. 4.14), explored bins and typical feature maps (Fig. 4.15-4.16) and the champions' trail metrics (Table 4.5).
 ``REPORT/index.md`` links everything; the sections of a domain without runs are left out. One module per domain's
 section (:mod:`ss_taichi.report.maze`, :mod:`ss_taichi.report.soft`).
+
+``python -m ss_taichi.report compare DIR:CELL DIR:CELL …`` prints cells of one or several stores side by side,
+each tested against the first (Fisher, Mann-Whitney; :mod:`ss_taichi.report.compare`).
 """
 
 from __future__ import annotations
@@ -24,12 +27,18 @@ from ss_taichi.domains import DOMAINS, get_domain
 from ss_taichi.errors import InputError
 from ss_taichi.experiment.store import Store
 from ss_taichi.report._common import _write_runs_csv
+from ss_taichi.report.compare import compare_main
 
 __all__ = ["main", "write_report"]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = OneLineErrorParser(prog="python -m ss_taichi.report", description=__doc__.splitlines()[0])
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["compare"]:
+        return compare_main(argv[1:])
+    parser = OneLineErrorParser(prog="python -m ss_taichi.report", description=__doc__.splitlines()[0],
+                                epilog="python -m ss_taichi.report compare DIR:CELL DIR:CELL ...: cells of one or "
+                                       "several stores side by side, each tested against the first (compare --help)")
     parser.add_argument("dir", type=Path, help="experiment directory (holds results.sqlite)")
     parser.add_argument("--out", type=Path, required=True, help="report folder (created)")
     parser.add_argument("--cell", type=float, default=5.0,

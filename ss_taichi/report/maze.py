@@ -120,21 +120,28 @@ def maze_section(store, cells: list[dict], rows: list[dict], out: Path, *, cell:
                 _md_table(head, trows)]
 
     # -- Tukey HSD ---------------------------------------------------------------------------------------------
-    head = ["maze", "A", "B", "mean A − B (evaluations)", "95 % CI", "p (Tukey HSD)", "significant (p < 0.05)"]
+    head = ["maze", "A", "B", "mean A − B (evaluations)", "95 % CI", "p (Tukey HSD)", "significant (p < 0.05)",
+            "p (Fisher, successes)", "p (Mann-Whitney)"]
     trows, crows = [], []
     scopes = [(inst, [inst]) for inst in instances] + ([("all mazes", instances)] if len(instances) > 1 else [])
     for scope, insts in scopes:
-        groups = {s.name: A.at_budget([r for i in insts for r in by.get((i, *s.key), [])]) for s in series}
-        for t in A.tukey(groups):
+        runs_of = {s.name: [r for i in insts for r in by.get((i, *s.key), [])] for s in series}
+        for t in A.tukey({name: A.at_budget(rr) for name, rr in runs_of.items()}):
+            d = A.difference_tests(runs_of[t["a"]], runs_of[t["b"]])
             trows.append([scope, t["a"], t["b"], _fmt(t["diff"]), f"[{_fmt(t['low'])}, {_fmt(t['high'])}]",
-                          f"{t['p']:.3g}", "yes" if t["p"] < 0.05 else "no"])
-            crows.append([scope, t["a"], t["b"], t["diff"], t["low"], t["high"], t["p"]])
+                          f"{t['p']:.3g}", "yes" if t["p"] < 0.05 else "no", f"{d['fisher_p']:.2g}",
+                          f"{d['mann_whitney_p']:.2g}"])
+            crows.append([scope, t["a"], t["b"], t["diff"], t["low"], t["high"], t["p"], d["fisher_p"],
+                          d["mann_whitney_p"]])
     if trows:
         (out / "tukey.md").write_text(_md_table(head, trows))
-        _write_csv(out / "tukey.csv", ["maze", "a", "b", "diff", "ci_low", "ci_high", "p"], crows)
-        sec += ["### Pairwise significance (Tukey's HSD)\n",
-                "On evaluations to solve with unsolved runs counted at the budget, per maze and pooled. "
-                "[tukey.md](tukey.md), [tukey.csv](tukey.csv).\n", _md_table(head, trows)]
+        _write_csv(out / "tukey.csv", ["maze", "a", "b", "diff", "ci_low", "ci_high", "p", "fisher_p",
+                                       "mann_whitney_p"], crows)
+        sec += ["### Pairwise significance (Tukey's HSD, Fisher, Mann-Whitney)\n",
+                "Tukey's HSD and Mann-Whitney on evaluations to solve with unsolved runs counted at the budget, "
+                "Fisher's exact test on the successes, per maze and pooled; \"significant\" is Tukey's. "
+                "[tukey.md](tukey.md), [tukey.csv](tukey.csv). Cells of different stores: "
+                "`python -m ss_taichi.report compare DIR:CELL DIR:CELL …`.\n", _md_table(head, trows)]
 
     # -- heatmaps and entropy ----------------------------------------------------------------------------------
     if heatmaps:
