@@ -107,7 +107,7 @@ def difference_tests(rows_a: Sequence[dict], rows_b: Sequence[dict]) -> dict:
     value on both sides is the same (no difference to rank)."""
     if not rows_a or not rows_b:
         return {"fisher_p": math.nan, "mann_whitney_p": math.nan}
-    from scipy import stats  # noqa: PLC0415
+    from scipy import stats  # noqa: PLC0415  (SciPy import cost: only when a report compares cells)
 
     solved_a = sum(r["evaluations_to_solve"] is not None for r in rows_a)
     solved_b = sum(r["evaluations_to_solve"] is not None for r in rows_b)
