@@ -69,6 +69,18 @@ def test_retired_very_hard_design_is_kept_beside_the_calibrated_one():
     assert shipped.bounds() == retired.bounds()
 
 
+def test_retired_extremely_hard_design_is_kept_beside_the_calibrated_one():
+    """Issue 20: the shipped extremely_hard is the calibrated eh_gap7_left; the first design stays as
+    extremely_hard_v1."""
+    shipped, retired = resolve_maze("extremely_hard"), load_maze(REPO / "mazes" / "extremely_hard_v1.txt")
+    candidate = load_maze(REPO / "docs" / "maze_candidates" / "eh_gap7_left.txt")
+    np.testing.assert_array_equal(shipped.walls, candidate.walls)
+    assert (shipped.start, shipped.goal) == (candidate.start, candidate.goal) == ((18.6, 181.4), (18.6, 18.6))
+    assert (retired.start, retired.goal) == ((25.0, 175.0), (25.0, 28.0))
+    assert retired.n_walls == 11 and shipped.n_walls == 27
+    assert shipped.bounds() == retired.bounds() == (5.0, 5.0, 195.0, 195.0)
+
+
 def test_comments_and_round_trip():
     maze = parse_maze("# a comment\n" + GOOD.replace("40 10", "40 10  # goal"), source="x.txt")
     assert maze.n_walls == 2 and maze.goal == (40.0, 10.0)
