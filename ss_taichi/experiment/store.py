@@ -30,8 +30,8 @@ import numpy as np
 from ss_taichi import __version__
 from ss_taichi.errors import InputError
 
-__all__ = ["Store", "RunRecord", "STORE_NAME", "SCHEMA_VERSION", "TIMING_COLUMNS", "encode_array", "decode_array",
-           "result_snapshot", "snapshots_equal"]
+__all__ = ["Store", "RunRecord", "MergeCounts", "STORE_NAME", "SCHEMA_VERSION", "TIMING_COLUMNS", "encode_array",
+           "decode_array", "result_snapshot", "snapshots_equal"]
 
 STORE_NAME = "results.sqlite"
 SCHEMA_VERSION = 1
@@ -115,6 +115,18 @@ class RunRecord:
     backend: str = "local"
     host: str = field(default_factory=socket.gethostname)
     pid: int = field(default_factory=os.getpid)
+
+
+@dataclass
+class MergeCounts:
+    """What :meth:`Store.merge_from` copied: cells registered, runs added, runs already there (equal results),
+    array rows and checkpoints copied."""
+
+    cells: int = 0
+    runs: int = 0
+    runs_present: int = 0
+    arrays: int = 0
+    checkpoints: int = 0
 
 
 class Store:
@@ -296,6 +308,77 @@ class Store:
     def array_names(self, cell: str, run_index: int) -> list[str]:
         return [n for (n,) in self.db.execute("SELECT name FROM arrays WHERE cell = ? AND run_index = ? ORDER BY "
                                               "name", (cell, int(run_index)))]
+
+
+    # ------------------------------------------------------------------------------------------ merging
+    def merge_from(self, source: Store, *, arrays: bool = True, checkpoints: bool = False) -> MergeCounts:
+        """Copy ``source``'s cells, finished runs and (``arrays``) their arrays into this store, in ONE transaction,
+        so a store can be carried or combined: several machines' stores into one, or a small copy without the
+        arrays (``arrays=False``: efficiency and robustness tables and ``report compare`` still work; heatmaps need
+        the positions) kept under version control. A run already here is kept if its results equal the source's
+        (runs are deterministic) and refused otherwise; a cell registered here with another seed, parameters or
+        maze digest is refused (:class:`InputError` naming the source and the cell, nothing copied).
+        ``checkpoints`` also copies the checkpoints of batches none of whose runs is finished here and that have
+        no checkpoint here yet, so an interrupted batch resumes from the copy."""
+        counts = MergeCounts()
+        where = str(source.path)
+        with self.transaction():
+            mine = {c["cell"]: c for c in self.cells()}
+            for c in source.cells():
+                have = mine.get(c["cell"])
+                if have is None:
+                    self.db.execute("INSERT INTO cells VALUES (?,?,?,?,?,?,?,?,?,?)",
+                                    tuple(c[k] for k in _CELL_COLUMNS))
+                    counts.cells += 1
+                elif any(have[k] != c[k] for k in ("domain", "instance", "algorithm", "variant", "seed", "params",
+                                                   "max_evaluations")):
+                    raise InputError(where, f"cell {c['cell']}", f"registered in {self.path} with another seed or "
+                                                                 "other parameters; merge only stores of the same runs")
+            for key, value in source.meta().items():
+                if key.startswith("instance_digest:"):
+                    row = self.db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+                    if row is None:
+                        self.db.execute("INSERT INTO meta VALUES (?, ?)", (key, value))
+                    elif row[0] != value:
+                        raise InputError(where, f"cell {key.partition(':')[2]}",
+                                         f"ran on another maze file than the runs in {self.path} (digests differ)")
+            names = [d[1] for d in self.db.execute("PRAGMA table_info(runs)")]
+            cols = ", ".join(names)
+            for row in source.db.execute(f"SELECT {cols} FROM runs ORDER BY cell, run_index"):
+                record = dict(zip(names, row))
+                here = self.db.execute(f"SELECT {cols} FROM runs WHERE cell = ? AND run_index = ?",
+                                       (record["cell"], record["run_index"])).fetchone()
+                if here is not None:
+                    old = dict(zip(names, here))
+                    if any(old[k] != record[k] for k in names if k not in TIMING_COLUMNS):
+                        raise InputError(where, f"run {record['run_index']} of cell {record['cell']}",
+                                         f"its results differ from the same run in {self.path}")
+                    counts.runs_present += 1
+                    continue
+                self.db.execute(f"INSERT INTO runs VALUES ({', '.join('?' * len(names))})", row)
+                counts.runs += 1
+                if arrays:
+                    for arow in source.db.execute("SELECT cell, run_index, name, format, data FROM arrays "
+                                                  "WHERE cell = ? AND run_index = ?",
+                                                  (record["cell"], record["run_index"])):
+                        self.db.execute("INSERT OR IGNORE INTO arrays VALUES (?,?,?,?,?)", arow)
+                        counts.arrays += 1
+            if checkpoints:
+                finished = self.done()
+                for crow in source.db.execute("SELECT cell, runs, state, evaluations, saved FROM checkpoints"):
+                    batch = {int(i) for i in json.loads(crow[1])}
+                    # a batch whose runs are finished here, or partly checkpointed in another batching, is not
+                    # resumable from the copy without running some run twice
+                    taken = {i for runs, _ in self.checkpoints(crow[0]) for i in runs}
+                    if any((crow[0], i) in finished for i in batch) or batch & taken:
+                        continue
+                    cur = self.db.execute("INSERT OR IGNORE INTO checkpoints VALUES (?,?,?,?,?)", crow)
+                    counts.checkpoints += cur.rowcount
+        return counts
+
+
+_CELL_COLUMNS = ("cell", "domain", "instance", "algorithm", "variant", "seed", "source", "params", "max_evaluations",
+                 "experiment")
 
 
 class _Transaction:

@@ -13,6 +13,8 @@ section (:mod:`ss_taichi.report.maze`, :mod:`ss_taichi.report.soft`).
 
 ``python -m ss_taichi.report compare DIR:CELL DIR:CELL …`` prints cells of one or several stores side by side,
 each tested against the first (Fisher, Mann-Whitney; :mod:`ss_taichi.report.compare`).
+``python -m ss_taichi.report merge SRC_DIR … --out DIR [--no-arrays] [--checkpoints]`` copies the finished runs of
+stores into one (:mod:`ss_taichi.report.merge`).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from ss_taichi.errors import InputError
 from ss_taichi.experiment.store import Store
 from ss_taichi.report._common import _write_runs_csv
 from ss_taichi.report.compare import compare_main
+from ss_taichi.report.merge import merge_main
 
 __all__ = ["main", "write_report"]
 
@@ -36,9 +39,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ["compare"]:
         return compare_main(argv[1:])
+    if argv[:1] == ["merge"]:
+        return merge_main(argv[1:])
     parser = OneLineErrorParser(prog="python -m ss_taichi.report", description=__doc__.splitlines()[0],
                                 epilog="python -m ss_taichi.report compare DIR:CELL DIR:CELL ...: cells of one or "
-                                       "several stores side by side, each tested against the first (compare --help)")
+                                       "several stores side by side, each tested against the first (compare --help); "
+                                       "python -m ss_taichi.report merge SRC_DIR ... --out DIR: copy stores' finished "
+                                       "runs into one (merge --help)")
     parser.add_argument("dir", type=Path, help="experiment directory (holds results.sqlite)")
     parser.add_argument("--out", type=Path, required=True, help="report folder (created)")
     parser.add_argument("--cell", type=float, default=5.0,

@@ -410,6 +410,30 @@ def test_an_interrupted_batch_continues_from_its_checkpoint(straight, tmp_path):
         assert summary["evaluations"] == sum(r["evaluations"] for r in store.runs()) - saves[-1]
 
 
+def test_a_store_merged_with_its_checkpoints_resumes_elsewhere_to_the_same_results(straight, tmp_path):
+    """Two machines: one ran runs 0 and 2 and was stopped inside the batch (1, 3); their stores are merged into a
+    third with ``report merge --checkpoints``, which resumes to the uninterrupted results."""
+    from ss_taichi.experiment.runner import Batch, run_batch, run_experiment
+    from ss_taichi.report import main as report_main
+
+    path, reference = straight
+    exp = load_experiment(path)
+    cell = exp.cells[0]
+    with Store(tmp_path / "a") as a:
+        a.register_cells(exp.cells, exp.name)
+        saves = _interrupt(a, cell, (1, 3), after=2)
+    with Store(tmp_path / "b") as b:
+        b.register_cells(exp.cells, exp.name)
+        run_batch(Batch(cell, (0, 2)), b.write_run)
+    assert report_main(["merge", str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(tmp_path / "c"),
+                        "--checkpoints"]) == 0
+    with Store(tmp_path / "c") as c:
+        assert c.checkpoints(cell.key) == [((1, 3), saves[-1])] and c.done(cell.key) == {0, 2}
+    run_experiment(exp, tmp_path / "c", batch_runs=2, progress=False)
+    with Store(tmp_path / "c") as c:
+        assert c.checkpoints(cell.key) == [] and snapshots_equal(reference, result_snapshot(c))
+
+
 def test_sigterm_checkpoints_the_running_batch_and_exits_130(taichi_cpu, tmp_path):
     path = write(tmp_path, KILLABLE.replace("generations = 24", "generations = 80"))
     out = tmp_path / "out"
