@@ -317,7 +317,8 @@ class Store:
         arrays (``arrays=False``: efficiency and robustness tables and ``report compare`` still work; heatmaps need
         the positions) kept under version control. A run already here is kept if its results equal the source's
         (runs are deterministic) and refused otherwise; a cell registered here with another seed, parameters or
-        maze digest is refused (:class:`InputError` naming the source and the cell, nothing copied).
+        maze digest is refused (:class:`InputError` naming the source and the cell, nothing copied). Other ``meta``
+        entries (the experiment's name and text) are copied where this store has none.
         ``checkpoints`` also copies the checkpoints of batches none of whose runs is finished here and that have
         no checkpoint here yet, so an interrupted batch resumes from the copy."""
         counts = MergeCounts()
@@ -342,6 +343,8 @@ class Store:
                     elif row[0] != value:
                         raise InputError(where, f"cell {key.partition(':')[2]}",
                                          f"ran on another maze file than the runs in {self.path} (digests differ)")
+                else:  # the experiment's name and text, creation time: the first store's stay
+                    self.db.execute("INSERT OR IGNORE INTO meta VALUES (?, ?)", (key, value))
             names = [d[1] for d in self.db.execute("PRAGMA table_info(runs)")]
             cols = ", ".join(names)
             for row in source.db.execute(f"SELECT {cols} FROM runs ORDER BY cell, run_index"):

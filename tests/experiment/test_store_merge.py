@@ -32,6 +32,7 @@ def _record(i: int, *, solved: bool | None = None, cell: str = "maze/m/ss/defaul
 def _store(path, runs, cells=None, digest="abc"):
     cells = cells or [_Cell()]
     with Store(path) as store:
+        store.set_meta(experiment_text=path.name)
         store.register_cells(cells, "exp")
         store.check_instances({c.key: digest for c in cells})
         for i in runs:
@@ -49,7 +50,7 @@ def test_merging_disjoint_and_overlapping_runs_gives_the_store_that_ran_them_all
         assert (second.cells, second.runs, second.runs_present, second.arrays) == (0, 3, 1, 3)
         with Store(tmp_path / "all") as everything:
             assert snapshots_equal(result_snapshot(everything), result_snapshot(m))
-        assert m.meta()["instance_digest:maze/m/ss/default"] == "abc"
+        assert m.meta()["instance_digest:maze/m/ss/default"] == "abc" and m.meta()["experiment_text"] == "a"
 
 
 def test_without_arrays_the_runs_come_and_the_positions_stay(tmp_path):
