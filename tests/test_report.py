@@ -62,6 +62,44 @@ def test_difference_tests_hand_computed():
     assert all(math.isnan(v) for v in A.difference_tests([], [_row(5)]).values())
 
 
+def test_tests_against_a_quoted_result_hand_computed():
+    from scipy import stats
+
+    rows = [_row(10), _row(20), _row(None), _row(None)]   # budget-counted: 10, 20, 100, 100
+    # Fisher: 2 of 4 against 0 of 4; tables as extreme: a = 2 and a = 0, 15/70 each
+    p = A.tests_against_quoted(rows, successes=(0, 4))
+    assert p["fisher_p"] == pytest.approx(30 / 70) and math.isnan(p["welch_p"])
+    # Welch against runs 40, 50, 60 known only as "50 ± t(0.975, 2) * 10 / sqrt(3)" over 3 runs
+    ci = stats.t.ppf(0.975, 2) * 10 / math.sqrt(3)
+    p = A.tests_against_quoted(rows, mean_ci=(50.0, ci), runs=3)
+    welch = stats.ttest_ind([10, 20, 100, 100], [40, 50, 60], equal_var=False).pvalue
+    assert p["welch_p"] == pytest.approx(welch, rel=1e-9) and math.isnan(p["fisher_p"])
+    assert all(math.isnan(v) for v in A.tests_against_quoted([], successes=(1, 2)).values())
+
+
+def test_compare_tests_a_thesis_cell_against_the_thesis(tmp_path, capsys):
+    from ss_taichi.experiment.store import RunRecord, Store
+
+    class Cell:
+        key, domain, instance, algorithm, variant, seed, source, max_evaluations = (
+            "maze/extremely_hard/ss/default", "maze", "extremely_hard", "ss", "default", 1, "", 250_000)
+
+        def params_json(self):
+            return "{}"
+
+    with Store(tmp_path) as store:
+        store.register_cells([Cell()], "ch4-authored")
+        for i, solved_at in enumerate([100_000, 150_000, None, None]):
+            store.write_run(RunRecord(Cell.key, i, 250_000, solved_at is not None, solved_at, 1.0, 2.0, 0.0))
+    assert report_main(["compare", f"{tmp_path}:{Cell.key}"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert lines[0].endswith("| the thesis (its runs), and against it (Fisher, Welch) |")
+    rows = [_row(100_000, 250_000), _row(150_000, 250_000), _row(None, 250_000), _row(None, 250_000)]
+    p = A.tests_against_quoted(rows, successes=(67, 100), mean_ci=(154.8e3, 17.0e3), runs=100)
+    assert lines[2].endswith(f"| 67/100, 154.8k ± 17.0k: Fisher p = {p['fisher_p']:.2g}, "
+                             f"Welch p = {p['welch_p']:.2g} |")
+
+
 def test_report_of_a_tiny_experiment(taichi_cpu, tmp_path):
     exp = tmp_path / "e.toml"
     exp.write_text('name = "r"\nseed = 3\nruns = 3\nalgorithms = ["ns", "os"]\n[maze]\nmazes = ["medium"]\n'
@@ -91,7 +129,7 @@ def test_compare_cells_of_stores(taichi_cpu, tmp_path, capsys):
     ns, os_ = f"{d}:maze/medium/ns/default", f"{d}:maze/medium/os/default"
     assert report_main(["compare", ns, os_, ns]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
-    assert len(lines) == 5 and "against the first" in lines[0]
+    assert len(lines) == 5 and lines[0].endswith("against the first (Fisher, Mann-Whitney) |")  # "r": no thesis
     assert lines[2].endswith("| — |") and "/3 |" in lines[2]
     # a cell against itself: same successes, same ranks
     assert lines[4].endswith("| Fisher p = 1, MW p = 1 |")

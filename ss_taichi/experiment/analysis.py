@@ -21,7 +21,7 @@ import numpy as np
 
 from ss_taichi.statistics import mean_with_ci
 
-__all__ = ["efficiency", "robustness_curve", "tournament", "tukey", "difference_tests", "position_entropy", "visit_grid",
+__all__ = ["efficiency", "tests_against_quoted", "robustness_curve", "tournament", "tukey", "difference_tests", "position_entropy", "visit_grid",
            "complexity", "ALGORITHM_LABELS", "label"]
 
 #: Names as the thesis prints them.
@@ -118,6 +118,33 @@ def difference_tests(rows_a: Sequence[dict], rows_b: Sequence[dict]) -> dict:
     else:
         mann_whitney = float(stats.mannwhitneyu(a, b, alternative="two-sided").pvalue)
     return {"fisher_p": float(stats.fisher_exact(table)[1]), "mann_whitney_p": mann_whitney}
+
+
+def tests_against_quoted(rows: Sequence[dict], *, successes: tuple[int, int] | None = None,
+                         mean_ci: tuple[float, float] | None = None, runs: int | None = None) -> dict:
+    """Two-sided p-values of a cell's runs against a result known only by its summary (the thesis' text):
+    ``fisher_p``, Fisher's exact test of the solved / unsolved runs against ``successes = (solved, runs)``, and
+    ``welch_p``, Welch's t-test of the budget-counted evaluations (:func:`at_budget`) against ``mean_ci = (mean,
+    95 % CI half-width)`` over ``runs`` runs, the CI read as a Student-t interval (sd = ci / t(0.975, runs - 1) *
+    sqrt(runs)). ``nan`` where the summary or the runs are missing, or neither side has any spread."""
+    from scipy import stats  # noqa: PLC0415
+
+    out = {"fisher_p": math.nan, "welch_p": math.nan}
+    if not rows:
+        return out
+    if successes is not None:
+        solved = sum(r["evaluations_to_solve"] is not None for r in rows)
+        k, n = successes
+        out["fisher_p"] = float(stats.fisher_exact([[solved, len(rows) - solved], [k, n - k]])[1])
+    ours = at_budget(rows)
+    if mean_ci is not None and runs is not None and runs > 1 and len(ours) > 1:
+        mean, ci = mean_ci
+        sd = ci / stats.t.ppf(0.975, runs - 1) * math.sqrt(runs)
+        if np.ptp(ours) == 0 and sd == 0:
+            return out
+        out["welch_p"] = float(stats.ttest_ind_from_stats(ours.mean(), ours.std(ddof=1), len(ours), mean, sd, runs,
+                                                          equal_var=False).pvalue)
+    return out
 
 
 def visit_grid(positions: np.ndarray, bounds: tuple[float, float, float, float], cell: float) -> np.ndarray:

@@ -6,12 +6,13 @@ dissertation states them for its efficiency figures (runs without a solution cou
 written in the text are here; algorithms shown in a figure only have no entry.
 
 ``THESIS_EFFICIENCY[experiment name] = (source, {(maze, algorithm): (mean, ci95)})``; the names are those of the
-files in ``experiments/`` (``ch4_authored.toml`` is ``"ch4-authored"``, ...).
+files in ``experiments/`` (``ch4_authored.toml`` is ``"ch4-authored"``, ...). ``THESIS_SUCCESSES`` holds the
+successes the robustness paragraphs state, out of ``THESIS_RUNS`` runs per configuration.
 """
 
 from __future__ import annotations
 
-__all__ = ["THESIS_EFFICIENCY", "thesis_efficiency"]
+__all__ = ["THESIS_EFFICIENCY", "THESIS_RUNS", "THESIS_SUCCESSES", "thesis_efficiency", "thesis_successes"]
 
 THESIS_EFFICIENCY: dict[str, tuple[str, dict[tuple[str, str], tuple[float, float]]]] = {
     # §4.1.3, text of Fig. 4.5 (100 runs; 75k evaluations on medium/hard, 250k on the two harder mazes)
@@ -41,6 +42,29 @@ THESIS_EFFICIENCY: dict[str, tuple[str, dict[tuple[str, str], tuple[float, float
         ("extremely_hard", "ns-lc"): (104.5e3, 2.0e3), ("extremely_hard", "nss-lc"): (104.2e3, 2.0e3),
     }),
 }
+
+
+#: runs per configuration: §4.1.3 (Fig. 4.5-4.6) 100; §5.2 (Fig. 5.2) and §6.2.2 (Fig. 6.7) 50.
+THESIS_RUNS: dict[str, int] = {"ch4-authored": 100, "ch5-authored": 50, "ch6-qd-authored": 50}
+
+#: successes out of ``THESIS_RUNS`` that the text states (§4.1.3 "Robustness", §5.2 "Robustness"); "fail to find
+#: a single solution" is 0.
+THESIS_SUCCESSES: dict[str, dict[tuple[str, str], int]] = {
+    "ch4-authored": {
+        ("medium", "ss"): 100, ("medium", "os"): 71, ("medium", "ss-np"): 93, ("hard", "ss-np"): 62,
+        ("very_hard", "ss"): 99, ("very_hard", "ns"): 85, ("very_hard", "ss-np"): 88,
+        ("very_hard", "os"): 0, ("very_hard", "rs"): 0, ("very_hard", "ss-r"): 0,
+        ("extremely_hard", "ss"): 67, ("extremely_hard", "ns"): 48, ("extremely_hard", "ss-np"): 39,
+        ("extremely_hard", "os"): 0, ("extremely_hard", "rs"): 0, ("extremely_hard", "ss-r"): 0,
+    },
+    "ch5-authored": {("extremely_hard", "ns-ss"): 48, ("extremely_hard", "nss"): 43},
+}
+
+
+def thesis_successes(experiment: str, maze: str, algorithm: str) -> tuple[int, int] | None:
+    """``(successes, runs)`` the thesis states for ``algorithm`` on ``maze`` in ``experiment``, or ``None``."""
+    got = THESIS_SUCCESSES.get(experiment, {}).get((maze, algorithm))
+    return None if got is None else (got, THESIS_RUNS[experiment])
 
 
 def thesis_efficiency(experiment: str, maze: str, algorithm: str) -> tuple[str, float, float] | None:
