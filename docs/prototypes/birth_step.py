@@ -17,6 +17,7 @@ install).
 """
 
 
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -26,7 +27,10 @@ import numpy as np
 import taichi as ti
 
 from ss_taichi.evo import neat_compiled
+from ss_taichi.evo.lockstep import LockstepRuns, WeightHashEvaluator
 from ss_taichi.evo.neat import Genome, Layout, NeatParams, seed_genome, spawn_genome
+from ss_taichi.evo.params import apply_overrides
+from ss_taichi.maze.domain import MazeDomain
 
 GENES = 24  # a genome of the first generations (13 genes at the start, a few dozen later)
 REPEATS = 4000
@@ -119,13 +123,6 @@ def time_batched(kernel, n_genes: int, batch: int) -> float:
 def time_first_use(cold: bool) -> None:
     """Seconds of a small steady-state run's first births and re-speciations in this process (compiling the
     engine, or loading Numba's cache), against the same run once compiled."""
-    import dataclasses
-
-    from ss_taichi.evo import neat_compiled
-    from ss_taichi.evo.lockstep import LockstepRuns, WeightHashEvaluator
-    from ss_taichi.evo.params import apply_overrides
-    from ss_taichi.maze.domain import MazeDomain
-
     if cold:
         for path in Path(neat_compiled.__file__).parent.glob("__pycache__/*.nb[ic]"):
             path.unlink()
