@@ -225,3 +225,41 @@ def progress_bar(total: int, initial: int = 0, *, disable: bool = False, desc: s
 
     return tqdm(total=total, initial=initial, disable=disable, desc=desc, unit=unit, unit_scale=unit == "eval",
                 dynamic_ncols=True, mininterval=0.5, file=sys.stderr)
+
+
+def show_driver_progress(bar, counters: dict, *, finished: bool = False) -> None:
+    """Point ``bar`` at a driver's ``progress()`` counters: evaluations done of what is left to do (a run that
+    stopped early needs no more); ``finished`` adds how many runs have stopped."""
+    bar.total = counters["evaluations"] + counters["left"]
+    bar.n = counters["evaluations"]
+    done = f"runs {counters['runs'] - counters['active']}/{counters['runs']} " if finished else ""
+    bar.set_postfix_str(f"{done}solved {counters['solved']}/{counters['runs']}", refresh=False)
+    bar.update(0)
+
+
+class PhaseProgress:
+    """A progress bar per phase of a multi-phase job (``mazes select`` / ``tournament``: one per algorithm and
+    chunk), fed ``(phase, counters)`` by the job's ``on_step``; a new phase closes the previous bar."""
+
+    def __init__(self, *, disable: bool) -> None:
+        self.disable = disable
+        self.phase: str | None = None
+        self.bar = None
+
+    def __call__(self, phase: str, counters: dict) -> None:
+        if phase != self.phase:
+            self.close()
+            self.phase = phase
+            self.bar = progress_bar(counters["evaluations"] + counters["left"], counters["evaluations"],
+                                    disable=self.disable, desc=phase)
+        show_driver_progress(self.bar, counters, finished=True)
+
+    def log(self, line: str) -> None:
+        """Print a job's line (stdout) below the finished phase's bar rather than through it."""
+        self.close()
+        print(line, flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None

@@ -33,6 +33,7 @@ from ss_taichi.cli.common import (
     require_positive,
     seed_value,
     set_items_named,
+    show_driver_progress,
     start_runtime,
 )
 from ss_taichi.cli.run_dir import (
@@ -211,7 +212,7 @@ def _drive(args, params, driver, maze, config: dict, warm_up) -> int:
         while (args.max_rounds is None or rounds < args.max_rounds) and driver.step():
             rounds += 1
             warm_up.poll()
-            _show(bar, driver)
+            show_driver_progress(bar, driver.progress())
             if time.monotonic() - last_checkpoint >= args.checkpoint_every:
                 checkpoint()
                 last_checkpoint = time.monotonic()
@@ -231,7 +232,7 @@ def _drive(args, params, driver, maze, config: dict, warm_up) -> int:
         if args.json:
             print_json({"command": "maze", "out": str(args.out), "complete": False, "evaluations": driver.evaluations})
         return 0
-    _show(bar, driver)
+    show_driver_progress(bar, driver.progress())
     bar.close()
     checkpoint()
     seconds, timed_evaluations = elapsed.totals(driver.evaluations)
@@ -260,15 +261,6 @@ def _json_summary(args, maze, summary: dict) -> dict:
     return {"command": "maze", "out": str(args.out), "complete": True, "maze": maze.name,
             "algorithms": {args.algorithm: row}, "evaluations": summary["evaluations"],
             "seconds": summary["seconds"], "evaluations_per_second": summary["evaluations_per_second"]}
-
-
-def _show(bar, driver) -> None:
-    """Progress: evaluations done of what is left to do (a run that stopped early needs no more)."""
-    progress = driver.progress()
-    bar.total = progress["evaluations"] + progress["left"]
-    bar.n = progress["evaluations"]
-    bar.set_postfix_str(f"solved {progress['solved']}/{progress['runs']}", refresh=False)
-    bar.update(0)
 
 
 def _terminate(signum, frame):  # noqa: ARG001

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from ss_taichi.cli.common import (
+    PhaseProgress,
     add_arch_flag,
     parse_int_range,
     parse_overrides,
@@ -71,6 +72,7 @@ def add_parser(subparsers) -> None:
     sel.add_argument("--max-chunks", type=int, default=None, help="stop after this many chunks (resume later)")
     sel.add_argument("--checkpoint-every", type=float, default=60.0, help="seconds between checkpoints")
     sel.add_argument("--sensor-layout", choices=("lehman2011", "fixed"), default="lehman2011")
+    sel.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_arch_flag(sel)
     sel.set_defaults(func=_select)
 
@@ -87,6 +89,7 @@ def add_parser(subparsers) -> None:
                       help="parameter override for every algorithm, e.g. --set generations=100 (repeatable)")
     tour.add_argument("--checkpoint-every", type=float, default=60.0, help="seconds between checkpoints")
     tour.add_argument("--sensor-layout", choices=("lehman2011", "fixed"), default="lehman2011")
+    tour.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_arch_flag(tour)
     tour.set_defaults(func=_tournament)
 
@@ -277,11 +280,15 @@ def _select(args: argparse.Namespace) -> int:
                           n_lc=args.n_lc, n_ns=args.n_ns, batch_mazes=args.batch_mazes, cell=args.cell,
                           indices=args.indices)
     start_runtime(args)
+    bars = PhaseProgress(disable=args.no_progress)
     try:
         state = select_mazes(sel, args.seed, args.out, sensor_layout=args.sensor_layout,
-                             checkpoint_every=args.checkpoint_every, max_chunks=args.max_chunks, log=_log)
+                             checkpoint_every=args.checkpoint_every, max_chunks=args.max_chunks, log=bars.log,
+                             on_step=bars)
     except ValueError as error:
         raise InputError(args.out, "", str(error)) from None
+    finally:
+        bars.close()
     tested = sum(1 for v in state["mazes"].values() if "verdict" in v)
     kept = sum(1 for v in state["mazes"].values() if v.get("verdict") == "kept")
     print(f"{tested} mazes tested, {kept} kept ({state['seconds']:.0f} s of selection in all); "
@@ -305,11 +312,15 @@ def _tournament(args: argparse.Namespace) -> int:
     for file in files:  # a malformed maze is refused before the runtime starts
         load_maze(file)
     start_runtime(args)
+    bars = PhaseProgress(disable=args.no_progress)
     try:
         tournament(algos, files, args.runs, args.seed, args.out, overrides=parse_overrides(args.overrides),
-                   sensor_layout=args.sensor_layout, checkpoint_every=args.checkpoint_every, log=_log)
+                   sensor_layout=args.sensor_layout, checkpoint_every=args.checkpoint_every, log=bars.log,
+                   on_step=bars)
     except ValueError as error:
         raise InputError(args.out, "", str(error)) from None
+    finally:
+        bars.close()
     print((args.out / "tournament.md").read_text(), end="")
     print(f"per-maze successes in {args.out}/successes.csv")
     return 0

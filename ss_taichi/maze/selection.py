@@ -99,7 +99,7 @@ def algorithm_seed(root: int, algorithm: str) -> int:
 def run_on_mazes(params: SearchParams, mazes: Sequence, maze_ids: Sequence[int], runs: int, root_seed: int, *,
                  stop_maze_on_success: bool = False, checkpoint: Path | None = None, checkpoint_every: float = 60.0,
                  tag: str = "", sensor_layout: str = "lehman2011", driver_factory: Callable | None = None,
-                 evaluator=None) -> dict[int, dict]:
+                 evaluator=None, on_step: Callable[[dict], None] | None = None) -> dict[int, dict]:
     """Run ``runs`` runs of ``params.algorithm`` on each maze, all in one lock-stepped driver.
 
     Args:
@@ -107,6 +107,8 @@ def run_on_mazes(params: SearchParams, mazes: Sequence, maze_ids: Sequence[int],
         stop_maze_on_success: stop all runs of a maze at its first solution (objective-search screening).
         checkpoint: file for the driver's state (resumed from when it holds the same ``tag``).
         evaluator: override the kernel evaluator (tests); it must accept ``maze_of_run``-style run indices.
+        on_step: called with the driver's ``progress()`` counters (evaluations, left, solved, active, runs) once
+            before the first step, after every step and once at the end (a progress bar).
     Returns:
         ``{maze_id: {"successes", "runs_finished", "evaluations", "mean_evaluations_to_solve"}}``.
     """
@@ -152,8 +154,12 @@ def run_on_mazes(params: SearchParams, mazes: Sequence, maze_ids: Sequence[int],
     last = time.monotonic()
     try:
         screen()
+        if on_step is not None:
+            on_step(driver.progress())
         while driver.step():
             screen()
+            if on_step is not None:
+                on_step(driver.progress())
             if stop:
                 save()
                 raise KeyboardInterrupt
@@ -163,6 +169,8 @@ def run_on_mazes(params: SearchParams, mazes: Sequence, maze_ids: Sequence[int],
     finally:
         for sig, handler in handlers.items():
             signal.signal(sig, handler)
+    if on_step is not None:  # the last step (the one that found nothing more to do) may still have evaluated
+        on_step(driver.progress())
     out: dict[int, dict] = {}
     for m in ids:
         mine = [r for r in driver.runs if maze_of[r.run_index] == m]
@@ -170,6 +178,11 @@ def run_on_mazes(params: SearchParams, mazes: Sequence, maze_ids: Sequence[int],
         out[m] = {"successes": len(solved), "runs": runs, "evaluations": int(sum(r.evaluations for r in mine)),
                   "mean_evaluations_to_solve": float(np.mean(solved)) if solved else None}
     return out
+
+
+def _phase_callback(on_step: Callable[[str, dict], None] | None, phase: str) -> Callable[[dict], None] | None:
+    """``on_step`` with the phase's name bound (None stays None)."""
+    return None if on_step is None else (lambda counters: on_step(phase, counters))
 
 
 def _load_state(out: Path, config: dict) -> dict:
@@ -188,13 +201,15 @@ def _save_state(out: Path, state: dict) -> None:
 
 def select_mazes(sel: SelectionParams, seed: int, out: Path, *, sensor_layout: str = "lehman2011",
                  checkpoint_every: float = 60.0, log: Callable[[str], None] = print,
-                 max_chunks: int | None = None, evaluator_factory: Callable | None = None) -> dict:
+                 max_chunks: int | None = None, evaluator_factory: Callable | None = None,
+                 on_step: Callable[[str, dict], None] | None = None) -> dict:
     """Run (or continue) a selection into ``out``; returns the state (``selection.json``'s content).
 
     Writes each kept maze as ``out/<name>.txt`` and the table ``out/selected.csv`` (name, subdivisions, A* length,
     NS-LC successes; thesis Table 6.1 columns) and ``out/summary.md`` (Table 6.1 layout) when finished.
     ``max_chunks`` stops after that many chunks (for benchmarks and tests); ``evaluator_factory(algorithm, mazes,
-    maze_ids, runs, steps)`` overrides the kernel evaluator (tests).
+    maze_ids, runs, steps)`` overrides the kernel evaluator (tests); ``on_step(phase, counters)`` follows every
+    step of every phase (see :func:`run_on_mazes`; ``phase`` names the algorithm and the chunk's mazes).
     """
 
     out.mkdir(parents=True, exist_ok=True)
@@ -243,7 +258,8 @@ def select_mazes(sel: SelectionParams, seed: int, out: Path, *, sensor_layout: s
             res = run_on_mazes(p, [mazes[i] for i in need_os], need_os, runs, algorithm_seed(seed, "os"),
                                stop_maze_on_success=True, checkpoint=out / CHECKPOINT,
                                checkpoint_every=checkpoint_every, tag=f"os:{need_os}", sensor_layout=sensor_layout,
-                               evaluator=evaluator_for("os", [mazes[i] for i in need_os], need_os, p.episode_steps))
+                               evaluator=evaluator_for("os", [mazes[i] for i in need_os], need_os, p.episode_steps),
+                               on_step=_phase_callback(on_step, f"os:{need_os}"))
             for i, r in res.items():
                 rec = state["mazes"][str(i)]
                 rec["os_successes"] = r["successes"]
@@ -258,7 +274,8 @@ def select_mazes(sel: SelectionParams, seed: int, out: Path, *, sensor_layout: s
             res = run_on_mazes(p, [mazes[i] for i in need_lc], need_lc, runs, algorithm_seed(seed, "ns-lc"),
                                checkpoint=out / CHECKPOINT, checkpoint_every=checkpoint_every,
                                tag=f"ns-lc:{need_lc}", sensor_layout=sensor_layout,
-                               evaluator=evaluator_for("ns-lc", [mazes[i] for i in need_lc], need_lc, p.episode_steps))
+                               evaluator=evaluator_for("ns-lc", [mazes[i] for i in need_lc], need_lc, p.episode_steps),
+                               on_step=_phase_callback(on_step, f"ns-lc:{need_lc}"))
             for i, r in res.items():
                 rec = state["mazes"][str(i)]
                 rec["nslc_successes"] = r["successes"]
@@ -311,7 +328,8 @@ def write_selection_tables(out: Path, state: dict) -> None:
 
 def tournament(algorithms: Sequence[str], maze_files: Sequence[Path], runs: int, seed: int, out: Path, *,
                overrides: dict | None = None, sensor_layout: str = "lehman2011", checkpoint_every: float = 60.0,
-               log: Callable[[str], None] = print, evaluator_factory: Callable | None = None) -> dict:
+               log: Callable[[str], None] = print, evaluator_factory: Callable | None = None,
+               on_step: Callable[[str, dict], None] | None = None) -> dict:
     """Run every algorithm ``runs`` times on every maze (one driver per algorithm, all mazes together) and write
     ``out/successes.csv`` and ``out/tournament.md`` (thesis Table 6.3) for ``algorithms``.
 
@@ -321,7 +339,8 @@ def tournament(algorithms: Sequence[str], maze_files: Sequence[Path], runs: int,
     a last call naming them all finds every result and writes the full table. Run seeds depend on the root seed,
     the algorithm's name and the maze index only, never on which call ran it. ``out/tournament.json`` holds the
     parameters every call must share (mazes, runs, seed, overrides, sensor layout); each ``results/ALGO.json``
-    also records the seconds its run took.
+    also records the seconds its run took. ``on_step(algorithm, counters)`` follows every step (see
+    :func:`run_on_mazes`).
     Returns ``{"config": ..., "results": {algorithm: {maze name: result}}, "seconds": {...}}``.
     """
 
@@ -351,7 +370,7 @@ def tournament(algorithms: Sequence[str], maze_files: Sequence[Path], runs: int,
         checkpoint = out / f"checkpoint-{algo}.pkl"
         res = run_on_mazes(p, mazes, ids, runs, algorithm_seed(seed, algo), checkpoint=checkpoint,
                            checkpoint_every=checkpoint_every, tag=f"tournament:{algo}", sensor_layout=sensor_layout,
-                           evaluator=ev)
+                           evaluator=ev, on_step=_phase_callback(on_step, algo))
         results[algo] = {mazes[i].name: r for i, r in res.items()}
         seconds[algo] = time.perf_counter() - t0
         atomic_write(result_file, (json.dumps({"results": results[algo], "seconds": seconds[algo]}, indent=1)

@@ -103,6 +103,42 @@ def test_runs_do_not_depend_on_chunking():
     assert algorithm_seed(1, "os") != algorithm_seed(1, "ns-lc") and algorithm_seed(1, "os") == algorithm_seed(1, "os")
 
 
+def test_progress_counters_follow_every_step():
+    """``on_step`` sees the driver's counters before the first step and after each: evaluations grow to the runs'
+    total, the budget left shrinks to 0, and the objective screen's stopped runs leave the active count."""
+    p = SEL.search_params("os")
+    seen: list[dict] = []
+    res = run_on_mazes(p, [None, None], [0, 1], 3, 9, stop_maze_on_success=True, on_step=seen.append,
+                       evaluator=FakeEvaluator("os", [0, 1], 3, {}))
+    assert seen[0]["evaluations"] == 0 and seen[0]["active"] == 6 and seen[0]["runs"] == 6
+    assert seen[0]["left"] == 6 * p.max_evaluations
+    evaluations = [c["evaluations"] for c in seen]
+    assert evaluations == sorted(evaluations) and len(set(evaluations[:-1])) == len(seen) - 1  # one call per step
+    assert seen[-1]["evaluations"] == sum(r["evaluations"] for r in res.values())
+    assert seen[-1]["active"] == 0 and seen[-1]["left"] == 0
+    assert seen[-1]["solved"] == res[1]["successes"] == 3  # maze 1 is solved by objective search, maze 0 never
+    # maze 1's runs stopped at their first solutions, so they used less than their budget
+    assert seen[-1]["evaluations"] < 6 * p.max_evaluations
+
+
+def test_phase_progress_gives_each_phase_its_own_bar(capsys):
+    from ss_taichi.cli.common import PhaseProgress
+
+    bars = PhaseProgress(disable=False)
+    bars("os:[0]", {"evaluations": 0, "left": 100, "solved": 0, "active": 2, "runs": 2})
+    first = bars.bar
+    bars("os:[0]", {"evaluations": 40, "left": 30, "solved": 1, "active": 1, "runs": 2})
+    assert bars.bar is first and (first.n, first.total) == (40, 70)
+    assert "runs 1/2 solved 1/2" in str(first)
+    bars.log("os: done")
+    printed = capsys.readouterr()
+    assert bars.bar is None and printed.out == "os: done\n" and "os:[0]" in printed.err
+    bars("ns-lc:[0]", {"evaluations": 5, "left": 95, "solved": 0, "active": 2, "runs": 2})
+    assert bars.bar is not first and bars.bar.desc.startswith("ns-lc:[0]") and bars.bar.total == 100
+    bars.close()
+    assert "ns-lc:[0]" in capsys.readouterr().err and bars.bar is None
+
+
 def test_tournament_table():
     table = tournament_table({"ns": [0, 1, 2, 0], "ns-lc": [1, 1, 3, 0]})
     lines = table.splitlines()
@@ -161,7 +197,10 @@ def test_tournament_runs_each_algorithm_once_and_resumes(tmp_path):
 
     over = {"population_size": 12, "generations": 2}
     out = tmp_path / "t"
-    state = tournament(["ns", "ns-lc"], files, 2, 3, out, overrides=over, evaluator_factory=fac, log=lambda s: None)
+    phases: list[str] = []
+    state = tournament(["ns", "ns-lc"], files, 2, 3, out, overrides=over, evaluator_factory=fac, log=lambda s: None,
+                       on_step=lambda phase, counters: phases.append(phase))
+    assert phases[0] == "ns" and phases[-1] == "ns-lc" and phases == sorted(phases, key=["ns", "ns-lc"].index)
     # fake: "ns" plays the objective pattern (solves mazes 1), "ns-lc" solves mazes 0 and 1 in even runs
     assert [state["results"]["ns"][f"maze_00{i}"]["successes"] for i in range(3)] == [0, 2, 0]
     assert [state["results"]["ns-lc"][f"maze_00{i}"]["successes"] for i in range(3)] == [1, 1, 0]
