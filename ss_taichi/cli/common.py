@@ -227,13 +227,13 @@ def progress_bar(total: int, initial: int = 0, *, disable: bool = False, desc: s
                 dynamic_ncols=True, mininterval=0.5, file=sys.stderr)
 
 
-def show_driver_progress(bar, counters: dict, *, finished: bool = False) -> None:
+def show_driver_progress(bar, counters: dict) -> None:
     """Point ``bar`` at a driver's ``progress()`` counters: evaluations done of what is left to do (a run that
-    stopped early needs no more); ``finished`` adds how many runs have stopped."""
+    stopped early needs no more), runs stopped and runs solved."""
     bar.total = counters["evaluations"] + counters["left"]
     bar.n = counters["evaluations"]
-    done = f"runs {counters['runs'] - counters['active']}/{counters['runs']} " if finished else ""
-    bar.set_postfix_str(f"{done}solved {counters['solved']}/{counters['runs']}", refresh=False)
+    runs = counters["runs"]
+    bar.set_postfix_str(f"runs {runs - counters['active']}/{runs} solved {counters['solved']}/{runs}", refresh=False)
     bar.update(0)
 
 
@@ -252,7 +252,7 @@ class PhaseProgress:
             self.phase = phase
             self.bar = progress_bar(counters["evaluations"] + counters["left"], counters["evaluations"],
                                     disable=self.disable, desc=phase)
-        show_driver_progress(self.bar, counters, finished=True)
+        show_driver_progress(self.bar, counters)
 
     def log(self, line: str) -> None:
         """Print a job's line (stdout) below the finished phase's bar rather than through it."""

@@ -151,15 +151,17 @@ def run_on_mazes(params: SearchParams, mazes: Sequence, maze_ids: Sequence[int],
             handlers[sig] = signal.signal(sig, lambda signum, frame: stop.append(signum))
         except ValueError:  # not the main thread: signals stay as they are
             pass
+    def report() -> None:
+        if on_step is not None:
+            on_step(driver.progress())
+
     last = time.monotonic()
     try:
         screen()
-        if on_step is not None:
-            on_step(driver.progress())
+        report()
         while driver.step():
             screen()
-            if on_step is not None:
-                on_step(driver.progress())
+            report()
             if stop:
                 save()
                 raise KeyboardInterrupt
@@ -169,8 +171,7 @@ def run_on_mazes(params: SearchParams, mazes: Sequence, maze_ids: Sequence[int],
     finally:
         for sig, handler in handlers.items():
             signal.signal(sig, handler)
-    if on_step is not None:  # the last step (the one that found nothing more to do) may still have evaluated
-        on_step(driver.progress())
+    report()  # the last step (the one that found nothing more to do) may still have evaluated
     out: dict[int, dict] = {}
     for m in ids:
         mine = [r for r in driver.runs if maze_of[r.run_index] == m]
@@ -254,12 +255,12 @@ def select_mazes(sel: SelectionParams, seed: int, out: Path, *, sensor_layout: s
         # phase 1: objective search must never solve
         need_os = [i for i in chunk if "os_successes" not in state["mazes"][str(i)]]
         if need_os:
-            p = sel.search_params("os")
+            p, phase = sel.search_params("os"), f"os:{need_os}"
             res = run_on_mazes(p, [mazes[i] for i in need_os], need_os, runs, algorithm_seed(seed, "os"),
                                stop_maze_on_success=True, checkpoint=out / CHECKPOINT,
-                               checkpoint_every=checkpoint_every, tag=f"os:{need_os}", sensor_layout=sensor_layout,
+                               checkpoint_every=checkpoint_every, tag=phase, sensor_layout=sensor_layout,
                                evaluator=evaluator_for("os", [mazes[i] for i in need_os], need_os, p.episode_steps),
-                               on_step=_phase_callback(on_step, f"os:{need_os}"))
+                               on_step=_phase_callback(on_step, phase))
             for i, r in res.items():
                 rec = state["mazes"][str(i)]
                 rec["os_successes"] = r["successes"]
@@ -270,12 +271,12 @@ def select_mazes(sel: SelectionParams, seed: int, out: Path, *, sensor_layout: s
         # phase 2: vanilla NS-LC must solve at least once
         need_lc = [i for i in chunk if "verdict" not in state["mazes"][str(i)]]
         if need_lc:
-            p = sel.search_params("ns-lc")
+            p, phase = sel.search_params("ns-lc"), f"ns-lc:{need_lc}"
             res = run_on_mazes(p, [mazes[i] for i in need_lc], need_lc, runs, algorithm_seed(seed, "ns-lc"),
                                checkpoint=out / CHECKPOINT, checkpoint_every=checkpoint_every,
-                               tag=f"ns-lc:{need_lc}", sensor_layout=sensor_layout,
+                               tag=phase, sensor_layout=sensor_layout,
                                evaluator=evaluator_for("ns-lc", [mazes[i] for i in need_lc], need_lc, p.episode_steps),
-                               on_step=_phase_callback(on_step, f"ns-lc:{need_lc}"))
+                               on_step=_phase_callback(on_step, phase))
             for i, r in res.items():
                 rec = state["mazes"][str(i)]
                 rec["nslc_successes"] = r["successes"]
